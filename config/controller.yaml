@@ -1,0 +1,25 @@
+# NMPC traction controller settings (the paper's Sec. 3 and Table 1).
+# Weights are in the paper's raw form of eq. (23) with SI units:
+#   l = W_eps (eps_FL^2 + eps_FR^2) + W_T (T_driver - T_mod)^2 + W_int (e_FL^2 + e_FR^2)
+# with eps [-], T [N m], e_int [s]. Where each value comes from: see README, "Tuning".
+preset: simulation
+presets:                        # Table 1 of the paper
+  experiment: {horizon_steps: 10, step_s: 0.025, integration_step_s: 0.001}
+  simulation: {horizon_steps: 50, step_s: 0.005, integration_step_s: 0.001}
+integrator: ros2                # ros2 (L-stable Rosenbrock, default) or rk4
+model:
+  slip_regularisation_speed_mps: 0.3   # v_reg in the tyre force's slip ratio (9)
+  control_floor_speed_mps: 1.0         # v_ctrl: below ~1 m/s the error (17) limits slip speed
+reference_slip:                 # eq. (18): sigma_ref = fraction x peak slip ratio of the tyre
+  fraction_of_peak: 0.85
+  min_mu: 0.05                  # mu below this is treated as this (B0 / mu in eq. 11)
+weights:
+  slack: 1.0e4
+  torque: 1.0e-4
+  integral: 1.0e2
+integral:
+  limit_s: 0.05                 # anti-windup clamp of the carried e_int [s]
+solver:
+  kind: ipopt                   # ipopt (converged reference)
+  max_iter: 100
+  tol: 1.0e-8

@@ -1,0 +1,50 @@
+# The case-study vehicle: a small front-wheel-drive electric car with one central
+# motor, a single-speed reduction and an open differential (as the paper's EV,
+# Sec. 2). The paper gives only tau = 140 ms; everything else is chosen here for an
+# A-segment FWD EV and says where it comes from. SI units; every key ends in its unit.
+# This file is the single source of vehicle facts: the plant uses it as it is, and
+# the controller's internal model (eq. 1-18) derives its parameters from it
+# (traction_control.model.internal.InternalModelParams.from_vehicle).
+body:
+  mass_kg: 1310                 # VW e-up! (2020) EU kerb mass 1235 kg + 75 kg driver
+  wheelbase_m: 2.42             # VW e-up! wheelbase
+  cog_height_m: 0.55            # assumed: typical for a small hatchback with floor battery
+  front_weight_fraction: 0.58   # assumed: FWD hatchback, front motor, floor battery
+  drag_area_m2: 0.64            # Cd 0.308 x frontal area 2.07 m^2 (e-up! class)
+  air_density_kgpm3: 1.2        # ISA sea level, 20 C
+  rolling_resistance: 0.010     # low-rolling-resistance passenger tyre (EU label class B-C)
+  pitch_time_constant_s: 0.08   # assumed: lag of load transfer from suspension pitch (~2 Hz)
+  gravity_mps2: 9.81
+wheels:
+  radius_m: 0.29                # rolling radius of a 185/60 R15 tyre (unloaded 0.30 m)
+  front_inertia_kgm2: 0.9       # assumed: 15" steel wheel + tyre ~0.7, hub/disc 0.15, half-shaft
+  rear_inertia_kgm2: 0.8        # assumed: wheel + tyre + hub/drum
+powertrain:
+  time_constant_s: 0.14         # the paper, Sec. 4.1 (tip-in / tip-out tests)
+  delay_s: 0.0                  # the paper's experiment: no pure delay; Sec. 5.3 sweeps 0-60 ms
+  gear_ratio: 8.16              # VW e-up! single-speed reduction (about 8.16:1)
+  efficiency: 0.97              # assumed: single-stage helical gear + open differential
+  motor_inertia_kgm2: 0.03      # assumed: rotor of a 60 kW PMSM (about 9 kg, 60 mm radius) + shaft
+  motor_max_torque_nm: 212      # VW e-up! (2020) motor peak torque
+  motor_max_power_w: 61000      # VW e-up! (2020) motor peak power
+  motor_max_speed_radps: 1047   # 10000 rpm: assumed end of the torque-speed envelope
+tire:
+  # Pure longitudinal Magic Formula (Pacejka 2002 form). Coefficients of the order of
+  # the 205/60 R15 example passenger tyre in Pacejka, Tire and Vehicle Dynamics (2012),
+  # App. 3, used here as representative of a 185/60 R15; scaling factors are 1 and the
+  # road enters as lambda_mu = mu (the paper's mu, eq. 11-12): 1.0 dry tarmac.
+  nominal_load_n: 4000
+  pCx1: 1.685
+  pDx1: 1.21
+  pDx2: -0.037
+  pEx1: 0.344
+  pEx2: 0.095
+  pEx3: -0.020
+  pEx4: 0.0
+  pKx1: 21.51
+  pKx2: -0.163
+  pKx3: 0.245
+  # Transient behaviour: relaxation length sigma_k = K_x(F_z) / carcass stiffness,
+  # about 0.16 m at nominal load (the 0.1-0.3 m range in Pacejka (2012) Ch. 7).
+  carcass_stiffness_npm: 550000 # assumed: gives sigma_k ~ 0.16 m
+  carcass_damping_nspm: 3000    # assumed: damping ratio ~0.4 of the wheel-carcass mode at rest

@@ -1,0 +1,170 @@
+"""The optimal control problem (22)-(24), built once with CasADi.
+
+Decision vector, stage by stage (the order structure-exploiting QP solvers want):
+``w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N]``.
+
+Constraint rows, stage by stage: the dynamics gap ``f_d(x_n, u_n) - x_{n+1}`` (7 rows)
+then the soft slip constraints ``e_Fj,n + eps_Fj,n >= 0`` (2 rows) of eq. (24).
+``x_0 = x_in`` and ``0 <= T_mod,n <= T_driver``, ``eps >= 0`` are simple bounds.
+
+Parameter vector: ``[x_in (7), T_driver (1), p_0, ..., p_{N-1}]`` with p_n the stage
+parameters of :mod:`traction_control.model.internal` (mu and sigma_ref of the
+preview at point n, vertical loads).
+
+Stage cost (23), a sum of squares of quantities that are decision variables:
+``W_eps (eps_FL^2 + eps_FR^2) + W_T (T_driver - T_mod)^2 + W_int (e_FL^2 + e_FR^2)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+
+from traction_control.control.settings import ControllerSettings
+from traction_control.model.integrators import stage_function
+from traction_control.model.internal import P, U, X, InternalModelParams, slip_error
+
+
+@dataclasses.dataclass(frozen=True)
+class OcpDims:
+    """Sizes of the OCP."""
+
+    n: int
+    nx: int = X.size
+    nu: int = U.size
+    np_stage: int = P.size
+    ng_stage: int = X.size + 2
+
+    @property
+    def nw(self) -> int:
+        """Number of decision variables."""
+        return self.n * (self.nx + self.nu) + self.nx
+
+    @property
+    def ng(self) -> int:
+        """Number of constraint rows."""
+        return self.n * self.ng_stage
+
+    @property
+    def n_params(self) -> int:
+        """Length of the parameter vector."""
+        return self.nx + 1 + self.n * self.np_stage
+
+
+class TractionOcp:
+    """Symbolic OCP and the index bookkeeping around it.
+
+    Args:
+        model: internal-model constants.
+        settings: horizon, integrator, weights.
+    """
+
+    def __init__(self, model: InternalModelParams, settings: ControllerSettings) -> None:
+        self.model = model
+        self.settings = settings
+        hz = settings.horizon
+        self.dims = OcpDims(n=hz.horizon_steps)
+        self.stage = stage_function(model, hz.step_s, hz.integration_step_s, settings.integrator)
+        xs = ca.SX.sym("x", X.size)
+        ps = ca.SX.sym("p", P.size)
+        self.slip_error = ca.Function("slip_error", [xs, ps], [slip_error(xs, ps, model)])
+        self.weights = settings.weights
+        d = self.dims
+        stride = d.nx + d.nu
+        self._x_idx = np.array([[k * stride + i for i in range(d.nx)] for k in range(d.n + 1)])
+        self._u_idx = np.array([[k * stride + d.nx + i for i in range(d.nu)] for k in range(d.n)])
+
+    # ------------------------------------------------------------------ indices
+    @property
+    def x_index(self) -> np.ndarray:
+        """Positions of x_n in w, shape (N+1, 7)."""
+        return self._x_idx
+
+    @property
+    def u_index(self) -> np.ndarray:
+        """Positions of u_n in w, shape (N, 3)."""
+        return self._u_idx
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States (N+1, 7) and controls (N, 3) of a decision vector."""
+        w = np.asarray(w).ravel()
+        return w[self._x_idx], w[self._u_idx]
+
+    def join(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`split`."""
+        w = np.empty(self.dims.nw)
+        w[self._x_idx] = xs
+        w[self._u_idx] = us
+        return w
+
+    def pack_params(self, x_in: np.ndarray, torque_driver: float,
+                    stage_params: np.ndarray) -> np.ndarray:
+        """Parameter vector from x_in (7), T_driver [N m] and stage parameters (N, 6)."""
+        return np.concatenate([np.asarray(x_in, float).ravel(), [float(torque_driver)],
+                               np.asarray(stage_params, float).reshape(self.dims.n, P.size).ravel()])
+
+    def bounds(self, x_in: np.ndarray, torque_driver: float) -> tuple[np.ndarray, np.ndarray]:
+        """Simple bounds (lbw, ubw): x_0 = x_in, 0 <= T_mod <= T_driver, eps >= 0."""
+        lbw = np.full(self.dims.nw, -np.inf)
+        ubw = np.full(self.dims.nw, np.inf)
+        lbw[self._x_idx[0]] = x_in
+        ubw[self._x_idx[0]] = x_in
+        lbw[self._u_idx[:, U.torque_mod]] = 0.0
+        ubw[self._u_idx[:, U.torque_mod]] = torque_driver
+        lbw[self._u_idx[:, U.eps_fl]] = 0.0
+        lbw[self._u_idx[:, U.eps_fr]] = 0.0
+        return lbw, ubw
+
+    def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lbg, ubg): gaps = 0, slip constraints >= 0."""
+        d = self.dims
+        lbg = np.zeros((d.n, d.ng_stage))
+        ubg = np.zeros((d.n, d.ng_stage))
+        ubg[:, d.nx:] = np.inf
+        return lbg.ravel(), ubg.ravel()
+
+    # ------------------------------------------------------------------ symbols
+    def residuals(self, w: ca.MX, params: ca.MX) -> ca.MX:
+        """Least-squares residuals r(w) with cost = sum r^2 (eq. 23), stacked per stage."""
+        d, wt = self.dims, self.weights
+        t_driver = params[d.nx]
+        rows = []
+        for k in range(d.n):
+            xk = w[self._x_idx[k].tolist()]
+            uk = w[self._u_idx[k].tolist()]
+            rows += [np.sqrt(wt.slack) * uk[U.eps_fl], np.sqrt(wt.slack) * uk[U.eps_fr],
+                     np.sqrt(wt.torque) * (t_driver - uk[U.torque_mod]),
+                     np.sqrt(wt.integral) * xk[X.e_int_fl], np.sqrt(wt.integral) * xk[X.e_int_fr]]
+        return ca.vertcat(*rows)
+
+    def constraints(self, w: ca.MX, params: ca.MX) -> ca.MX:
+        """Constraint rows g(w) in the stage order documented above."""
+        d = self.dims
+        xs = ca.horzcat(*[w[self._x_idx[k].tolist()] for k in range(d.n + 1)])
+        us = ca.horzcat(*[w[self._u_idx[k].tolist()] for k in range(d.n)])
+        ps = ca.reshape(params[d.nx + 1:], P.size, d.n)
+        x_next = self.stage.map(d.n)(xs[:, :d.n], us, ps)
+        gaps = x_next - xs[:, 1:]
+        errors = self.slip_error.map(d.n)(xs[:, :d.n], ps)
+        slip_rows = errors + us[[U.eps_fl, U.eps_fr], :]
+        return ca.vec(ca.vertcat(gaps, slip_rows))
+
+    def nlp(self) -> dict[str, ca.MX]:
+        """The NLP dictionary {x, p, f, g} for :func:`casadi.nlpsol`."""
+        w = ca.MX.sym("w", self.dims.nw)
+        params = ca.MX.sym("params", self.dims.n_params)
+        r = self.residuals(w, params)
+        return {"x": w, "p": params, "f": ca.sumsqr(r), "g": self.constraints(w, params)}
+
+    # ------------------------------------------------------------------ numbers
+    def rollout(self, x_in: np.ndarray, us: np.ndarray, stage_params: np.ndarray) -> np.ndarray:
+        """Simulate the internal model over the horizon: states (N+1, 7)."""
+        d = self.dims
+        xs = np.empty((d.n + 1, d.nx))
+        xs[0] = x_in
+        ps = np.asarray(stage_params).reshape(d.n, P.size)
+        for k in range(d.n):
+            xs[k + 1] = np.asarray(self.stage(xs[k], us[k], ps[k])).ravel()
+        return xs
