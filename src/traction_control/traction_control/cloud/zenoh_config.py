@@ -7,10 +7,13 @@
 - Credentials (``{"user": ..., "password": ...}`` JSON files written by
   ``traction cloud certs``) are inserted into ``transport/auth/usrpwd`` at run time,
   so no password lives in the repository.
-- In ``access_control``, a subject ``usernames`` entry ``"$DICTIONARY_USERS"`` is
-  replaced by every user of the dictionary file that no other subject names: "every
-  vehicle the operator issued credentials to". Zenoh reads ACLs once, so a new
-  vehicle needs a restart of the routers.
+- In ``access_control``, a subject ``usernames`` entry ``"$SERVICES"`` or
+  ``"$VEHICLES"`` is replaced by the users of that role in ``roles.json`` (beside the
+  dictionary file, written by ``traction cloud certs``); a rule whose key expressions
+  contain the chunk ``@user`` is copied once per user of the subjects it applies to, with
+  ``@user`` replaced by the user name. That binds vehicle ``veh-7`` to
+  ``traction/friction/*/obs/veh-7``: a vehicle cannot put observations in another's
+  name. Zenoh reads ACLs once, so a new vehicle needs a restart of the routers.
 - :func:`insecure_config` builds a TCP config without TLS, authentication or ACL, and
   refuses any endpoint that is not on the loopback interface.
 """
@@ -34,7 +37,11 @@ PATH_KEYS = (
     "transport/link/tls/connect_certificate",
     "transport/auth/usrpwd/dictionary_file",
 )
-DICTIONARY_USERS = "$DICTIONARY_USERS"
+ROLES = ("services", "vehicles")
+NOBODY = "-nobody-"
+USER_CHUNK = "@user"
+"""Key-expression chunk replaced by the user name (a verbatim chunk, valid in Zenoh)."""
+"""Stands in for an empty role: an ACL subject must name at least one user."""
 
 
 def _get(config: zenoh.Config, key: str) -> Any:
@@ -126,25 +133,76 @@ def load_config(path: str | Path, *, certs_dir: str | Path | None = None,
     return config
 
 
+def read_roles(dictionary_file: str | Path) -> dict[str, list[str]]:
+    """``roles.json`` beside the usrpwd dictionary: ``{"services": [...], "vehicles": [...]}``.
+
+    Raises:
+        CloudConfigError: missing or malformed, or naming users not in the dictionary.
+    """
+    path = Path(dictionary_file).parent / "roles.json"
+    try:
+        roles = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise CloudConfigError(f"roles {path}: {exc} (written by `traction cloud certs`)") from None
+    if not isinstance(roles, dict) or not all(
+            isinstance(roles.get(k), list) and all(isinstance(u, str) for u in roles[k])
+            for k in ROLES):
+        raise CloudConfigError(f"roles {path}: expected lists of user names under {ROLES}")
+    known = set(dictionary_users(dictionary_file))
+    unknown = sorted({u for k in ROLES for u in roles[k]} - known)
+    if unknown:
+        raise CloudConfigError(f"roles {path}: users {unknown} are not in {dictionary_file}")
+    return {k: list(roles[k]) for k in ROLES}
+
+
 def _expand_acl_users(config: zenoh.Config, where: str) -> None:
+    """Fill ``$SERVICES`` / ``$VEHICLES`` and make one rule per user for ``@user`` keys."""
     acl = _get(config, "access_control")
     if not acl or not acl.get("enabled") or not acl.get("subjects"):
         return
-    subjects = acl["subjects"]
-    if not any(DICTIONARY_USERS in (s.get("usernames") or []) for s in subjects):
+    text = json.dumps(acl)
+    if not any(f"${role.upper()}" in text for role in ROLES) and USER_CHUNK not in text:
         return
     dictionary = _get(config, "transport/auth/usrpwd/dictionary_file")
     if dictionary is None:
-        raise CloudConfigError(f"zenoh config {where}: access_control uses {DICTIONARY_USERS} "
-                               "but transport/auth/usrpwd/dictionary_file is not set")
-    named = {u for s in subjects for u in (s.get("usernames") or []) if u != DICTIONARY_USERS}
-    rest = [u for u in dictionary_users(dictionary) if u not in named]
-    if not rest:
-        rest = ["-no-vehicle-credentials-issued-"]  # an empty list would match nobody anyway
-    for subject in subjects:
-        names = subject.get("usernames") or []
-        if DICTIONARY_USERS in names:
-            subject["usernames"] = [u for u in names if u != DICTIONARY_USERS] + rest
+        raise CloudConfigError(f"zenoh config {where}: access_control names roles but "
+                               "transport/auth/usrpwd/dictionary_file is not set")
+    roles = read_roles(dictionary)
+    subjects = {s["id"]: s for s in acl["subjects"]}
+    for subject in acl["subjects"]:
+        names: list[str] = []
+        for name in subject.get("usernames") or []:
+            role = name[1:].lower() if name.startswith("$") else None
+            names.extend(roles[role] if role in roles else [name])
+        subject["usernames"] = names or [NOBODY]
+    rules = {r["id"]: r for r in acl.get("rules") or []}
+    per_user = {rid for rid, r in rules.items()
+                if any(USER_CHUNK in k for k in r.get("key_exprs") or [])}
+    new_rules, new_subjects, new_policies = [], [], []
+    for policy in acl.get("policies") or []:
+        own = [rid for rid in policy.get("rules") or [] if rid in per_user]
+        if not own:
+            new_policies.append(policy)
+            continue
+        rest = [rid for rid in policy["rules"] if rid not in per_user]
+        if rest:
+            new_policies.append({**policy, "rules": rest})
+        for sid in policy.get("subjects") or []:
+            for user in subjects[sid]["usernames"]:
+                if user == NOBODY:
+                    continue
+                uid = f"{sid}/{user}"
+                new_subjects.append({"id": uid, "usernames": [user]})
+                ids = []
+                for rid in own:
+                    rule = rules[rid]
+                    ids.append(f"{rid}/{user}")
+                    new_rules.append({**rule, "id": ids[-1], "key_exprs": [
+                        k.replace(USER_CHUNK, user) for k in rule["key_exprs"]]})
+                new_policies.append({"rules": ids, "subjects": [uid]})
+    acl["rules"] = [r for rid, r in rules.items() if rid not in per_user] + new_rules
+    acl["subjects"] = list(subjects.values()) + new_subjects
+    acl["policies"] = new_policies
     _insert(config, "access_control", acl, where)
 
 
