@@ -1,11 +1,46 @@
-"""ament_python package of the traction-control stack (colcon or pip)."""
+"""ament_python package of the traction-control stack (colcon or pip).
 
+``NODES`` is the one list of the stack's rclpy nodes: colcon installs each as
+``lib/traction_control/<name>`` through the console_scripts below and setup.cfg, and
+``src/setup/install_ament_layout.py`` reads the same list (with ``ast``, without running this
+file) to make that layout in the project venv. Keep it a literal list of string pairs.
+"""
+
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = "traction_control"
-NODES = []  # filled as nodes land: (executable name, module)
+
+# (executable name, module whose main() runs the node)
+NODES = [
+    ("plant_simulator", "traction_control.nodes.plant_simulator"),
+    ("state_estimator", "traction_control.nodes.state_estimator"),
+    ("state_predictor", "traction_control.nodes.state_predictor"),
+    ("friction_map_server", "traction_control.nodes.friction_map_server"),
+    ("nmpc_controller", "traction_control.nodes.nmpc_controller"),
+]
+
+
+def tree(source, destination):
+    """Return data_files entries installing the files below ``source`` into ``destination``.
+
+    Hidden files and directories (``.gitignore``, ...) are left out.
+
+    ``config`` here is a symlink to the repository's top-level ``config/``, so that the
+    configuration reaches ``share/traction_control/config`` under colcon and pip alike.
+    """
+    entries = []
+    for directory, subdirectories, files in os.walk(source):
+        subdirectories[:] = sorted(d for d in subdirectories if not d.startswith("."))
+        relative = os.path.relpath(directory, source)
+        target = destination if relative == "." else f"{destination}/{relative}"
+        paths = sorted(os.path.join(directory, f) for f in files if not f.startswith("."))
+        if paths:
+            entries.append((target, paths))
+    return entries
+
 
 setup(
     name=PACKAGE,
@@ -14,7 +49,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+        (f"share/{PACKAGE}/launch", sorted(glob("launch/*.py"))),
+        *tree("config", f"share/{PACKAGE}/config"),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
