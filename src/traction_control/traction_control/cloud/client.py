@@ -88,7 +88,7 @@ class FrictionCloudClient:
         self.verifier = Verifier(settings.trusted_keys)
         self.rejected: dict[str, int] = {}
         self._owns = owns_session
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self._last_seq = 0
         self._update_seq: dict[tuple[str, str], int] = {}
         self._subscribers: list[zenoh.Subscriber[Any]] = []

@@ -1,0 +1,112 @@
+"""Signed maps: the client never returns an unsigned, wrongly signed or stale map."""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Callable, Iterator
+
+import pytest
+import zenoh
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+
+from cloud_helpers import client_for, free_port, wait_for
+from traction_control.cloud.errors import MapRejectedError, SignatureError
+from traction_control.cloud.schema import MapBody, SideRun
+from traction_control.cloud.signing import Signer, Verifier
+from traction_control.cloud.zenoh_config import insecure_config
+
+TRUSTED = Ed25519PrivateKey.generate()
+OTHER = Ed25519PrivateKey.generate()
+
+
+def body(*, kind: str = "map", issued_s: float | None = None, seq: int = 1,
+         mu: float = 0.3) -> MapBody:
+    run = SideRun(1.0, 2.0, mu, 0.6, 1, time.time(), time.time() + 600)
+    return MapBody(kind=kind, service_id="svc-x", road="A1", seq=seq,
+                   issued_s=time.time() if issued_s is None else issued_s, cell_m=0.25,
+                   start_m=0.0, end_m=10.0, left=(run,), right=(run,))
+
+
+def test_verifier_accepts_only_trusted_intact_envelopes() -> None:
+    verifier = Verifier([TRUSTED.public_key()])
+    raw = body().to_json()
+    assert verifier.open(Signer(TRUSTED).sign(raw)) == raw
+    with pytest.raises(SignatureError, match="not a trusted key"):
+        verifier.open(Signer(OTHER).sign(raw))
+    with pytest.raises(SignatureError, match="unsigned"):
+        verifier.open(raw)
+    env = json.loads(Signer(TRUSTED).sign(raw))
+    env["body"] = env["body"].replace("0.3", "0.9")  # tampered mu
+    with pytest.raises(SignatureError, match="does not verify"):
+        verifier.open(json.dumps(env).encode())
+    forged = {**json.loads(Signer(OTHER).sign(raw)), "key_id": env["key_id"]}
+    with pytest.raises(SignatureError, match="does not verify"):
+        verifier.open(json.dumps(forged).encode())
+
+
+@pytest.fixture
+def fake_service() -> Iterator[tuple[str, Callable[[bytes], None], zenoh.Session]]:
+    """A router whose map queryable replies with whatever the test sets."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    session = zenoh.open(insecure_config(mode="router", listen=[endpoint]))
+    reply = [b""]
+
+    def on_query(query: zenoh.Query) -> None:
+        query.reply(query.key_expr, reply[0])
+
+    queryable = session.declare_queryable("traction/friction/A1/map", on_query)
+
+    def set_reply(payload: bytes) -> None:
+        reply[0] = payload
+
+    yield endpoint, set_reply, session
+    queryable.undeclare()
+    session.close()
+
+
+def tampered() -> bytes:
+    env = json.loads(Signer(TRUSTED).sign(body().to_json()))
+    env["body"] = env["body"].replace('"mu":0.3', '"mu":0.9')
+    return json.dumps(env).encode()
+
+
+@pytest.mark.parametrize(("make_reply", "reason"), [
+    (lambda: body().to_json(), "signature"),                          # unsigned
+    (lambda: Signer(OTHER).sign(body().to_json()), "signature"),      # signed by another key
+    (tampered, "signature"),                                          # body changed after signing
+    (lambda: Signer(TRUSTED).sign(body(issued_s=time.time() - 3600).to_json()), "stale"),
+    (lambda: Signer(TRUSTED).sign(body(kind="update").to_json()), "unsupported_version"),
+    (lambda: Signer(TRUSTED).sign(b'{"schema": "traction.friction.map", "version": 1}'),
+     "missing_field"),
+])
+def test_client_rejects_bad_maps(fake_service: tuple[str, Callable[[bytes], None], zenoh.Session],
+                                 make_reply: Callable[[], bytes], reason: str) -> None:
+    endpoint, set_reply, _ = fake_service
+    set_reply(make_reply())
+    with client_for(endpoint, "veh-1", TRUSTED) as vehicle:
+        with pytest.raises(MapRejectedError, match=reason):
+            vehicle.fetch_map("A1", 0.0, 10.0)
+        assert vehicle.rejected == {reason: 1}
+        set_reply(Signer(TRUSTED).sign(body().to_json()))  # the genuine map is accepted
+        fmap = vehicle.fetch_map("A1", 0.0, 10.0)
+    assert [(s.start_m, s.end_m, s.mu_left) for s in fmap.segments] == [(1.0, 2.0, 0.3)]
+
+
+def test_client_drops_forged_and_replayed_updates(
+        fake_service: tuple[str, Callable[[bytes], None], zenoh.Session]) -> None:
+    endpoint, _, session = fake_service
+    accepted: list[MapBody] = []
+    rejected: list[str] = []
+    with client_for(endpoint, "veh-1", TRUSTED) as vehicle:
+        vehicle.subscribe_updates("A1", accepted.append, rejected.append)
+        time.sleep(0.2)
+        key = "traction/friction/A1/updates"
+        genuine = Signer(TRUSTED).sign(body(kind="update", seq=5).to_json())
+        session.put(key, Signer(OTHER).sign(body(kind="update", seq=6, mu=1.2).to_json()))
+        session.put(key, body(kind="update", seq=7, mu=1.2).to_json())
+        session.put(key, genuine)
+        session.put(key, genuine)  # replay
+        wait_for(lambda: len(accepted) + len(rejected) == 4)
+    assert [(b.seq, b.left[0].mu) for b in accepted] == [(5, 0.3)]
+    assert [r.split(":")[0] for r in rejected] == ["signature", "signature", "replayed"]
