@@ -32,10 +32,21 @@ from traction_control.cloud.service import FrictionService, ServiceSettings
 from traction_control.cloud.signing import Signer, load_private_key
 from traction_control.cloud.store import FrictionStore
 from traction_control.cloud.zenoh_config import insecure_config, load_config, open_session
+from traction_control.errors import ConfigError
+from traction_control.paths import config_dir
 
 LOG = logging.getLogger("traction_control.cloud")
-ZENOH_DIR = Path(__file__).resolve().parents[3] / "config" / "zenoh"
-"""``config/zenoh`` of the source checkout (``--zenoh-config`` for other installs)."""
+
+
+def _zenoh_dir() -> Path:
+    try:
+        return config_dir() / "zenoh"
+    except ConfigError:  # no vehicle.yaml found: fall back to the source checkout
+        return Path(__file__).resolve().parents[4] / "config" / "zenoh"
+
+
+ZENOH_DIR = _zenoh_dir()
+"""``config/zenoh`` beside the stack's configuration (see :func:`traction_control.paths.config_dir`)."""
 
 
 def _positive(text: str) -> float:
