@@ -4,8 +4,9 @@ Cells: a road is cut into cells ``[i * cell_m, (i + 1) * cell_m)`` per wheel tra
 The default ``cell_m = 0.25 m``: the paper's preview horizon is 250 ms (N = 10 at
 Ts = 25 ms), which at 10-50 km/h covers 0.7-3.5 m, so even at 10 km/h the horizon spans
 about three cells; and the edge of a friction step (the paper's experiment) is placed
-within +-0.125 m, i.e. 45 ms of travel at 10 km/h and 9 ms at 50 km/h, below the 25 ms
-control step. Finer cells would only resolve what vehicle positioning cannot.
+within +-0.125 m, i.e. 45 ms of travel at 10 km/h (under two 25 ms control steps) and
+9 ms at 50 km/h (under one). Finer cells would resolve less than vehicle positioning
+(and the observation's own distance range) can.
 
 Each cell holds ``mu``, an evidence weight ``w`` valid at time ``w_at_s``, the number of
 observations ``n_obs`` and the time of the newest observation ``last_obs_s``.
