@@ -42,7 +42,7 @@ def test_killed_service_restarts_with_the_same_map_and_no_lost_observation(
     assert (stats["accepted_total"], stats["accepted_since_start"]) == (13, 0)
     assert (before.seq, after.seq) == (13, 13)
     assert len(after.left) == len(before.left) > 5 and len(after.right) == len(before.right)
-    for old, new in zip(before.left + before.right, after.left + after.right):
+    for old, new in zip(before.left + before.right, after.left + after.right, strict=True):
         assert (new.start_m, new.end_m, new.mu, new.n_obs, new.last_obs_s, new.valid_until_s) \
             == (old.start_m, old.end_m, old.mu, old.n_obs, old.last_obs_s, old.valid_until_s)
         assert new.confidence == pytest.approx(old.confidence, abs=2e-3)  # decays with time

@@ -126,9 +126,9 @@ def test_operator_reads_stats_vehicle_does_not(secure_cloud: tuple[Path, str]) -
     finally:
         operator.close()
     assert stats["service_id"] == "svc-s" and stats["accepted_total"] >= 0
-    with vehicle(certs, endpoint, "veh-1") as v1:
-        with pytest.raises(CloudRequestError, match="no stats"):
-            v1.stats("svc-s")
+    with vehicle(certs, endpoint, "veh-1") as v1, \
+            pytest.raises(CloudRequestError, match="no stats"):
+        v1.stats("svc-s")
 
 
 def test_wrong_credentials_cannot_connect(secure_cloud: tuple[Path, str],

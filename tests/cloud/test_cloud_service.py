@@ -6,6 +6,7 @@ import json
 import time
 from typing import Any
 
+import numpy as np
 import pytest
 
 from cloud_helpers import InProcessService, wait_for
@@ -24,7 +25,7 @@ def test_query_returns_the_fused_map_as_friction_map(cloud: InProcessService) ->
     assert fmap.segments[1].valid_until_s > time.time() + 3600
     samples = fmap.sample([99.0, 100.5, 101.5])
     assert samples[0, 1:].tolist() == [0.3, 0.4] and samples[1, 1:].tolist() == [0.3, 0.3]
-    assert all(v != v for v in samples[:, 0])  # unknown before the patch: NaN
+    assert np.isnan(samples[:, 0]).all()  # unknown before the patch: NaN
 
 
 def test_update_subscription_delivers_changed_cells(cloud: InProcessService) -> None:

@@ -46,7 +46,7 @@ def _zenoh_dir() -> Path:
 
 
 ZENOH_DIR = _zenoh_dir()
-"""``config/zenoh`` beside the stack's configuration (see :func:`traction_control.paths.config_dir`)."""
+"""``config/zenoh`` beside the stack's configuration (:func:`traction_control.paths.config_dir`)."""
 
 
 def _positive(text: str) -> float:
@@ -155,14 +155,16 @@ def _split(text: str) -> tuple[str, ...]:
 
 def add_parsers(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``cloud`` and its sub-commands to the ``traction`` command's subparsers."""
-    cloud = subparsers.add_parser("cloud", help="cloud friction service (Zenoh)",
-                                  description="Cloud friction service and its tools.")
+    cloud: argparse.ArgumentParser = subparsers.add_parser(
+        "cloud", help="cloud friction service (Zenoh)",
+        description="Cloud friction service and its tools.")
     _add_commands(cloud.add_subparsers(dest="cloud_command", required=True, metavar="COMMAND"))
     return cloud
 
 
 def _certs_dir(args: argparse.Namespace) -> Path:
-    return args.certs_dir if args.certs_dir is not None else args.zenoh_config.parent / "certs"
+    return Path(args.certs_dir if args.certs_dir is not None
+                else args.zenoh_config.parent / "certs")
 
 
 def _zenoh(args: argparse.Namespace, *, mode: str, default_credentials: str | None) -> zenoh.Config:

@@ -84,7 +84,7 @@ class Cell:
 def decayed_weight(cell: Cell, now_s: float, params: FusionParams) -> float:
     """The cell's evidence weight at ``now_s`` [-] (never grows when ``now_s < w_at_s``)."""
     dt = max(now_s - cell.w_at_s, 0.0)
-    return cell.weight * 2.0 ** (-dt / params.half_life_s)
+    return float(cell.weight * 2.0 ** (-dt / params.half_life_s))
 
 
 def confidence(weight: float) -> float:
@@ -111,7 +111,7 @@ def observation_weight(obs_confidence: float, stamp_s: float, now_s: float, over
     """
     age = max(now_s - stamp_s, 0.0)
     fraction = min(max(overlap_m / params.cell_m, 0.0), 1.0)
-    return obs_confidence * 2.0 ** (-age / params.half_life_s) * fraction
+    return float(obs_confidence * 2.0 ** (-age / params.half_life_s) * fraction)
 
 
 def fuse(cell: Cell | None, *, mu: float, weight: float, stamp_s: float, now_s: float,
@@ -136,8 +136,8 @@ def fuse(cell: Cell | None, *, mu: float, weight: float, stamp_s: float, now_s: 
 
 def cell_range(start_m: float, end_m: float, cell_m: float) -> range:
     """Indices of the cells that [start_m, end_m) touches."""
-    first = int(math.floor(start_m / cell_m + 1e-9))
-    last = int(math.ceil(end_m / cell_m - 1e-9))
+    first = math.floor(start_m / cell_m + 1e-9)
+    last = math.ceil(end_m / cell_m - 1e-9)
     return range(first, max(last, first + 1))
 
 

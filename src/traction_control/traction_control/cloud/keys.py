@@ -73,7 +73,8 @@ def parse_observation_key(key: str) -> tuple[str, str]:
     """
     parts = key.split("/")
     if len(parts) != 5 or "/".join(parts[:2]) != PREFIX or parts[3] != "obs":
-        raise PayloadError("key_mismatch", f"key {key[:120]!r} is not {PREFIX}/<road>/obs/<vehicle>")
+        raise PayloadError("key_mismatch",
+                           f"key {key[:120]!r} is not {PREFIX}/<road>/obs/<vehicle>")
     return parts[2], parts[4]
 
 

@@ -11,6 +11,7 @@ both, with its confidence halved. Adjacent segments with equal values are merged
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 from traction_control.cloud.errors import MapRejectedError
 from traction_control.cloud.schema import MapBody, SideRun
@@ -37,7 +38,7 @@ def runs_to_friction_map(left: tuple[SideRun, ...], right: tuple[SideRun, ...], 
         raise MapRejectedError(f"one_sided={one_sided!r} not one of {ONE_SIDED}")
     edges = sorted({r.start_m for r in left + right} | {r.end_m for r in left + right})
     segments: list[FrictionSegment] = []
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in itertools.pairwise(edges):
         lrun, rrun = _covering(left, a, b), _covering(right, a, b)
         if lrun is not None and rrun is not None:
             seg = FrictionSegment(a, b, lrun.mu, rrun.mu, min(lrun.confidence, rrun.confidence),

@@ -140,7 +140,8 @@ def check_fields(obj: Mapping[str, Any], allowed: frozenset[str], what: str) -> 
     """
     unknown = sorted(set(obj) - allowed)
     if unknown:
-        raise PayloadError("unknown_field", f"{what}: unknown field(s) {[u[:40] for u in unknown[:5]]}")
+        names = [u[:40] for u in unknown[:5]]
+        raise PayloadError("unknown_field", f"{what}: unknown field(s) {names}")
     missing = sorted(allowed - set(obj))
     if missing:
         raise PayloadError("missing_field", f"{what}: missing field(s) {missing}")

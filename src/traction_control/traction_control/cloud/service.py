@@ -251,7 +251,8 @@ class FrictionService:
         return {"service_id": self.settings.service_id, "roads": list(self.settings.roads),
                 "accepted_total": self.store.accepted_count(),
                 "accepted_since_start": since_start, "refused": refused,
-                "store_errors": self.store_errors, "cells": self.store.cell_count(), "update_seq": self.store.update_seq(),
+                "store_errors": self.store_errors, "cells": self.store.cell_count(),
+                "update_seq": self.store.update_seq(),
                 "key_id": self.signer.key_id, "cell_m": self.store.params.cell_m}
 
     def _on_stats_query(self, query: zenoh.Query) -> None:

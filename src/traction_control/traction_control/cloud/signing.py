@@ -137,7 +137,7 @@ class Verifier:
             raise SignatureError(f"signed envelope: key_id {kid[:32]!r} is not a trusted key")
         try:
             raw_sig = base64.b64decode(sig, validate=True)
-            body_bytes = body.encode("utf-8")
+            body_bytes: bytes = body.encode("utf-8")
             key.verify(raw_sig, body_bytes)
         except (binascii.Error, UnicodeEncodeError):
             raise SignatureError("signed envelope: sig is not base64 / body not UTF-8") from None

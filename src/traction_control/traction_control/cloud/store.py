@@ -207,8 +207,8 @@ class FrictionStore:
         ``valid_until_s`` of its cells. Run edges are clipped to [start_m, end_m].
         """
         p = self.params
-        i0 = int(math.floor(start_m / p.cell_m + 1e-9))
-        i1 = int(math.ceil(end_m / p.cell_m - 1e-9))
+        i0 = math.floor(start_m / p.cell_m + 1e-9)
+        i1 = math.ceil(end_m / p.cell_m - 1e-9)
         with self._lock:
             rows = self._db.execute(
                 "SELECT side, idx, mu, weight, w_at_s, n_obs, last_obs_s, valid_until_s "

@@ -172,8 +172,8 @@ def _expand_acl_users(config: zenoh.Config, where: str) -> None:
     for subject in acl["subjects"]:
         names: list[str] = []
         for name in subject.get("usernames") or []:
-            role = name[1:].lower() if name.startswith("$") else None
-            names.extend(roles[role] if role in roles else [name])
+            role = name[1:].lower() if name.startswith("$") else ""
+            names.extend(roles.get(role, [name]))
         subject["usernames"] = names or [NOBODY]
     rules = {r["id"]: r for r in acl.get("rules") or []}
     per_user = {rid for rid, r in rules.items()
