@@ -19,6 +19,7 @@ import os
 import shutil
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 TAIL_LINES = 40
@@ -84,9 +85,15 @@ def check_import(package: str, python: Path, env: dict[str, str]) -> None:
 def build(source: Path, build_dir: Path, prefix: Path) -> None:
     """Configure, build, install and check one interface package."""
     require_tools()
-    package = source.name
-    if not (source / "CMakeLists.txt").is_file():
-        raise SetupError(f"{source}/CMakeLists.txt not found")
+    for required in ("CMakeLists.txt", "package.xml"):
+        if not (source / required).is_file():
+            raise SetupError(f"{source}/{required} not found")
+    try:
+        package = ET.parse(source / "package.xml").getroot().findtext("name", "").strip()
+    except ET.ParseError as exc:
+        raise SetupError(f"{source}/package.xml: {exc}") from exc
+    if not package:
+        raise SetupError(f"{source}/package.xml has no <name>")
     python = prefix / "bin" / "python"
     if not python.exists():
         raise SetupError(f"{python} not found: is {prefix} the project venv?")

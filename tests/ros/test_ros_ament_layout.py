@@ -59,6 +59,18 @@ def test_nodes_list_has_the_stack() -> None:
     assert all(module.startswith(f"{PACKAGE}.nodes.") for _, module in NODES)
 
 
+@pytest.mark.parametrize("package_xml", ["src/traction_control/package.xml",
+                                         "msgs/traction_msgs/package.xml"])
+def test_package_xml_is_valid_for_catkin_pkg(package_xml: str) -> None:
+    """colcon and rosdep read package.xml with catkin_pkg, which also checks the e-mails."""
+    from catkin_pkg.package import parse_package
+
+    package = parse_package(REPO / package_xml)
+    package.validate()
+    assert package.package_format == 3
+    assert package.name == Path(package_xml).parent.name
+
+
 def test_package_registered_in_ament_index(prefix: Path) -> None:
     index = prefix / "share" / "ament_index" / "resource_index"
     assert (index / "packages" / PACKAGE).is_file()
