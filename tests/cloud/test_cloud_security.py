@@ -152,3 +152,34 @@ def test_wrong_credentials_cannot_connect(secure_cloud: tuple[Path, str],
         with pytest.raises(CloudConnectionError):
             session = open_session(cfg, what)
             session.close()
+
+
+def test_secure_mesh_two_shards_behind_an_acl_router(tmp_path: Path,
+                                                     processes: list[ServiceProcess]) -> None:
+    """Vehicles reach two services (TLS, login) through a router that enforces the ACL."""
+    certs = tmp_path / "certs"
+    make_certs(certs, services=("svc-a", "svc-b"), vehicles=("veh-1",))
+    hub = f"tls/127.0.0.1:{free_port()}"
+    processes.append(ServiceProcess(["router", "--certs-dir", str(certs), "--listen", hub],
+                                    tmp_path / "hub.log"))
+    for name, road in (("svc-a", "A1"), ("svc-b", "B7")):
+        processes.append(ServiceProcess(
+            ["serve", "--certs-dir", str(certs), "--upstream-only", "--connect", hub,
+             "--db", str(tmp_path / f"{name}.sqlite"), "--service-id", name, "--roads", road],
+            tmp_path / f"{name}.log"))
+    for proc in processes:
+        proc.wait_log("ready")
+    with vehicle(certs, hub, "veh-1") as v1:
+        deadline = time.monotonic() + 10.0
+        while True:  # the services may still be joining the mesh
+            try:
+                assert v1.submit("A1", 1.0, 2.0, "both", mu=0.2, confidence=1.0)["accepted"]
+                break
+            except CloudRequestError:
+                assert time.monotonic() < deadline
+        assert v1.submit("B7", 1.0, 2.0, "both", mu=0.9, confidence=1.0)["accepted"]
+        a1, b7 = v1.fetch_body("A1", 0.0, 5.0), v1.fetch_body("B7", 0.0, 5.0)
+        with pytest.raises(CloudRequestError, match="no stats"):
+            v1.stats("svc-a")
+    assert [(a1.service_id, a1.left[0].mu), (b7.service_id, b7.left[0].mu)] == [
+        ("svc-a", 0.2), ("svc-b", 0.9)]

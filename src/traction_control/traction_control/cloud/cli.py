@@ -31,7 +31,8 @@ from traction_control.cloud.make_certs import make_certs
 from traction_control.cloud.service import FrictionService, ServiceSettings
 from traction_control.cloud.signing import Signer, load_private_key
 from traction_control.cloud.store import FrictionStore
-from traction_control.cloud.zenoh_config import insecure_config, load_config, open_session
+from traction_control.cloud.zenoh_config import (insecure_config, is_loopback_endpoint,
+                                                 load_config, open_session)
 from traction_control.errors import ConfigError
 from traction_control.paths import config_dir
 
@@ -98,6 +99,10 @@ def _add_commands(sub: Any) -> None:
                            description="Run the cloud friction service: fuse observations, "
                            "serve signed maps and updates over Zenoh.")
     _add_connection(serve, "router.json5")
+    serve.add_argument("--upstream-only", action="store_true",
+                       help="behind a mesh: connect out (--connect, TLS, own credentials) to "
+                            "routers that enforce the ACL; accept no vehicles (listen on "
+                            "loopback only) and so run without an ACL here")
     serve.add_argument("--db", type=Path, default=Path("out/cloud/friction.sqlite"),
                        help="SQLite store (default: out/cloud/friction.sqlite)")
     serve.add_argument("--signing-key", type=Path, default=None,
@@ -178,8 +183,22 @@ def _zenoh(args: argparse.Namespace, *, mode: str, default_credentials: str | No
     if credentials is None and default_credentials is not None:
         candidate = certs / "credentials" / f"{default_credentials}.json"
         credentials = candidate if candidate.is_file() else None
-    return load_config(args.zenoh_config, certs_dir=args.certs_dir, listen=args.listen or None,
-                       connect=args.connect or None, credentials=credentials)
+    upstream_only = getattr(args, "upstream_only", False)
+    listen = args.listen or None
+    if upstream_only:
+        if not args.connect:
+            raise CloudConfigError("--upstream-only needs --connect to the mesh's routers")
+        listen = args.listen or ["tls/127.0.0.1:0"]
+        outside = [e for e in listen if not is_loopback_endpoint(e)]
+        if outside:
+            raise CloudConfigError(f"--upstream-only listens on loopback only, not {outside}")
+    config = load_config(args.zenoh_config, certs_dir=args.certs_dir, listen=listen,
+                         connect=args.connect or None, credentials=credentials)
+    if upstream_only:
+        # Zenoh's usrpwd login is one-way: on links this router opened, the remote router
+        # has no user name, so a default-deny ACL here would drop all mesh traffic.
+        config.insert_json5("access_control/enabled", "false")
+    return config
 
 
 def _wait_for_signal() -> None:

@@ -38,6 +38,8 @@ from traction_control.cloud.errors import CloudConfigError
 from traction_control.cloud.keys import ID_PATTERN
 from traction_control.cloud.signing import write_key_pair
 
+ROUTER_CN = "traction-friction-router"
+"""Common name of the router certificate (TLS checks host names against the SAN)."""
 FILES = ("ca.pem", "ca.key", "router.pem", "router.key", "map_signing.key", "map_signing.pub",
          "users.txt", "roles.json")
 
@@ -113,7 +115,7 @@ def make_certs(out_dir: str | Path, *, hosts: Sequence[str] = ("localhost", "127
           .sign(ca_key, hashes.SHA256()))
     router_key = ec.generate_private_key(ec.SECP256R1())
     router = (x509.CertificateBuilder()
-              .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, hosts[0])]))
+              .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, ROUTER_CN)]))
               .issuer_name(ca_name).public_key(router_key.public_key())
               .serial_number(x509.random_serial_number())
               .not_valid_before(now - datetime.timedelta(minutes=5))
