@@ -170,14 +170,15 @@ def test_secure_mesh_two_shards_behind_an_acl_router(tmp_path: Path,
     for proc in processes:
         proc.wait_log("ready")
     with vehicle(certs, hub, "veh-1") as v1:
-        deadline = time.monotonic() + 10.0
-        while True:  # the services may still be joining the mesh
-            try:
-                assert v1.submit("A1", 1.0, 2.0, "both", mu=0.2, confidence=1.0)["accepted"]
-                break
-            except CloudRequestError:
-                assert time.monotonic() < deadline
-        assert v1.submit("B7", 1.0, 2.0, "both", mu=0.9, confidence=1.0)["accepted"]
+        for road, mu in (("A1", 0.2), ("B7", 0.9)):
+            deadline = time.monotonic() + 10.0
+            while True:  # each service may still be joining the mesh
+                try:
+                    ack = v1.submit(road, 1.0, 2.0, "both", mu=mu, confidence=1.0)
+                    break
+                except CloudRequestError:
+                    assert time.monotonic() < deadline, f"no service for {road} joined"
+            assert ack["accepted"]
         a1, b7 = v1.fetch_body("A1", 0.0, 5.0), v1.fetch_body("B7", 0.0, 5.0)
         with pytest.raises(CloudRequestError, match="no stats"):
             v1.stats("svc-a")
