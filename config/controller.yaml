@@ -20,6 +20,9 @@ weights:
 integral:
   limit_s: 0.05                 # anti-windup clamp of the carried e_int [s]
 solver:
-  kind: ipopt                   # ipopt (converged reference)
-  max_iter: 100
-  tol: 1.0e-8
+  kind: rti                     # rti (real-time iteration, default) or ipopt (converged reference)
+  rti_iterations: 1             # Gauss-Newton SQP iterations per control step
+  rti_torque_damping: 100.0
+  hpipm_mode: robust            # HPIPM preset: speed_abs, speed, balance, robust
+  max_iter: 200                 # ipopt iterations
+  tol: 1.0e-8                   # ipopt KKT tolerance

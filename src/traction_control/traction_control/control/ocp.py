@@ -13,6 +13,10 @@ preview at point n, vertical loads).
 
 Stage cost (23), a sum of squares of quantities that are decision variables:
 ``W_eps (eps_FL^2 + eps_FR^2) + W_T (T_driver - T_mod)^2 + W_int (e_FL^2 + e_FR^2)``.
+
+Solvers see the problem scaled (:meth:`TractionOcp.scaled_nlp`): every variable and
+constraint row divided by a nominal magnitude (torques by the motor's peak torque,
+slacks and slip errors by 0.01, ...), so the QP's numbers are of order one.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
+from traction_control.control.codegen import compile_functions
 from traction_control.control.settings import ControllerSettings
 from traction_control.model.integrators import stage_function
 from traction_control.model.internal import P, U, X, InternalModelParams, slip_error
@@ -59,9 +64,19 @@ class TractionOcp:
     Args:
         model: internal-model constants.
         settings: horizon, integrator, weights.
+        use_codegen: compile the numeric functions to C (cached); else CasADi's VM.
+
+    Attributes:
+        fn: numeric functions by name - ``linearise`` (w_s, p) -> (g_s, dg_s/dw_s,
+            grad f, f); ``evaluate`` (w_s, p) -> (g_s, f); ``rollout`` (x_in, U, P) ->
+            (X, eps_min): the model simulated from x_in with controls U (3 x N) and stage
+            parameters P (6 x N), and the smallest slacks that satisfy (24) on it.
+        hessian: the constant Gauss-Newton Hessian of f in scaled variables.
+        origin: where ``fn`` came from (compiled, cache or vm).
     """
 
-    def __init__(self, model: InternalModelParams, settings: ControllerSettings) -> None:
+    def __init__(self, model: InternalModelParams, settings: ControllerSettings,
+                 use_codegen: bool = True) -> None:
         self.model = model
         self.settings = settings
         hz = settings.horizon
@@ -75,6 +90,31 @@ class TractionOcp:
         stride = d.nx + d.nu
         self._x_idx = np.array([[k * stride + i for i in range(d.nx)] for k in range(d.n + 1)])
         self._u_idx = np.array([[k * stride + d.nx + i for i in range(d.nu)] for k in range(d.n)])
+        torque = model.max_torque
+        omega = 50.0
+        x_scale = np.array([torque, omega, omega, 1.0, 1.0, 0.01, 0.01])
+        u_scale = np.array([torque, 0.01, 0.01])
+        self.w_scale = self.join(np.tile(x_scale, (d.n + 1, 1)), np.tile(u_scale, (d.n, 1)))
+        self.g_scale = np.tile(np.concatenate([x_scale, [0.1, 0.1]]), d.n)
+        self.hessian, functions = self._numeric_functions()
+        self.fn, self.origin = compile_functions(functions, f"traction_ocp_n{d.n}",
+                                                 use_codegen=use_codegen)
+
+    def _numeric_functions(self) -> tuple[ca.DM, list[ca.Function]]:
+        d = self.dims
+        nlp = self.scaled_nlp()
+        w, p, g, r, f = nlp["x"], nlp["p"], nlp["g"], nlp["r"], nlp["f"]
+        linearise = ca.Function("linearise", [w, p], [g, ca.jacobian(g, w), ca.gradient(f, w), f])
+        evaluate = ca.Function("evaluate", [w, p], [g, f])
+        jr = ca.Function("jr", [w, p], [ca.jacobian(r, w)])(np.zeros(d.nw), np.zeros(d.n_params))
+        hessian = ca.sparsify(2.0 * ca.mtimes(jr.T, jr))
+        x_in = ca.MX.sym("x_in", d.nx)
+        us = ca.MX.sym("U", d.nu, d.n)
+        ps = ca.MX.sym("P", P.size, d.n)
+        xs = ca.horzcat(x_in, self.stage.mapaccum(d.n)(x_in, us, ps))
+        eps = ca.fmax(0.0, -self.slip_error.map(d.n)(xs[:, :d.n], ps))
+        rollout = ca.Function("rollout", [x_in, us, ps], [xs, eps])
+        return hessian, [linearise, evaluate, rollout]
 
     # ------------------------------------------------------------------ indices
     @property
@@ -151,20 +191,34 @@ class TractionOcp:
         slip_rows = errors + us[[U.eps_fl, U.eps_fr], :]
         return ca.vec(ca.vertcat(gaps, slip_rows))
 
-    def nlp(self) -> dict[str, ca.MX]:
-        """The NLP dictionary {x, p, f, g} for :func:`casadi.nlpsol`."""
-        w = ca.MX.sym("w", self.dims.nw)
+    def scaled_nlp(self) -> dict[str, ca.MX]:
+        """The NLP {x, p, f, g, r} in scaled variables w / w_scale and rows g / g_scale.
+
+        ``r`` are the least-squares residuals (f = sum r^2).
+        """
+        ws = ca.MX.sym("w_scaled", self.dims.nw)
         params = ca.MX.sym("params", self.dims.n_params)
+        w = ws * self.w_scale
         r = self.residuals(w, params)
-        return {"x": w, "p": params, "f": ca.sumsqr(r), "g": self.constraints(w, params)}
+        g = self.constraints(w, params) / self.g_scale
+        return {"x": ws, "p": params, "f": ca.sumsqr(r), "g": g, "r": r}
 
     # ------------------------------------------------------------------ numbers
     def rollout(self, x_in: np.ndarray, us: np.ndarray, stage_params: np.ndarray) -> np.ndarray:
         """Simulate the internal model over the horizon: states (N+1, 7)."""
-        d = self.dims
-        xs = np.empty((d.n + 1, d.nx))
-        xs[0] = x_in
-        ps = np.asarray(stage_params).reshape(d.n, P.size)
-        for k in range(d.n):
-            xs[k + 1] = np.asarray(self.stage(xs[k], us[k], ps[k])).ravel()
-        return xs
+        return self.consistent_guess(x_in, us, stage_params)[0]
+
+    def consistent_guess(self, x_in: np.ndarray, us: np.ndarray,
+                         stage_params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States simulated from x_in with controls ``us`` (N, 3), and those controls with
+        the smallest admissible slacks: a guess with no dynamics gaps and (24) satisfied.
+
+        Linearising at such a trajectory keeps the QP well posed when the wheel is on
+        the unstable side of the tyre peak, where a shifted guess with a gap at x_0 is
+        amplified along the horizon.
+        """
+        ps = np.asarray(stage_params).reshape(self.dims.n, P.size)
+        xs_dm, eps_dm = self.fn["rollout"](x_in, np.asarray(us).T, ps.T)
+        us = np.array(us, dtype=float)
+        us[:, [U.eps_fl, U.eps_fr]] = np.asarray(eps_dm).T
+        return np.asarray(xs_dm).T, us

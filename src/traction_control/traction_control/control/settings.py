@@ -12,7 +12,7 @@ from traction_control.paths import config_file
 
 CONFIGURATIONS = ("passive", "nmpc", "preview", "preview-nocomp")
 PRESETS = ("experiment", "simulation")
-SOLVERS = ("ipopt", "rti")
+SOLVERS = ("rti", "ipopt")
 
 
 @register
@@ -69,11 +69,19 @@ class IntegralSettings:
 @register
 @dataclasses.dataclass(frozen=True)
 class SolverSettings:
-    """Which solver and its termination."""
+    """Which solver and its termination.
 
-    kind: str = "ipopt"
-    max_iter: int = bounded(1, 10000, "iterations")
-    tol: float = bounded(1e-14, 1.0, "tolerance")
+    ``rti``: Gauss-Newton SQP iterations on HPIPM, ``rti_iterations`` per step (1 is the
+    real-time iteration); ``ipopt``: IPOPT with the exact Hessian on the same OCP to
+    ``tol`` (the converged reference).
+    """
+
+    rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
+    rti_torque_damping: float = bounded(0.0, 1e6, "proximal weight on the scaled torque step")
+    max_iter: int = bounded(1, 10000, "iterations of ipopt")
+    tol: float = bounded(1e-14, 1.0, "KKT tolerance of ipopt")
+    hpipm_mode: str = "robust"
+    kind: str = "rti"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +133,9 @@ def load_controller_settings(path: Path | None = None, *, preset: str | None = N
     kind = solver or solver_cfg.kind
     if kind not in SOLVERS:
         raise ConfigError(f"{where}: solver.kind={kind!r}: expected one of {SOLVERS}")
+    if solver_cfg.hpipm_mode not in ("speed_abs", "speed", "balance", "robust"):
+        raise ConfigError(f"{where}: solver.hpipm_mode={solver_cfg.hpipm_mode!r}: expected "
+                          "speed_abs, speed, balance or robust")
     solver_cfg = dataclasses.replace(solver_cfg, kind=kind)
     return ControllerSettings(
         preset=name, horizon=horizon, integrator=integrator,

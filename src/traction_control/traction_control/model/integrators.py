@@ -44,14 +44,57 @@ def substep_function(m: InternalModelParams, h: float, method: str = "ros2") -> 
         x_next = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     elif method == "ros2":
         jac = stable_jacobian(x, u, p, m)
-        w = ca.SX.eye(X.size) - _GAMMA * h * jac
-        k1 = ca.solve(w, f)
+        _check_structure(jac)
+        gh = _GAMMA * h
+        k1 = _solve_w(jac, f, gh)
         f2 = ca.substitute(f, x, x + h * k1)
-        k2 = ca.solve(w, f2 - 2.0 * k1)
+        k2 = _solve_w(jac, f2 - 2.0 * k1, gh)
         x_next = x + 1.5 * h * k1 + 0.5 * h * k2
     else:
         raise ConfigError(f"integrator {method!r} unknown; expected one of {INTEGRATORS}")
     return ca.Function(f"step_{method}", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"])
+
+
+def _solve_w(jac: ca.SX, rhs: ca.SX, gh: float) -> ca.SX:
+    """Solve (I - gh J) k = rhs exploiting the model's structure.
+
+    J couples the torque lag (row T: only T), one 2x2 block [omega, s] per side that
+    depends on T, and the integrals e that depend on their side's [omega, s] only. The
+    solve is therefore: T, then each side's 2x2 block, then each side's integral.
+    """
+    k = [None] * X.size
+    k[X.torque] = rhs[X.torque] / (1.0 - gh * jac[X.torque, X.torque])
+    for omega_i, slip_i, eint_i in ((X.omega_fl, X.slip_speed_fl, X.e_int_fl),
+                                    (X.omega_fr, X.slip_speed_fr, X.e_int_fr)):
+        b1 = rhs[omega_i] + gh * jac[omega_i, X.torque] * k[X.torque]
+        b2 = rhs[slip_i] + gh * jac[slip_i, X.torque] * k[X.torque]
+        a11 = 1.0 - gh * jac[omega_i, omega_i]
+        a12 = -gh * jac[omega_i, slip_i]
+        a21 = -gh * jac[slip_i, omega_i]
+        a22 = 1.0 - gh * jac[slip_i, slip_i]
+        det = a11 * a22 - a12 * a21
+        k[omega_i] = (a22 * b1 - a12 * b2) / det
+        k[slip_i] = (a11 * b2 - a21 * b1) / det
+        k[eint_i] = rhs[eint_i] + gh * (jac[eint_i, omega_i] * k[omega_i]
+                                         + jac[eint_i, slip_i] * k[slip_i])
+    return ca.vertcat(*k)
+
+
+def _check_structure(jac: ca.SX) -> None:
+    """Refuse a Jacobian with couplings :func:`_solve_w` does not handle."""
+    allowed = set()
+    allowed.add((X.torque, X.torque))
+    for omega_i, slip_i, eint_i in ((X.omega_fl, X.slip_speed_fl, X.e_int_fl),
+                                    (X.omega_fr, X.slip_speed_fr, X.e_int_fr)):
+        for r in (omega_i, slip_i):
+            allowed.update({(r, X.torque), (r, omega_i), (r, slip_i)})
+        allowed.update({(eint_i, omega_i), (eint_i, slip_i), (eint_i, X.torque)})
+    sp = jac.sparsity()
+    present = set(zip(sp.get_triplet()[0], sp.get_triplet()[1]))
+    extra = present - allowed
+    if extra:
+        raise ConfigError(f"internal model Jacobian has couplings {sorted(extra)} that the "
+                          "structured Rosenbrock solve does not handle")
 
 
 def stage_function(m: InternalModelParams, ts: float, h: float, method: str = "ros2") -> ca.Function:

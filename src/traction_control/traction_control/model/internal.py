@@ -80,6 +80,7 @@ class InternalModelParams:
         mf: nominal simplified Magic Formula coefficients B0, C0, D0 of eq. (8).
         v_reg: regularisation speed of the slip ratio (9) in the tyre force [m/s].
         v_ctrl: low-speed floor of the controlled slip ratio in the error (17) [m/s].
+        max_torque: the motor's peak torque [N m] (scaling and bounds, not dynamics).
     """
 
     tau: float
@@ -90,6 +91,7 @@ class InternalModelParams:
     mf: SimplifiedMF
     v_reg: float
     v_ctrl: float
+    max_torque: float
 
     @classmethod
     def from_vehicle(cls, vehicle: VehicleParams, *, v_reg: float, v_ctrl: float,
@@ -107,10 +109,11 @@ class InternalModelParams:
         mf = SimplifiedMF.fit(vehicle.tire, vehicle.static_front_wheel_load_n)
         return cls(tau=pt.time_constant_s if tau is None else tau, gear_ratio=pt.gear_ratio,
                    radius=vehicle.wheels.radius_m, inertia=inertia, mass=vehicle.body.mass_kg,
-                   mf=mf, v_reg=v_reg, v_ctrl=v_ctrl)
+                   mf=mf, v_reg=v_reg, v_ctrl=v_ctrl, max_torque=pt.motor_max_torque_nm)
 
 
-def slip_ratio(slip_speed: Any, omega: Any, radius: float, v_floor: float) -> Any:
+def slip_ratio(slip_speed: Any, omega: Any, radius: float, v_floor: float,
+               sqrt: Any = ca.sqrt) -> Any:
     """Slip ratio of eq. (9), sigma = s / (omega R), regularised near standstill.
 
     The denominator is sqrt((omega R)^2 + v_floor^2): equal to omega R once the wheel
@@ -118,7 +121,7 @@ def slip_ratio(slip_speed: Any, omega: Any, radius: float, v_floor: float) -> An
     the ratio is ill-defined; there sigma ~ s / v_floor, a slip *speed* measure.
     """
     wr = omega * radius
-    return slip_speed / ca.sqrt(wr * wr + v_floor * v_floor)
+    return slip_speed / sqrt(wr * wr + v_floor * v_floor)
 
 
 def tyre_forces(x: Any, p: Any, m: InternalModelParams) -> tuple[Any, Any]:
@@ -166,13 +169,18 @@ def dynamics(x: Any, u: Any, p: Any, m: InternalModelParams, forces: Any = None)
     return ca.vertcat(d_torque, *d_omega, *d_slip, *d_eint)
 
 
+SLOPE_SMOOTHING = 0.05  # [-] width of the smooth clip of the tyre slope at zero
+
+
 def stable_jacobian(x: Any, u: Any, p: Any, m: InternalModelParams) -> Any:
     """df/dx with the tyre slope dmu_x/dsigma replaced by its non-negative part.
 
     Beyond the force peak the slip mode is physically unstable; its fast growth rate
     near standstill would make the Rosenbrock matrix I - gamma h J singular. This
     Jacobian keeps the stiff, stable part (rising branch) implicit and treats the
-    unstable branch explicitly (see :mod:`traction_control.model.integrators`).
+    unstable branch explicitly (see :mod:`traction_control.model.integrators`). The
+    clip is smooth, (a + sqrt(a^2 + d^2)) / 2 with d = SLOPE_SMOOTHING (the slope at
+    zero slip is about 21), so the discrete model stays differentiable for the solvers.
     """
     forces = ca.SX.sym("forces", 2)
     sigma_sym = ca.SX.sym("sigma_sym")
@@ -184,7 +192,8 @@ def stable_jacobian(x: Any, u: Any, p: Any, m: InternalModelParams) -> Any:
     d_sigma_dx = ca.jacobian(sigma, x)
     rows = []
     for side, (mu_i, fz_i) in enumerate(((P.mu_fl, P.fz_fl), (P.mu_fr, P.fz_fr))):
-        gain = ca.fmax(slope(sigma[side], p[mu_i]), 0.0) * p[fz_i]
+        a = slope(sigma[side], p[mu_i])
+        gain = 0.5 * (a + ca.sqrt(a * a + SLOPE_SMOOTHING**2)) * p[fz_i]
         rows.append(gain * d_sigma_dx[side, :])
     d_force_dx = ca.vertcat(*rows)
     jac = ca.jacobian(f, x) + ca.mtimes(ca.jacobian(f, forces), d_force_dx)

@@ -113,23 +113,39 @@ class SimplifiedMF:
         return math.tan(math.pi / (2.0 * self.c0)) * mu / self.b0
 
     @classmethod
-    def fit(cls, tire: Tire, fz: float) -> "SimplifiedMF":
-        """Least-squares fit of (8) at mu = 1 to the full Magic Formula at load ``fz``.
+    def fit(cls, tire: Tire, fz: float, mus: tuple[float, ...] = (0.2, 0.3, 0.5, 0.75, 1.0)) -> "SimplifiedMF":
+        """Least-squares fit of (8)-(12) to the full Magic Formula at load ``fz``.
 
-        The fit runs over slip ratios 0..0.6 on a grid that is densest where the force
-        rises and peaks, which is where the controller works.
+        The paper's scaling B = B0 / mu is exact for the full formula in practical slip
+        kappa, but the model works in sigma = kappa / (1 + kappa), where the peak moves
+        less than in proportion to mu. A fit at mu = 1 alone puts the model's low-mu
+        peak 12 % too early (0.038 against 0.043 at mu = 0.3), right where the reference
+        slip lies. The fit therefore spans several friction levels, each curve from zero
+        to twice its peak slip and normalised by its peak force, so that every level
+        weighs the same and the rising branch and peak - where the controller works -
+        dominate.
         """
         from scipy.optimize import least_squares
 
-        sigma = np.concatenate([np.linspace(0.0, 0.25, 120), np.linspace(0.26, 0.6, 30)])
-        target = full_mf_force(sigma_to_kappa(sigma), fz, 1.0, tire) / fz
+        grids, targets, levels = [], [], []
+        for mu in mus:
+            peak = kappa_to_sigma(full_mf_peak_kappa(fz, mu, tire))
+            sigma = np.linspace(0.0, 2.0 * peak, 80)
+            force = full_mf_force(sigma_to_kappa(sigma), fz, mu, tire) / fz
+            grids.append(sigma)
+            targets.append(force / np.max(force))
+            levels.append(np.full(sigma.shape, mu))
+        sigma, target, mu_grid = np.concatenate(grids), np.concatenate(targets), np.concatenate(levels)
+        norm = np.concatenate([np.full(g.shape, np.max(full_mf_force(sigma_to_kappa(g), fz, m, tire)) / fz)
+                               for g, m in zip(grids, mus)])
         k0 = float(slip_stiffness(fz, tire)) / fz
-        d_init, c_init = float(np.max(target)), tire.pCx1
 
         def residual(theta: np.ndarray) -> np.ndarray:
             b, c, d = theta
-            return d * np.sin(c * np.arctan(b * sigma)) - target
+            model = d * mu_grid * np.sin(c * np.arctan(b / mu_grid * sigma))
+            return model / norm - target
 
+        c_init, d_init = tire.pCx1, tire.pDx1
         sol = least_squares(residual, x0=[k0 / (c_init * d_init), c_init, d_init],
                             bounds=([1.0, 1.0, 0.1], [100.0, 2.5, 3.0]))
         b, c, d = (float(v) for v in sol.x)

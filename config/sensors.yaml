@@ -1,0 +1,9 @@
+# Sensor models of the plant simulator (noise is Gaussian, seeded per scenario).
+wheel_speed:
+  noise_std_radps: 0.02      # ABS wheel-speed sensor with period measurement at 200 Hz (~0.006 m/s)
+  resolution_radps: 0.001    # quantisation of the reported speed
+accelerometer:
+  noise_std_mps2: 0.05       # automotive MEMS IMU, longitudinal axis, in the 200 Hz band
+  bias_mps2: 0.03            # constant bias (mounting + offset), estimated by the state estimator
+motor_torque:
+  noise_std_nm: 0.5          # inverter's torque estimate from phase currents

@@ -1,0 +1,204 @@
+"""The traction controller: the paper's four benchmark configurations around one OCP.
+
+* ``passive``        - no intervention, T_mod = T_driver;
+* ``nmpc``           - non-pre-emptive NMPC: mu now along the horizon, no delay compensation;
+* ``preview``        - pre-emptive NMPC: mu ahead (19)-(20) and delay compensation (21);
+* ``preview-nocomp`` - mu ahead, but the controller assumes dt_delay = 0.
+
+The controller owns the integral states e_int of eq. (16): between steps it integrates
+the measured slip error (17) with conditional integration (only while it is reducing
+torque or the slip is above its reference; reset otherwise) and a clamp, so that no
+error accumulated while the driver's torque was passing through winds up the next
+intervention.
+
+Near standstill the slip ratio is ill-defined. The error (17) then uses the slip
+ratio with the low-speed floor v_ctrl (:func:`~traction_control.model.internal.slip_ratio`):
+below about v_ctrl the controller limits slip *speed* to sigma_ref v_ctrl instead of
+slip ratio, which lets the tyre build up its force on a launch without a false
+intervention, and still stops a wheel that spins up from rest on ice.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from traction_control.control.command import TorqueCommand, admissible_driver_torque, safety_gate
+from traction_control.control.ocp import TractionOcp
+from traction_control.control.predictor import PredictedState
+from traction_control.control.settings import CONFIGURATIONS, ControllerSettings
+from traction_control.control.solution import SolveResult, shift_trajectory
+from traction_control.control.rti_solver import RtiSolver
+from traction_control.errors import ConfigError
+from traction_control.estimation.state import VehicleState
+from traction_control.friction.preview import FrictionPreview, is_finite_preview
+from traction_control.model.internal import P, U, X, InternalModelParams, slip_ratio
+from traction_control.params import VehicleParams
+
+
+def make_model(vehicle: VehicleParams, settings: ControllerSettings) -> InternalModelParams:
+    """The internal model for ``vehicle`` with the controller's regularisation."""
+    return InternalModelParams.from_vehicle(
+        vehicle, v_reg=settings.model.slip_regularisation_speed_mps,
+        v_ctrl=settings.model.control_floor_speed_mps)
+
+
+def make_solver(ocp: TractionOcp, settings: ControllerSettings):  # type: ignore[no-untyped-def]
+    """The solver named in ``settings.solver.kind``."""
+    cfg = settings.solver
+    if cfg.kind == "ipopt":
+        from traction_control.control.ipopt_solver import IpoptSolver
+        return IpoptSolver(ocp, cfg)
+    if cfg.kind == "rti":
+        return RtiSolver(ocp, iterations=cfg.rti_iterations, hpipm_mode=cfg.hpipm_mode,
+                         torque_damping=cfg.rti_torque_damping)
+    raise ConfigError(f"solver.kind={cfg.kind!r}: expected rti or ipopt")
+
+
+class TractionController:
+    """NMPC traction controller of Sec. 3 in one of :data:`CONFIGURATIONS`.
+
+    Args:
+        vehicle: vehicle parameters (the internal model derives from them).
+        settings: controller settings.
+        configuration: one of :data:`CONFIGURATIONS`.
+        ocp, solver: reuse an already built problem/solver (sweeps build them once).
+    """
+
+    def __init__(self, vehicle: VehicleParams, settings: ControllerSettings, configuration: str,
+                 *, ocp: TractionOcp | None = None, solver=None) -> None:  # type: ignore[no-untyped-def]
+        if configuration not in CONFIGURATIONS:
+            raise ConfigError(f"controller configuration {configuration!r}: expected one of "
+                              f"{CONFIGURATIONS}")
+        self.configuration = configuration
+        self.settings = settings
+        self.step_s = settings.horizon.step_s
+        self.model = ocp.model if ocp is not None else make_model(vehicle, settings)
+        self.ocp: TractionOcp | None = None
+        self.solver = None
+        if configuration != "passive":
+            self.ocp = ocp or TractionOcp(self.model, settings)
+            self.solver = solver or make_solver(self.ocp, settings)
+        self.e_int = np.zeros(2)
+        self.failures = 0
+        self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        self._last: TorqueCommand | None = None
+
+    @property
+    def uses_preview(self) -> bool:
+        """True for the configurations that see mu ahead."""
+        return self.configuration in ("preview", "preview-nocomp")
+
+    @property
+    def compensates_delay(self) -> bool:
+        """True when the controller predicts over the powertrain's pure delay."""
+        return self.configuration == "preview"
+
+    def reset(self) -> None:
+        """Forget integral states and the warm start (a new run)."""
+        self.e_int[:] = 0.0
+        self.failures = 0
+        self._plan = None
+        self._last = None
+
+    # ---------------------------------------------------------------- the step
+    def step(self, state: VehicleState, predicted: PredictedState, preview: FrictionPreview,
+             torque_driver: float) -> TorqueCommand:
+        """Decide T_mod for the current step.
+
+        Args:
+            state: the current estimate (for the integral update).
+            predicted: x_in from the delay predictor (equal to ``state`` without delay).
+            preview: mu and sigma_ref over the horizon.
+            torque_driver: the driver's request T_m,F,driver [N m].
+
+        Returns:
+            A command with 0 <= torque_mod <= max(torque_driver, 0), finite, always.
+        """
+        limit = admissible_driver_torque(torque_driver)
+        if self.configuration == "passive":
+            return self._finish(TorqueCommand(state.time_s, limit, limit, "passive", "not_run"))
+        if not (state.is_finite() and predicted.is_finite() and is_finite_preview(preview)):
+            self._plan = None
+            return self._finish(TorqueCommand(state.time_s, limit, limit, "passthrough", "not_run",
+                                              solver_failures=self.failures))
+        self._update_integral(state, preview)
+        assert self.ocp is not None and self.solver is not None
+        x_in = np.concatenate([predicted.x_phys, self.e_int + predicted.e_int_increment])
+        stage_params = self._stage_params(preview, state)
+        params = self.ocp.pack_params(x_in, limit, stage_params)
+        lbw, ubw = self.ocp.bounds(x_in, limit)
+        w0 = self._initial_guess(x_in, limit, stage_params)
+        result: SolveResult = self.solver.solve(params, lbw, ubw, w0)
+        mode = self.configuration
+        if result.success:
+            xs, us = self.ocp.split(result.w)
+            self._plan = (xs, us)
+            candidate = float(us[0, U.torque_mod])
+            status = "ok"
+        else:
+            self.failures += 1
+            candidate = self._fallback_torque(limit)
+            self._plan = None
+            xs = us = None
+            status, mode = "failed", "fallback"
+        return self._finish(TorqueCommand(
+            state.time_s, safety_gate(candidate, limit), limit, mode, status,
+            solve_time_s=result.solve_time_s, solver_failures=self.failures,
+            plan_states=xs, plan_controls=us))
+
+    # ---------------------------------------------------------------- pieces
+    def _finish(self, cmd: TorqueCommand) -> TorqueCommand:
+        self._last = cmd
+        return cmd
+
+    def _update_integral(self, state: VehicleState, preview: FrictionPreview) -> None:
+        """Conditional integration of the measured error (17) with a clamp."""
+        v_ctrl = self.model.v_ctrl
+        sigma = np.array([
+            slip_ratio(state.slip_speed_fl, state.omega_fl, self.model.radius, v_ctrl, math.sqrt),
+            slip_ratio(state.slip_speed_fr, state.omega_fr, self.model.radius, v_ctrl, math.sqrt)])
+        error = preview.sigma_ref_now - sigma
+        last = self._last
+        active = last is not None and last.torque_mod < last.torque_driver - 1e-6
+        integrate = active | (error < 0.0)
+        self.e_int = np.where(integrate, self.e_int + self.step_s * error, 0.0)
+        limit = self.settings.integral.limit_s
+        self.e_int = np.clip(self.e_int, -limit, limit)
+
+    def _stage_params(self, preview: FrictionPreview, state: VehicleState) -> np.ndarray:
+        n = self.ocp.dims.n  # type: ignore[union-attr]
+        sp = np.empty((n, P.size))
+        sp[:, P.mu_fl] = preview.mu[0, :n]
+        sp[:, P.mu_fr] = preview.mu[1, :n]
+        sp[:, P.sigma_ref_fl] = preview.sigma_ref[0, :n]
+        sp[:, P.sigma_ref_fr] = preview.sigma_ref[1, :n]
+        sp[:, P.fz_fl] = state.fz_fl
+        sp[:, P.fz_fr] = state.fz_fr
+        sp[:, [P.mu_fl, P.mu_fr]] = np.maximum(sp[:, [P.mu_fl, P.mu_fr]],
+                                               self.settings.reference_slip.min_mu)
+        return sp
+
+    def _initial_guess(self, x_in: np.ndarray, limit: float, stage_params: np.ndarray) -> np.ndarray:
+        """Warm start: the previous plan's controls shifted by one step (the driver's
+        torque when there is none), simulated from x_in (no gaps, see
+        :meth:`TractionOcp.consistent_guess`)."""
+        assert self.ocp is not None
+        if self._plan is not None:
+            _, us = shift_trajectory(*self._plan, x_in)
+        else:
+            us = np.zeros((self.ocp.dims.n, U.size))
+            us[:, U.torque_mod] = limit
+        us[:, U.torque_mod] = np.clip(us[:, U.torque_mod], 0.0, limit)
+        xs, us = self.ocp.consistent_guess(x_in, us, stage_params)
+        return self.ocp.join(xs, us)
+
+    def _fallback_torque(self, limit: float) -> float:
+        """Safe output after a failed solve: the previous plan's next torque, else the last
+        command, else the driver's request - always clamped to [0, T_driver]."""
+        if self._plan is not None:
+            return float(self._plan[1][min(1, len(self._plan[1]) - 1), U.torque_mod])
+        if self._last is not None:
+            return self._last.torque_mod
+        return limit

@@ -1,0 +1,1 @@
+"""State estimation from the vehicle's sensors (no ROS)."""

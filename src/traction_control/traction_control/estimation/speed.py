@@ -1,0 +1,128 @@
+"""Vehicle speed and position from the undriven rear wheels fused with the accelerometer.
+
+A two-state Kalman filter on x = [V, b] (speed [m/s], accelerometer bias [m/s^2]):
+
+    predict:  V <- V + T_s (a_meas - b),  b <- b
+    update:   z = R (omega_RL + omega_RR) / 2  (the free rear wheels roll at about V)
+
+Position S integrates V (trapezoidal). Front slip speeds follow eq. (10) and slip
+ratios eq. (9); vertical front loads come from the static load and the load transfer
+m a h / L at the estimated acceleration, passed through the first-order lag of the
+suspension's pitch that the vehicle file gives (the load moves only as the body pitches).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from traction_control.estimation.state import VehicleState
+from traction_control.params import VehicleParams, bounded, from_mapping, load_yaml, register
+from traction_control.paths import config_file
+
+
+@register
+@dataclasses.dataclass(frozen=True)
+class EstimatorSettings:
+    """Noise model of the Kalman filter (config/estimator.yaml)."""
+
+    accel_noise_std_mps2: float = bounded(1e-4, 100.0, "process noise [m/s^2]")
+    bias_walk_std_mps2_sqrt_s: float = bounded(0.0, 10.0, "bias random walk [m/s^2/sqrt(s)]")
+    speed_meas_std_mps: float = bounded(1e-5, 10.0, "measurement noise [m/s]")
+    slip_ratio_floor_mps: float = bounded(1e-4, 10.0, "floor of omega R in eq. (9) [m/s]")
+
+
+def load_estimator_settings(path: Path | None = None) -> EstimatorSettings:
+    """Load ``config/estimator.yaml``."""
+    path = path or config_file("estimator.yaml")
+    return from_mapping(EstimatorSettings, load_yaml(path), path.name)
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorSample:
+    """One sample of the vehicle's sensors.
+
+    Attributes:
+        time_s: sample time [s].
+        omega: wheel speeds fl, fr, rl, rr [rad/s].
+        accel_mps2: longitudinal accelerometer [m/s^2].
+        motor_torque_nm: measured motor torque [N m].
+    """
+
+    time_s: float
+    omega: np.ndarray
+    accel_mps2: float
+    motor_torque_nm: float
+
+    def is_finite(self) -> bool:
+        """True when every number is finite."""
+        return bool(np.all(np.isfinite(self.omega)) and math.isfinite(self.accel_mps2)
+                    and math.isfinite(self.motor_torque_nm) and math.isfinite(self.time_s))
+
+
+class SpeedEstimator:
+    """Kalman filter of V and the accelerometer bias, plus position and slip.
+
+    Args:
+        vehicle: radius and load-transfer geometry.
+        settings: noise model.
+        initial_speed_mps: V at the first sample.
+    """
+
+    def __init__(self, vehicle: VehicleParams, settings: EstimatorSettings,
+                 initial_speed_mps: float = 0.0) -> None:
+        self.vehicle = vehicle
+        self.settings = settings
+        self.radius = vehicle.wheels.radius_m
+        self.x = np.array([initial_speed_mps, 0.0])
+        self.cov = np.diag([0.01, 0.05**2])
+        self.position_m = 0.0
+        self.load_accel_mps2 = 0.0  # acceleration as the load transfer sees it (pitch lag)
+        self._last_time: float | None = None
+        self.rejected = 0
+
+    def update(self, sample: SensorSample) -> VehicleState | None:
+        """Fuse one sample; returns the new estimate, or None if the sample is refused.
+
+        A sample with non-finite numbers or a time that does not advance is refused
+        (counted in ``rejected``) and leaves the filter unchanged.
+        """
+        if not sample.is_finite() or (self._last_time is not None
+                                      and sample.time_s <= self._last_time):
+            self.rejected += 1
+            return None
+        s = self.settings
+        dt = 0.0 if self._last_time is None else sample.time_s - self._last_time
+        speed_before = self.x[0]
+        if dt > 0.0:
+            f = np.array([[1.0, -dt], [0.0, 1.0]])
+            self.x = np.array([self.x[0] + dt * (sample.accel_mps2 - self.x[1]), self.x[1]])
+            q = np.diag([(s.accel_noise_std_mps2 * dt) ** 2, s.bias_walk_std_mps2_sqrt_s**2 * dt])
+            self.cov = f @ self.cov @ f.T + q
+        z = self.radius * 0.5 * (sample.omega[2] + sample.omega[3])
+        innovation = z - self.x[0]
+        gain = self.cov[:, 0] / (self.cov[0, 0] + s.speed_meas_std_mps**2)
+        self.x = self.x + gain * innovation
+        self.cov = self.cov - np.outer(gain, self.cov[0, :])
+        self.position_m += 0.5 * dt * (speed_before + self.x[0])
+        accel = float(sample.accel_mps2 - self.x[1])
+        lag = 1.0 - math.exp(-dt / self.vehicle.body.pitch_time_constant_s)
+        self.load_accel_mps2 += lag * (accel - self.load_accel_mps2)
+        self._last_time = sample.time_s
+        return self._state(sample, accel)
+
+    def _state(self, sample: SensorSample, accel: float) -> VehicleState:
+        speed = float(self.x[0])
+        wr = sample.omega[:2] * self.radius
+        slip = wr - speed
+        ratio = slip / np.sqrt(wr**2 + self.settings.slip_ratio_floor_mps**2)
+        fz = self.vehicle.front_wheel_load_n(self.load_accel_mps2)
+        return VehicleState(
+            time_s=sample.time_s, speed_mps=speed, position_m=float(self.position_m),
+            accel_mps2=accel, omega_fl=float(sample.omega[0]), omega_fr=float(sample.omega[1]),
+            slip_speed_fl=float(slip[0]), slip_speed_fr=float(slip[1]),
+            slip_ratio_fl=float(ratio[0]), slip_ratio_fr=float(ratio[1]), fz_fl=fz, fz_fr=fz,
+            motor_torque_nm=sample.motor_torque_nm)

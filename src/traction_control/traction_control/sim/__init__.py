@@ -1,0 +1,1 @@
+"""Scenarios, driver, sensors and the in-process closed loop (no ROS)."""

@@ -1,0 +1,169 @@
+"""Experiments as YAML files in ``config/scenarios/``.
+
+A scenario names the road's ground-truth friction per side, what the controller's
+map says about it (by default the road itself; optionally shifted or scaled, or an
+entirely different list of segments), the driver's pedal, the run length, the
+initial speed, powertrain overrides (tau, delay) and the noise seed. A malformed file
+is refused with a :class:`~traction_control.errors.ScenarioError` naming the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from typing import Any
+
+from traction_control.errors import ConfigError, FrictionMapError, ScenarioError
+from traction_control.friction.map import FrictionMap
+from traction_control.params import Powertrain, VehicleParams, from_mapping, load_yaml
+from traction_control.paths import scenario_file
+from traction_control.sim.driver import DriverProfile
+
+_KEYS = {"description", "duration_s", "initial_speed_mps", "seed", "driver", "road", "map",
+         "powertrain"}
+_POWERTRAIN_KEYS = {"time_constant_s", "delay_s"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """One experiment.
+
+    Attributes:
+        name: file stem.
+        description: free text.
+        duration_s: simulated time [s].
+        initial_speed_mps: V at t = 0 [m/s].
+        seed: sensor-noise seed.
+        driver: pedal profile.
+        road: ground-truth friction under the wheels.
+        controller_map: the friction map the controller is given.
+        powertrain: overrides of the vehicle's powertrain (``time_constant_s``, ``delay_s``).
+    """
+
+    name: str
+    description: str
+    duration_s: float
+    initial_speed_mps: float
+    seed: int
+    driver: DriverProfile
+    road: FrictionMap
+    controller_map: FrictionMap
+    powertrain: dict[str, float]
+
+    def vehicle(self, base: VehicleParams) -> VehicleParams:
+        """``base`` with this scenario's powertrain overrides."""
+        return base.with_powertrain(**self.powertrain) if self.powertrain else base
+
+    def with_powertrain(self, **changes: float) -> "Scenario":
+        """A copy with more powertrain overrides (sweeps over tau and delay)."""
+        return dataclasses.replace(self, powertrain=self.powertrain | changes)
+
+    def friction_drop_m(self) -> float:
+        """Distance of the first drop of friction on either side of the road [m] (NaN if none)."""
+        previous = None
+        for seg in self.road.segments:
+            level = min(seg.mu_left, seg.mu_right)
+            if previous is not None and level < previous - 1e-9:
+                return seg.start_m
+            previous = level
+        return math.nan
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """Load a scenario by name (``step-mu``) or path."""
+    path = scenario_file(name_or_path)
+    return parse_scenario(load_yaml(path), path.stem, where=path.name)
+
+
+def parse_scenario(data: Any, name: str, where: str = "scenario") -> Scenario:
+    """Validate a parsed scenario mapping.
+
+    Raises:
+        ScenarioError: naming the field and what was expected.
+    """
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: expected a mapping at the top level")
+    unknown = sorted(set(data) - _KEYS)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {unknown}; expected {sorted(_KEYS)}")
+    for key in ("duration_s", "driver", "road"):
+        if key not in data:
+            raise ScenarioError(f"{where}: {key}: missing")
+    duration = _number(data, "duration_s", 0.05, 600.0, where)
+    v0 = _number(data, "initial_speed_mps", 0.0, 70.0, where, default=0.0)
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f"{where}: seed={seed!r}: expected a non-negative integer")
+    try:
+        driver = from_mapping(DriverProfile, data["driver"], f"{where}: driver")
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
+    road = _friction(data["road"], f"{where}: road")
+    controller_map = _controller_map(data.get("map"), road, f"{where}: map")
+    powertrain = data.get("powertrain") or {}
+    if not isinstance(powertrain, dict):
+        raise ScenarioError(f"{where}: powertrain: expected a mapping")
+    bad = sorted(set(powertrain) - _POWERTRAIN_KEYS)
+    if bad:
+        raise ScenarioError(f"{where}: powertrain: unknown key(s) {bad}; expected "
+                            f"{sorted(_POWERTRAIN_KEYS)}")
+    ranges = {f.name: f.metadata["range"] for f in dataclasses.fields(Powertrain)}
+    for key, value in powertrain.items():
+        _number(powertrain, key, *ranges[key], f"{where}: powertrain")
+    return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration,
+                    initial_speed_mps=v0, seed=seed, driver=driver, road=road,
+                    controller_map=controller_map,
+                    powertrain={k: float(v) for k, v in powertrain.items()})
+
+
+def _number(data: dict, key: str, lo: float, hi: float, where: str,
+            default: float | None = None) -> float:
+    if key not in data:
+        if default is None:
+            raise ScenarioError(f"{where}: {key}: missing")
+        return default
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not lo <= value <= hi:
+        raise ScenarioError(f"{where}: {key}={value!r}: expected a number in [{lo}, {hi}]")
+    return float(value)
+
+
+def _friction(data: Any, where: str) -> FrictionMap:
+    if not isinstance(data, dict) or "segments" not in data:
+        raise ScenarioError(f"{where}: expected a mapping with 'segments' (and 'default_mu')")
+    bad = sorted(set(data) - {"segments", "default_mu"})
+    if bad:
+        raise ScenarioError(f"{where}: unknown key(s) {bad}; expected ['default_mu', 'segments']")
+    default_mu = data.get("default_mu", math.nan)
+    try:
+        return FrictionMap.from_dicts(data["segments"], default_mu=float(default_mu), where=where)
+    except (FrictionMapError, TypeError, ValueError) as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def _controller_map(data: Any, road: FrictionMap, where: str) -> FrictionMap:
+    if data is None:
+        return road
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: expected a mapping")
+    if "segments" in data:
+        return _friction(data, where)
+    bad = sorted(set(data) - {"offset_m", "mu_scale"})
+    if bad:
+        raise ScenarioError(f"{where}: unknown key(s) {bad}; expected 'segments' or "
+                            "'offset_m'/'mu_scale'")
+    offset = _number(data, "offset_m", -1000.0, 1000.0, where, default=0.0)
+    scale = _number(data, "mu_scale", 0.0, 3.0, where, default=1.0)
+    try:
+        return FrictionMap([dataclasses.replace(
+            s, start_m=s.start_m + offset, end_m=s.end_m + offset,
+            mu_left=min(s.mu_left * scale, 1.5), mu_right=min(s.mu_right * scale, 1.5),
+            source="map") for s in road.segments],
+            default_mu=road.default_mu if math.isnan(road.default_mu)
+            else min(road.default_mu * scale, 1.5))
+    except FrictionMapError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
