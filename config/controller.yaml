@@ -22,7 +22,7 @@ integral:
 solver:
   kind: rti                     # rti (real-time iteration, default) or ipopt (converged reference)
   rti_iterations: 1             # Gauss-Newton SQP iterations per control step
-  rti_torque_damping: 100.0
+  rti_torque_damping_s: 0.25     # proximal weight on the torque step x T_s [s] (50 at 5 ms)
   hpipm_mode: robust            # HPIPM preset: speed_abs, speed, balance, robust
   max_iter: 200                 # ipopt iterations
   tol: 1.0e-8                   # ipopt KKT tolerance

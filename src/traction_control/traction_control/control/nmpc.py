@@ -52,7 +52,7 @@ def make_solver(ocp: TractionOcp, settings: ControllerSettings):  # type: ignore
         return IpoptSolver(ocp, cfg)
     if cfg.kind == "rti":
         return RtiSolver(ocp, iterations=cfg.rti_iterations, hpipm_mode=cfg.hpipm_mode,
-                         torque_damping=cfg.rti_torque_damping)
+                         torque_damping=cfg.rti_torque_damping_s / settings.horizon.step_s)
     raise ConfigError(f"solver.kind={cfg.kind!r}: expected rti or ipopt")
 
 
@@ -83,6 +83,7 @@ class TractionController:
         self.e_int = np.zeros(2)
         self.failures = 0
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        self._plan_age = 0
         self._last: TorqueCommand | None = None
 
     @property
@@ -100,6 +101,7 @@ class TractionController:
         self.e_int[:] = 0.0
         self.failures = 0
         self._plan = None
+        self._plan_age = 0
         self._last = None
 
     # ---------------------------------------------------------------- the step
@@ -135,12 +137,12 @@ class TractionController:
         if result.success:
             xs, us = self.ocp.split(result.w)
             self._plan = (xs, us)
+            self._plan_age = 0
             candidate = float(us[0, U.torque_mod])
             status = "ok"
         else:
             self.failures += 1
-            candidate = self._fallback_torque(limit)
-            self._plan = None
+            candidate = self._fallback_torque(limit, state, preview)
             xs = us = None
             status, mode = "failed", "fallback"
         return self._finish(TorqueCommand(
@@ -186,7 +188,9 @@ class TractionController:
         :meth:`TractionOcp.consistent_guess`)."""
         assert self.ocp is not None
         if self._plan is not None:
-            _, us = shift_trajectory(*self._plan, x_in)
+            xs, us = self._plan
+            for _ in range(self._plan_age + 1):
+                xs, us = shift_trajectory(xs, us, x_in)
         else:
             us = np.zeros((self.ocp.dims.n, U.size))
             us[:, U.torque_mod] = limit
@@ -194,11 +198,23 @@ class TractionController:
         xs, us = self.ocp.consistent_guess(x_in, us, stage_params)
         return self.ocp.join(xs, us)
 
-    def _fallback_torque(self, limit: float) -> float:
-        """Safe output after a failed solve: the previous plan's next torque, else the last
-        command, else the driver's request - always clamped to [0, T_driver]."""
+    def _fallback_torque(self, limit: float, state: VehicleState, preview: FrictionPreview) -> float:
+        """Safe output after a failed solve (then clamped to [0, T_driver] by the gate).
+
+        1. While the last successful plan still covers this instant (fewer than N steps
+           old), follow it: its torque for now.
+        2. Otherwise, if a front wheel slips more than its reference, hold the last
+           command (no increase while slipping).
+        3. Otherwise pass the driver's request through.
+        """
         if self._plan is not None:
-            return float(self._plan[1][min(1, len(self._plan[1]) - 1), U.torque_mod])
-        if self._last is not None:
+            self._plan_age += 1
+            controls = self._plan[1]
+            if self._plan_age < len(controls):
+                return float(controls[self._plan_age, U.torque_mod])
+            self._plan = None
+        slipping = min(preview.sigma_ref_now[0] - state.slip_ratio_fl,
+                       preview.sigma_ref_now[1] - state.slip_ratio_fr) < 0.0
+        if slipping and self._last is not None:
             return self._last.torque_mod
         return limit

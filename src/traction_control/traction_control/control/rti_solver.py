@@ -44,7 +44,9 @@ class RtiSolver:
             variables (T_mod / T_max). It damps the full Gauss-Newton step where the
             slip's response to torque changes sharply (at the tyre's peak), which made
             undamped RTI alternate between cutting and restoring torque; it vanishes at
-            a fixed point, so the converged solution is unchanged.
+            a fixed point, so the converged solution is unchanged. The controller sets it
+            as ``rti_torque_damping_s / T_s``: one iteration runs per step, so the same
+            damping in time needs a weight inversely proportional to the step.
     """
 
     name = "rti"

@@ -77,7 +77,7 @@ class SolverSettings:
     """
 
     rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
-    rti_torque_damping: float = bounded(0.0, 1e6, "proximal weight on the scaled torque step")
+    rti_torque_damping_s: float = bounded(0.0, 1e4, "proximal weight x T_s on the scaled torque step [s]")
     max_iter: int = bounded(1, 10000, "iterations of ipopt")
     tol: float = bounded(1e-14, 1.0, "KKT tolerance of ipopt")
     hpipm_mode: str = "robust"

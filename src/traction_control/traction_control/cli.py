@@ -1,0 +1,129 @@
+"""The ``traction`` command: experiments, sweeps, the demo, benchmarks, the cloud service.
+
+Every sub-command has ``--help``. Errors in the user's input (a malformed scenario or
+configuration) end the command with exit status 2 and a message naming the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from traction_control.control.settings import CONFIGURATIONS, PRESETS, SOLVERS
+from traction_control.errors import TractionError
+
+
+def _add_common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--preset", choices=PRESETS, default=None,
+                        help="Table 1 settings (default: controller.yaml's choice)")
+    parser.add_argument("--solver", choices=SOLVERS, default=None,
+                        help="rti (default) or ipopt (converged reference)")
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from traction_control.sim.experiment import Setup, run, write_run
+    from traction_control.sim.scenario import load_scenario
+
+    setup = Setup.load(preset=args.preset, solver=args.solver)
+    scenario = load_scenario(args.scenario)
+    with tqdm(total=100, desc=f"{scenario.name} {args.controller}", unit="%",
+              disable=args.quiet) as bar:
+        def progress(frac: float) -> None:
+            bar.n = round(frac * 100)
+            bar.refresh()
+        result = run(setup, scenario, args.controller, progress=progress)
+    metrics = write_run(result, Path(args.out), extra={"preset": setup.controller.preset,
+                                                       "solver": setup.controller.solver.kind})
+    if not args.quiet:
+        keys = ("peak_slip_fr", "rmse_slip_fr", "peak_slip_fr_low_mu", "mean_accel_low_mu_mps2",
+                "distance_m", "final_speed_mps", "solve_ms_median", "solve_ms_max",
+                "solver_failures")
+        for key in keys:
+            print(f"{key:28s} {metrics[key]}")
+        print(f"wrote {args.out}/metrics.json, trace.csv, fig3.png")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from traction_control.analysis.sweep import run_sweep
+
+    rows = run_sweep(Path(args.out), scenario_name=args.scenario, preset=args.preset,
+                     solver=args.solver, workers=args.workers, show_progress=not args.quiet)
+    print(f"{len(rows)} cases; wrote {args.out}/sweep.csv, fig5_nmpc.png, fig5_preview.png, "
+          "fig6.png, fig7.png")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from traction_control.sim.demo import run_demo
+
+    run_demo(Path(args.out), show_progress=not args.quiet)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``traction``."""
+    parser = argparse.ArgumentParser(
+        prog="traction", description="Preview-based NMPC traction control: experiments, "
+        "sweeps, the ROS 2 demo, benchmarks and the V2X cloud friction service.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("sim", help="run one scenario in one configuration, in process",
+                       description="Run a scenario (config/scenarios/NAME.yaml or a path) with "
+                       "one controller configuration in one process; write metrics.json, "
+                       "trace.csv and a Fig. 3 style plot.")
+    p.add_argument("--scenario", default="step-mu", help="scenario name or YAML path")
+    p.add_argument("--controller", choices=CONFIGURATIONS, default="preview")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    _add_common(p)
+    p.set_defaults(func=_cmd_sim)
+
+    p = sub.add_parser("sweep", help="Fig. 5-7 sensitivity to tau and delay",
+                       description="Run the step-mu scenario for every combination of tau in "
+                       "{20, 60, 100, 140} ms and delay in {0, 20, 40, 60} ms with nmpc, "
+                       "preview-nocomp and preview, in parallel; write sweep.csv and figures.")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--scenario", default="step-mu", help="scenario name or YAML path")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_common(p)
+    p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("demo", help="the step-mu experiment in every configuration, with report",
+                       description="Run the step-mu experiment for passive, nmpc, preview and "
+                       "preview-nocomp with both presets; write per-run results, comparison "
+                       "plots and report.md.")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_demo)
+
+    try:
+        from traction_control.cloud.cli import add_parsers
+    except ImportError:  # the cloud extra (zenoh) is not installed
+        pass
+    else:
+        add_parsers(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``traction``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except TractionError as exc:
+        print(f"traction {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"traction {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
