@@ -61,7 +61,16 @@ class IpoptSolver:
         args = {"x0": w0 / scale, "p": params, "lbx": lbw / scale, "ubx": ubw / scale,
                 "lbg": self._lbg, "ubg": self._ubg}
         start = time.perf_counter()
-        sol = self._solver(**args)
+        if not all(np.all(np.isfinite(v)) for v in (args["x0"], params)):
+            return SolveResult(w=np.full_like(w0, np.nan), success=False, status="non_finite_input",
+                               solve_time_s=0.0, iterations=0, cost=float("nan"))
+        try:
+            sol = self._solver(**args)
+        except RuntimeError as exc:  # CasADi refuses an ill-posed problem
+            return SolveResult(w=np.full_like(w0, np.nan), success=False,
+                               status=f"error:{str(exc).splitlines()[-1][:80]}",
+                               solve_time_s=time.perf_counter() - start, iterations=0,
+                               cost=float("nan"))
         elapsed = time.perf_counter() - start
         stats = self._solver.stats()
         w = np.asarray(sol["x"]).ravel() * scale

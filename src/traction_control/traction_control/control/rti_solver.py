@@ -78,8 +78,16 @@ class RtiSolver:
         for _ in range(self.iterations):
             g_dm, jac, grad, f_dm = self._linearise(w, params)
             g, f = np.asarray(g_dm).ravel(), float(f_dm)
-            sol = self._qp(h=self._hess, g=grad, a=jac, lba=self._lbg - g, uba=self._ubg - g,
-                           lbx=lbw - w, ubx=ubw - w)
+            if not (np.all(np.isfinite(g)) and np.all(np.isfinite(w))
+                    and np.all(np.isfinite(np.asarray(jac.nonzeros())))):
+                status, ok = "non_finite_linearisation", False
+                break
+            try:
+                sol = self._qp(h=self._hess, g=grad, a=jac, lba=self._lbg - g,
+                               uba=self._ubg - g, lbx=lbw - w, ubx=ubw - w)
+            except RuntimeError as exc:  # CasADi refuses an ill-posed QP
+                status, ok = f"qp_error:{str(exc).splitlines()[-1][:80]}", False
+                break
             stats = self._qp.stats()
             if not stats.get("success", False):
                 status, ok = f"qp_failed:{stats.get('return_status')}", False

@@ -11,8 +11,16 @@ quasi-static slip at any speed, and remains a closed-form expression that CasADi
 can differentiate and generate code for. ROS2 keeps order two for any matrix in
 place of the Jacobian (it is a W-method), which is used here: the matrix is the
 Jacobian with the tyre slope clipped at zero (:func:`stable_jacobian`), because on
-the falling branch of the Magic Formula the slip mode is unstable and fast near
-standstill, and I - gamma h J would become singular. Explicit RK4 is kept as a
+the falling branch of the Magic Formula the slip mode is unstable and, near
+standstill, so fast that I - gamma h J would become singular.
+
+Known limits, measured in tests/core/test_integrator.py: the unstable branch is
+integrated explicitly, so where it is fast - a wheel spinning up at well under 1 m/s
+right after a friction drop - the slip speed is off by up to ~10 % for a few
+milliseconds before it rejoins the exact solution; and a wheel just turning, beyond
+the peak, with the tyre force far above the drive torque falls back to the rising
+branch within ~0.1 ms, a transient a step with its Jacobian frozen at the start does
+not resolve (bounded error of a few cm/s of slip speed for a few ms). Explicit RK4 is kept as a
 selectable alternative for comparison (see tests/test_integrator.py).
 """
 
@@ -43,9 +51,9 @@ def substep_function(m: InternalModelParams, h: float, method: str = "ros2") -> 
         k4 = fun(x + h * k3, u, p)
         x_next = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     elif method == "ros2":
+        gh = _GAMMA * h
         jac = stable_jacobian(x, u, p, m)
         _check_structure(jac)
-        gh = _GAMMA * h
         k1 = _solve_w(jac, f, gh)
         f2 = ca.substitute(f, x, x + h * k1)
         k2 = _solve_w(jac, f2 - 2.0 * k1, gh)

@@ -181,6 +181,8 @@ def stable_jacobian(x: Any, u: Any, p: Any, m: InternalModelParams) -> Any:
     unstable branch explicitly (see :mod:`traction_control.model.integrators`). The
     clip is smooth, (a + sqrt(a^2 + d^2)) / 2 with d = SLOPE_SMOOTHING (the slope at
     zero slip is about 21), so the discrete model stays differentiable for the solvers.
+    Keeping a bounded negative slope instead (W down to 1/2) was tried and made the
+    steps that cross the peak near standstill less accurate, not more.
     """
     forces = ca.SX.sym("forces", 2)
     sigma_sym = ca.SX.sym("sigma_sym")

@@ -1,0 +1,40 @@
+"""QoS profiles of the graph's topics.
+
+* sensor streams (wheel speeds, IMU, powertrain state): the ROS sensor-data profile,
+  best effort, keep last 5 - a late sample is worth less than the next one. In lockstep
+  the plant waits for every step's command, so a lost sample would stall a step until the
+  plant's timeout: lockstep therefore makes them reliable (``reliable_sensors``).
+* the control chain (state, preview, prediction, driver request, command, debug):
+  reliable, keep last 10, volatile.
+* maps (``/friction/map``, ``/v2x/friction_map``): reliable, transient local, depth 1
+  (latched: a node that starts late still gets the current map).
+* ``/diagnostics``: reliable, keep last 50.
+* ``/clock``: best effort, depth 1, the profile rclpy's time source subscribes with.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+
+SENSOR = qos_profile_sensor_data
+CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                   reliability=ReliabilityPolicy.BEST_EFFORT,
+                   durability=DurabilityPolicy.VOLATILE)
+
+
+def sensor_profile(reliable: bool) -> QoSProfile:
+    """The profile of the sensor streams: sensor data, or reliable for lockstep.
+
+    Args:
+        reliable: True in lockstep, where every sample must arrive.
+    """
+    return CONTROL if reliable else SENSOR

@@ -1,0 +1,52 @@
+"""Generated code: cached by a hash of the formulation, identical to the virtual machine."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from traction_control.control import codegen
+from traction_control.control.nmpc import make_model
+from traction_control.control.ocp import TractionOcp
+
+
+def _fun(scale: float) -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    return ca.Function("tiny", [x], [scale * ca.sin(x) * ca.sumsqr(x)])
+
+
+def test_cache_is_reused_and_rebuilt_when_the_formulation_changes(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("TRACTION_CACHE_DIR", str(tmp_path))
+    first, origin1 = codegen.compile_functions([_fun(2.0)], "tiny")
+    again, origin2 = codegen.compile_functions([_fun(2.0)], "tiny")
+    other, origin3 = codegen.compile_functions([_fun(3.0)], "tiny")
+    assert origin1.startswith("compiled:") and origin2.startswith("cache:")
+    assert origin2.split(":", 1)[1] == origin1.split(":", 1)[1]
+    assert origin3.startswith("compiled:") and origin3 != origin1
+    x = [0.1, 0.2, 0.3]
+    assert float(ca.norm_inf(first["tiny"](x) - _fun(2.0)(x))) < 1e-15
+    assert float(ca.norm_inf(other["tiny"](x) - _fun(3.0)(x))) < 1e-15
+    assert len(list(tmp_path.glob("codegen/tiny_*.so"))) == 2
+
+
+def test_no_compiler_falls_back_to_the_vm_and_says_so(monkeypatch, capsys) -> None:
+    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    monkeypatch.setattr(codegen, "_warned_no_compiler", False)
+    funs, origin = codegen.compile_functions([_fun(2.0)], "tiny")
+    assert origin == "vm"
+    assert "no C compiler found" in capsys.readouterr().err
+    assert float(funs["tiny"]([1.0, 0.0, 0.0])[0]) == pytest.approx(2.0 * np.sin(1.0))
+
+
+def test_compiled_ocp_equals_the_virtual_machine(setup_experiment) -> None:
+    model = make_model(setup_experiment.vehicle, setup_experiment.controller)
+    compiled = TractionOcp(model, setup_experiment.controller)
+    vm = TractionOcp(model, setup_experiment.controller, use_codegen=False)
+    assert compiled.origin != "vm" and vm.origin == "vm"
+    rng = np.random.default_rng(1)
+    w = rng.uniform(0.1, 2.0, compiled.dims.nw)
+    p = np.concatenate([rng.uniform(0.1, 2.0, 8),
+                        np.tile([0.3, 0.5, 0.04, 0.06, 3400.0, 3500.0], compiled.dims.n)])
+    for a, b in zip(compiled.fn["linearise"](w, p), vm.fn["linearise"](w, p)):
+        assert float(ca.norm_inf(a - b)) <= 1e-9 * max(1.0, float(ca.norm_inf(b)))
