@@ -11,13 +11,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from traction_control.analysis.metrics import friction_step_index  # noqa: E402
+from traction_control.analysis.metrics import MIN_SPEED_MPS, friction_step_index  # noqa: E402
 from traction_control.analysis.trace import Trace  # noqa: E402
 
 COLORS = {"passive": "tab:gray", "nmpc": "tab:blue", "preview": "tab:red",
           "preview-nocomp": "tab:orange"}
 LABELS = {"passive": "Passive", "nmpc": "NMPC", "preview": "Pre-NMPC",
           "preview-nocomp": "Pre-NMPC w/o comp"}
+
+
+def _moving(trace: Trace, column: str) -> np.ndarray:
+    """``column`` where V >= MIN_SPEED_MPS, NaN (not drawn) where the slip ratio is ill-defined."""
+    return np.where(trace["speed_mps"] >= MIN_SPEED_MPS, trace[column], np.nan)
 
 
 def _mark_step(ax: plt.Axes, trace: Trace) -> None:
@@ -46,12 +51,13 @@ def plot_runs(traces: Mapping[str, Trace], path: Path, title: str) -> None:
         axes[1].plot(t, tr["wheel_speed_fr_mps"] * 3.6, color=c, linewidth=1.5,
                      label=f"{lab} $\\omega_{{FR}} R_F$")
         axes[1].plot(t, tr["speed_mps"] * 3.6, ":", color=c, linewidth=1.5, label=f"{lab} $V$")
-        axes[2].plot(t, tr["slip_fr"], color=c, linewidth=1.5, label=f"{lab} $\\sigma_{{x,FR}}$")
+        axes[2].plot(t, _moving(tr, "slip_fr"), color=c, linewidth=1.5,
+                     label=f"{lab} $\\sigma_{{x,FR}}$")
     axes[2].plot(first["time_s"], first["sigma_ref_fr"], color="k", linestyle="--", linewidth=1.0,
                  label="$\\sigma_{x,ref,FR}$")
     axes[0].set_ylabel("motor torque [N m]")
     axes[1].set_ylabel("speed [km/h]")
-    axes[2].set_ylabel("slip ratio FR [-]")
+    axes[2].set_ylabel(f"slip ratio FR [-]\n(shown where V >= {MIN_SPEED_MPS:g} m/s)")
     axes[2].set_xlabel("time [s]")
     axes[2].set_ylim(-0.05, 1.0)
     for ax in axes:
@@ -75,7 +81,7 @@ def plot_family(traces: Sequence[tuple[str, Trace]], path: Path, title: str,
         t = tr["time_s"]
         axes[0].plot(t, tr["torque_mod_nm"], ls, color=c, linewidth=0.8, alpha=0.6)
         axes[0].plot(t, tr["torque_actual_nm"], ls, color=c, linewidth=1.6, label=label)
-        axes[1].plot(t, tr["slip_fr"], ls, color=c, linewidth=1.4, label=label)
+        axes[1].plot(t, _moving(tr, "slip_fr"), ls, color=c, linewidth=1.4, label=label)
     if traces:
         axes[0].plot(traces[0][1]["time_s"], traces[0][1]["torque_driver_nm"], "k", linewidth=0.8,
                      label="$T_{m,F,driver}$")

@@ -39,8 +39,9 @@ def run_demo(out_dir: Path, *, scenario_name: str = "step-mu", presets: tuple[st
                     extra={"preset": preset, "solver": setup.controller.solver.kind})
                 traces[configuration] = result.trace
                 bar.update()
-            plot_runs(traces, out_dir / preset / "fig3_compare.png",
-                      f"{scenario.name}, preset {preset}: all configurations")
+            shown = {c: traces[c] for c in ("passive", "nmpc", "preview") if c in traces}
+            plot_runs(shown, out_dir / preset / "fig3_compare.png",
+                      f"{scenario.name}, preset {preset}: passive, NMPC, Pre-NMPC")
     write_step_mu_report(out_dir / "report.md", results,
                          note="Runs made in one process (plant, sensors, estimator, preview, "
                          "predictor and NMPC called directly).")
