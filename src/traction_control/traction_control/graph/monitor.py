@@ -1,0 +1,122 @@
+"""The orchestrator's own rclpy node: reads ``/diagnostics`` and starts the plant.
+
+It runs in its own rclpy context, on the run's isolated domain, with rclpy's signal handlers
+off, so that Ctrl-C raises KeyboardInterrupt in the orchestrator (which then stops the nodes).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from std_srvs.srv import Trigger
+
+from traction_control.graph.processes import GraphError
+from traction_control.graph.topology import NODES, expected_matches
+from traction_control.nodes import qos, topics
+from traction_control.nodes.diagnostics import status_values
+
+
+class GraphMonitor:
+    """Latest diagnostics of every node, readiness, and the plant's start service.
+
+    Args:
+        domain_id: the run's ROS_DOMAIN_ID.
+    """
+
+    def __init__(self, domain_id: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node("traction_graph_monitor", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.status: dict[str, dict[str, str]] = {}
+        self.messages: dict[str, str] = {}
+        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
+                                      qos.DIAGNOSTICS)
+        self.start_client = self.node.create_client(Trigger, topics.START_SERVICE)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            self.status[status.name] = status_values(status)
+            self.messages[status.name] = status.message
+
+    def spin_for(self, seconds: float) -> None:
+        """Process callbacks for ``seconds`` of wall time."""
+        deadline = time.monotonic() + seconds
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(remaining, 0.05))
+
+    def unready(self) -> list[str]:
+        """What is not ready yet: nodes not reporting ready, endpoints not matched."""
+        missing = []
+        for node, endpoints in expected_matches().items():
+            values = self.status.get(node)
+            if values is None or values.get("ready") != "true":
+                missing.append(f"{node} ({values.get('state', 'starting') if values else 'no status'})")
+                continue
+            for key, count in endpoints.items():
+                if int(values.get(key, "0")) < count:
+                    missing.append(f"{node} {key} {values.get(key, '0')}/{count}")
+        return missing
+
+    def wait_ready(self, timeout_s: float, alive: Callable[[], None],
+                   settle_s: float = 0.3) -> None:
+        """Wait until every node is ready and every endpoint matched.
+
+        Args:
+            alive: raises if a node died (called while waiting).
+            settle_s: extra wait once everything is matched [s].
+
+        Raises:
+            GraphError: not ready within ``timeout_s``, naming what is missing.
+        """
+        deadline = time.monotonic() + timeout_s
+        while self.unready():
+            alive()
+            if time.monotonic() > deadline:
+                raise GraphError(f"graph not ready after {timeout_s:.0f} s: "
+                                 + "; ".join(self.unready()))
+            self.spin_for(0.1)
+        self.spin_for(settle_s)
+
+    def start_plant(self, timeout_s: float = 10.0) -> None:
+        """Call ``/plant_simulator/start``.
+
+        Raises:
+            GraphError: the service is not there or refuses.
+        """
+        if not self.start_client.wait_for_service(timeout_sec=timeout_s):
+            raise GraphError(f"service {topics.START_SERVICE} not available")
+        future = self.start_client.call_async(Trigger.Request())
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise GraphError(f"service {topics.START_SERVICE} did not answer")
+            self.executor.spin_once(timeout_sec=0.05)
+        result = future.result()
+        if result is None or not result.success:
+            raise GraphError(f"plant refused to start: {result.message if result else 'no reply'}")
+
+    def plant(self) -> dict[str, str]:
+        """The plant simulator's latest values."""
+        return self.status.get("plant_simulator", {})
+
+    def close(self) -> None:
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+__all__ = ["GraphMonitor", "NODES"]

@@ -1,0 +1,149 @@
+"""Child processes of the orchestrator: one per node, each in its own process group.
+
+Every child gets a session (process group) of its own, so a signal to the group reaches the
+node and anything it started, and a Ctrl-C in the terminal reaches only the orchestrator,
+which then stops the children in order: SIGINT (rclpy shuts down cleanly), then SIGTERM, then
+SIGKILL. On Linux a child also receives SIGTERM when the orchestrator dies
+(``PR_SET_PDEATHSIG``), so no node outlives a killed orchestrator.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+from traction_control.errors import TractionError
+
+PACKAGE = "traction_control"
+_PR_SET_PDEATHSIG = 1
+
+
+class GraphError(TractionError):
+    """The node graph could not be started, stalled, or a node died."""
+
+
+def node_command(executable: str, module: str) -> list[str]:
+    """How to start a node: the ament executable ``<prefix>/lib/traction_control/<name>``
+    when it is installed, else ``python -m <module>``."""
+    path = Path(sys.prefix) / "lib" / PACKAGE / executable
+    if path.is_file() and os.access(path, os.X_OK):
+        return [str(path)]
+    return [sys.executable, "-m", module]
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass  # not Linux: the orchestrator's finally-block still stops the children
+
+
+class NodeProcess:
+    """One running node.
+
+    Args:
+        name: node name (also the log file's name).
+        command: argv.
+        env: environment.
+        log_path: file receiving stdout and stderr.
+    """
+
+    def __init__(self, name: str, command: Sequence[str], env: dict[str, str],
+                 log_path: Path) -> None:
+        self.name = name
+        self.log_path = log_path
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(log_path, "wb")
+        self.popen = subprocess.Popen(list(command), env=env, stdout=self._log,
+                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                      start_new_session=True, preexec_fn=_die_with_parent)
+
+    @property
+    def pid(self) -> int:
+        """Process id (also its process group id)."""
+        return self.popen.pid
+
+    def running(self) -> bool:
+        """True while the process has not exited."""
+        return self.popen.poll() is None
+
+    def signal(self, sig: int) -> None:
+        """Send ``sig`` to the node's process group (ignored once it is gone)."""
+        if self.running():
+            try:
+                os.killpg(self.popen.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def log_tail(self, lines: int = 15) -> str:
+        """The last lines of the node's output."""
+        self._log.flush()
+        try:
+            text = self.log_path.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.splitlines()[-lines:])
+
+    def close(self) -> None:
+        """Close the log file."""
+        self._log.close()
+
+
+class ProcessGroup:
+    """The nodes of one run; a context manager that always stops every one of them."""
+
+    def __init__(self) -> None:
+        self.processes: dict[str, NodeProcess] = {}
+
+    def start(self, name: str, command: Sequence[str], env: dict[str, str],
+              log_path: Path) -> NodeProcess:
+        """Start one node."""
+        process = NodeProcess(name, command, env, log_path)
+        self.processes[name] = process
+        return process
+
+    def check_alive(self) -> None:
+        """Raise if a node has exited.
+
+        Raises:
+            GraphError: naming the node, its exit status and the end of its log.
+        """
+        for process in self.processes.values():
+            code = process.popen.poll()
+            if code is not None:
+                raise GraphError(f"node {process.name} exited with status {code}; last output "
+                                 f"({process.log_path}):\n{process.log_tail()}")
+
+    def stop(self, grace_s: float = 5.0) -> dict[str, int]:
+        """Stop every node: SIGINT, then SIGTERM, then SIGKILL; returns the exit statuses."""
+        for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0),
+                            (signal.SIGKILL, 2.0)):
+            alive = [p for p in self.processes.values() if p.running()]
+            if not alive:
+                break
+            for process in alive:
+                process.signal(sig)
+            deadline = time.monotonic() + wait_s
+            while time.monotonic() < deadline and any(p.running() for p in alive):
+                time.sleep(0.02)
+        codes = {}
+        for process in self.processes.values():
+            try:
+                codes[process.name] = process.popen.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                codes[process.name] = -9
+            process.close()
+        return codes
+
+    def __enter__(self) -> "ProcessGroup":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

@@ -1,0 +1,224 @@
+"""One run of the node graph: every node its own process, on an isolated DDS domain.
+
+    with GraphSession(GraphSpec("preview"), out_dir) as session:
+        session.wait_ready()       # nodes up, every endpoint matched
+        session.start()            # /plant_simulator/start
+        session.wait_finished()    # the plant wrote trace.csv and run.json
+    run = session.result()         # RunResult + the plant's run summary
+
+Isolation: a random ``ROS_DOMAIN_ID`` per session and ``ROS_AUTOMATIC_DISCOVERY_RANGE=
+LOCALHOST``, so runs on one machine (parallel tests, a user's own ROS graph) do not see each
+other. Leaving the ``with`` block, normally or by an exception or Ctrl-C, stops every node.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import secrets
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import yaml
+
+from traction_control.analysis.trace import Trace
+from traction_control.graph.monitor import GraphMonitor
+from traction_control.graph.processes import GraphError, ProcessGroup, node_command
+from traction_control.graph.topology import NODES
+from traction_control.paths import config_file
+from traction_control.sim.loop import RunResult
+from traction_control.sim.scenario import load_scenario
+
+TIMING_MODES = ("lockstep", "realtime")
+PARAMS_FILE = "traction_control.yaml"
+
+
+@dataclasses.dataclass(frozen=True)
+class GraphSpec:
+    """What to run through the graph.
+
+    Attributes:
+        configuration: passive, nmpc, preview or preview-nocomp.
+        mode: lockstep or realtime.
+        scenario: scenario name or path.
+        preset: Table 1 preset (None: controller.yaml's).
+        solver: rti or ipopt (None: controller.yaml's).
+        overrides: per node name, parameters overriding config/traction_control.yaml.
+        ready_timeout_s: wall time allowed for start-up (a cold solver cache compiles C) [s].
+        stall_timeout_s: wall time without progress before the run is declared stalled [s].
+    """
+
+    configuration: str
+    mode: str = "lockstep"
+    scenario: str = "step-mu"
+    preset: str | None = None
+    solver: str | None = None
+    overrides: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+    ready_timeout_s: float = 600.0
+    stall_timeout_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in TIMING_MODES:
+            raise GraphError(f"timing mode {self.mode!r}: expected one of {TIMING_MODES}")
+
+
+def isolated_environment(domain_id: int) -> dict[str, str]:
+    """The environment of the run's processes: own domain, loopback discovery only."""
+    env = dict(os.environ)
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; replaced by the range below
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_STATIC_PEERS="", RMW_IMPLEMENTATION=env.get("RMW_IMPLEMENTATION",
+                                                               "rmw_fastrtps_cpp"),
+               PYTHONUNBUFFERED="1")
+    return env
+
+
+def run_parameters(spec: GraphSpec, out_dir: Path) -> dict[str, Any]:
+    """The run's parameter file (it overrides config/traction_control.yaml)."""
+    lockstep = spec.mode == "lockstep"
+    shared = {"scenario": spec.scenario, "preset": spec.preset or "",
+              "solver": spec.solver or "", "configuration": spec.configuration,
+              "lockstep": lockstep, "use_sim_time": lockstep, "diagnostics_period_s": 0.25}
+    plant = {"use_sim_time": False, "autostart": False, "output_dir": str(out_dir.resolve())}
+    data: dict[str, Any] = {"/**": {"ros__parameters": shared},
+                            "plant_simulator": {"ros__parameters": plant}}
+    for node, values in spec.overrides.items():
+        data.setdefault(node, {"ros__parameters": {}})["ros__parameters"].update(values)
+    return data
+
+
+class GraphSession:
+    """Starts the nodes of one run and stops them again.
+
+    Args:
+        spec: what to run.
+        out_dir: where the plant writes trace.csv and run.json; logs/ and params.yaml too.
+        domain_id: DDS domain (random in 1..101 when None).
+    """
+
+    def __init__(self, spec: GraphSpec, out_dir: Path, domain_id: int | None = None) -> None:
+        self.spec = spec
+        self.out_dir = Path(out_dir)
+        self.domain_id = domain_id if domain_id is not None else 1 + secrets.randbelow(101)
+        self.processes = ProcessGroup()
+        self.monitor: GraphMonitor | None = None
+        self.started_at = 0.0
+        self.finished_at = 0.0
+
+    def __enter__(self) -> "GraphSession":
+        try:
+            self.launch()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def launch(self) -> None:
+        """Write the run's parameter file and start every node."""
+        if self.out_dir.exists():
+            for stale in ("trace.csv", "run.json"):
+                (self.out_dir / stale).unlink(missing_ok=True)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        params = self.out_dir / "params.yaml"
+        params.write_text(yaml.safe_dump(run_parameters(self.spec, self.out_dir),
+                                         sort_keys=False), encoding="utf-8")
+        env = isolated_environment(self.domain_id)
+        base = config_file(PARAMS_FILE)
+        for name in NODES:
+            command = node_command(name, f"traction_control.nodes.{name}") + [
+                "--ros-args", "--params-file", str(base), "--params-file", str(params)]
+            self.processes.start(name, command, env, self.out_dir / "logs" / f"{name}.log")
+        os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                                "ROS_STATIC_PEERS")})
+        os.environ.pop("ROS_LOCALHOST_ONLY", None)
+        self.monitor = GraphMonitor(self.domain_id)
+
+    def wait_ready(self) -> None:
+        """Wait until every node is ready and connected (see GraphMonitor.wait_ready)."""
+        assert self.monitor is not None
+        self.monitor.wait_ready(self.spec.ready_timeout_s, self.processes.check_alive)
+
+    def start(self) -> None:
+        """Start the scenario."""
+        assert self.monitor is not None
+        self.monitor.start_plant()
+        self.started_at = time.monotonic()
+
+    def step(self) -> tuple[int, int]:
+        """(steps done, steps in total) as the plant last reported."""
+        assert self.monitor is not None
+        plant = self.monitor.plant()
+        return int(plant.get("step", "0")), int(plant.get("steps", "0"))
+
+    def spin_for(self, seconds: float) -> None:
+        """Process diagnostics for ``seconds``, checking every node is alive."""
+        assert self.monitor is not None
+        self.processes.check_alive()
+        self.monitor.spin_for(seconds)
+
+    def wait_until(self, condition: Callable[["GraphSession"], bool], timeout_s: float,
+                   what: str) -> None:
+        """Spin until ``condition(self)`` holds.
+
+        Raises:
+            GraphError: not within ``timeout_s``, naming ``what`` was awaited.
+        """
+        deadline = time.monotonic() + timeout_s
+        while not condition(self):
+            if time.monotonic() > deadline:
+                raise GraphError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+            self.spin_for(0.05)
+
+    def wait_finished(self, progress: Callable[[int, int], None] | None = None,
+                      check_alive: bool = True) -> None:
+        """Wait until the plant has finished the scenario and written its outputs.
+
+        Args:
+            progress: called with (steps done, total) as they advance.
+            check_alive: False when a test has killed a node on purpose.
+
+        Raises:
+            GraphError: a node died, or no progress for ``stall_timeout_s``.
+        """
+        assert self.monitor is not None
+        last, last_change = -1, time.monotonic()
+        while self.monitor.plant().get("state") != "finished" \
+                or not (self.out_dir / "run.json").is_file():
+            if check_alive:
+                self.processes.check_alive()
+            self.monitor.spin_for(0.1)
+            done, total = self.step()
+            if done != last:
+                last, last_change = done, time.monotonic()
+                if progress is not None:
+                    progress(done, total)
+            elif time.monotonic() - last_change > self.spec.stall_timeout_s:
+                raise GraphError(f"no progress for {self.spec.stall_timeout_s:.0f} s at step "
+                                 f"{done}/{total}; node messages: {self.monitor.messages}")
+        self.finished_at = time.monotonic()
+
+    def summary(self) -> dict[str, Any]:
+        """The plant's run.json."""
+        with open(self.out_dir / "run.json", encoding="utf-8") as stream:
+            return json.load(stream)
+
+    def result(self) -> RunResult:
+        """The run as the in-process loop returns it (trace from the plant's trace.csv)."""
+        return RunResult(trace=Trace.read_csv(self.out_dir / "trace.csv"),
+                         solver_failures=int(self.summary()["solver_failures"]),
+                         configuration=self.spec.configuration,
+                         scenario=load_scenario(self.spec.scenario))
+
+    def close(self) -> None:
+        """Stop every node and the monitor."""
+        try:
+            self.processes.stop()
+        finally:
+            if self.monitor is not None:
+                self.monitor.close()
+                self.monitor = None

@@ -1,0 +1,94 @@
+"""The node graph: which node publishes and subscribes which topic, with which QoS and rate.
+
+The orchestrator waits until every endpoint below is matched before it starts the plant; the
+tests check that messages flow on each topic at its rate; the README's topic table is this one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from traction_control.nodes import topics
+
+NODES = ("plant_simulator", "state_estimator", "friction_map_server", "state_predictor",
+         "nmpc_controller")
+
+
+@dataclasses.dataclass(frozen=True)
+class Topic:
+    """One topic of the graph.
+
+    Attributes:
+        name: topic name.
+        type: message type (package/msg/Name).
+        publishers: nodes that publish it.
+        subscribers: nodes that subscribe to it.
+        qos: profile name (see :mod:`traction_control.nodes.qos`).
+        rate: ``step`` (one message per control step, 1/T_s), ``latched`` (on change),
+            ``diagnostics`` (each node every diagnostics_period_s) or ``external``.
+    """
+
+    name: str
+    type: str
+    publishers: tuple[str, ...]
+    subscribers: tuple[str, ...]
+    qos: str
+    rate: str
+
+
+GRAPH = (
+    Topic(topics.CLOCK, "rosgraph_msgs/msg/Clock", ("plant_simulator",),
+          ("state_estimator", "friction_map_server", "state_predictor", "nmpc_controller"),
+          "best effort, depth 1 (lockstep: use_sim_time)", "step"),
+    Topic(topics.WHEEL_SPEEDS, "traction_msgs/msg/WheelSpeeds", ("plant_simulator",),
+          ("state_estimator",), "sensor data (lockstep: reliable)", "step"),
+    Topic(topics.IMU, "sensor_msgs/msg/Imu", ("plant_simulator",), ("state_estimator",),
+          "sensor data (lockstep: reliable)", "step"),
+    Topic(topics.POWERTRAIN_STATE, "traction_msgs/msg/PowertrainState", ("plant_simulator",),
+          ("state_estimator",), "sensor data (lockstep: reliable)", "step"),
+    Topic(topics.DRIVER_REQUEST, "traction_msgs/msg/DriverRequest", ("plant_simulator",),
+          ("nmpc_controller",), "reliable, depth 10", "step"),
+    Topic(topics.VEHICLE_STATE, "traction_msgs/msg/VehicleState", ("state_estimator",),
+          ("friction_map_server", "state_predictor", "nmpc_controller", "plant_simulator"),
+          "reliable, depth 10", "step"),
+    Topic(topics.FRICTION_PREVIEW, "traction_msgs/msg/FrictionPreview", ("friction_map_server",),
+          ("state_predictor", "nmpc_controller", "plant_simulator"), "reliable, depth 10", "step"),
+    Topic(topics.PREDICTED_STATE, "traction_msgs/msg/PredictedState", ("state_predictor",),
+          ("nmpc_controller",), "reliable, depth 10", "step"),
+    Topic(topics.TORQUE_COMMAND, "traction_msgs/msg/TorqueCommand", ("nmpc_controller",),
+          ("plant_simulator", "state_predictor"), "reliable, depth 10", "step"),
+    Topic(topics.CONTROLLER_DEBUG, "traction_msgs/msg/ControllerDebug", ("nmpc_controller",),
+          (), "reliable, depth 10", "step"),
+    Topic(topics.FRICTION_MAP, "traction_msgs/msg/FrictionMap", ("friction_map_server",), (),
+          "reliable, transient local, depth 1", "latched"),
+    Topic(topics.V2X_FRICTION_MAP, "traction_msgs/msg/FrictionMap", (),
+          ("friction_map_server",), "reliable, transient local, depth 1", "external"),
+    Topic(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", NODES, (),
+          "reliable, depth 50", "diagnostics"),
+)
+
+
+def expected_matches() -> dict[str, dict[str, int]]:
+    """Per node, the matched count each of its endpoints must reach before the run starts.
+
+    Keys are the diagnostics keys the nodes report (``pub <topic>``, ``sub <topic>``);
+    only the data-flow topics between the five nodes are included.
+    """
+    out: dict[str, dict[str, int]] = {n: {} for n in NODES}
+    for t in GRAPH:
+        if t.name in (topics.CLOCK, topics.DIAGNOSTICS) or not (t.publishers and t.subscribers):
+            continue
+        for node in t.publishers:
+            out[node][f"pub {t.name}"] = len(t.subscribers)
+        for node in t.subscribers:
+            out[node][f"sub {t.name}"] = len(t.publishers)
+    return out
+
+
+def markdown_table() -> str:
+    """The topic table in Markdown (for the README)."""
+    lines = ["| topic | type | publisher | subscribers | QoS | rate |", "|---|---|---|---|---|---|"]
+    for t in GRAPH:
+        lines.append(f"| `{t.name}` | {t.type} | {', '.join(t.publishers) or '(V2X bridge)'} | "
+                     f"{', '.join(t.subscribers) or '-'} | {t.qos} | {t.rate} |")
+    return "\n".join(lines)

@@ -1,0 +1,216 @@
+"""``nmpc_controller``: the traction controller in one of the four configurations.
+
+Wraps :class:`~traction_control.control.nmpc.TractionController` (OCP eq. 22-24, RTI on HPIPM),
+which guarantees 0 <= T_mod <= max(T_driver, 0) for every input. Around it this node keeps
+the same guarantee for missing inputs: when its inputs go stale it passes the driver's torque
+through (never more), and an invalid driver request counts as a request for no torque.
+"""
+
+from __future__ import annotations
+
+import collections
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+from rclpy.node import Node
+from traction_msgs.msg import (ControllerDebug, DriverRequest, FrictionPreview, PredictedState,
+                               TorqueCommand, VehicleState)
+
+from traction_control.control.command import TorqueCommand as CoreCommand
+from traction_control.control.command import admissible_driver_torque
+from traction_control.control.nmpc import TractionController
+from traction_control.model.internal import X, slip_ratio
+from traction_control.nodes import convert, qos, topics
+from traction_control.nodes.context import load_context
+from traction_control.nodes.diagnostics import OK, WARN, Diagnostics, InputWatch
+from traction_control.nodes.matching import StampMatcher
+from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable, ParamSpec
+
+PUBLISH_DEBUG = ParamSpec("publish_debug", True, "publish the plan on /traction/controller_debug")
+
+
+class NmpcController(Node):
+    """Decides the motor torque command T_mod from state, prediction, preview and driver.
+
+    Subscribes /vehicle/state, /traction/predicted_state, /traction/friction_preview and
+    /driver/torque_request; publishes /powertrain/torque_command and
+    /traction/controller_debug. Lockstep: the four inputs of one stamp are joined exactly.
+    Realtime: state, prediction and preview are joined by stamp, with the latest driver
+    request. Inputs stale for longer than ``input_timeout_s``: the driver's torque is passed
+    through (MODE_PASSTHROUGH).
+    """
+
+    PARAMETERS = COMMON + (INPUT_TIMEOUT, PUBLISH_DEBUG)
+
+    def __init__(self) -> None:
+        super().__init__("nmpc_controller")
+        self.params = ParameterTable(self, self.PARAMETERS)
+        context = load_context(self.params)
+        self.settings = context.setup.controller
+        self.lockstep = bool(self.params["lockstep"])
+        self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=self.timings)
+        self.diag.values["state"] = "building the solver"
+        self.controller = TractionController(context.vehicle, self.settings, context.configuration)
+        self.controller.reset()
+        self.points = self.settings.horizon.horizon_steps + 1
+        names = ("state", "predicted", "preview") + (("driver",) if self.lockstep else ())
+        self.matcher = StampMatcher(names)
+        self.driver_torque = 0.0      # latest admissible request [N m] (realtime)
+        self.last_step_ns: int | None = None  # node clock of the last controller step [ns]
+        self.first_driver_ns: int | None = None  # node clock of the first driver request [ns]
+        self.solve_ms: collections.deque[float] = collections.deque(maxlen=400)
+        self.modes: collections.Counter[str] = collections.Counter()
+        self.sequence = 0
+        timeout = self.params["input_timeout_s"]
+        self.diag.watch = InputWatch(self, {n: timeout for n in
+                                            ("state", "predicted", "preview", "driver")})
+        self.command_pub = self.diag.endpoint(
+            self.create_publisher(TorqueCommand, topics.TORQUE_COMMAND, qos.CONTROL))
+        self.debug_pub = self.diag.endpoint(
+            self.create_publisher(ControllerDebug, topics.CONTROLLER_DEBUG, qos.CONTROL))
+        for msg_type, topic, callback in (
+                (DriverRequest, topics.DRIVER_REQUEST, self.on_driver),
+                (VehicleState, topics.VEHICLE_STATE, self.on_state),
+                (FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview),
+                (PredictedState, topics.PREDICTED_STATE, self.on_predicted)):
+            self.diag.endpoint(self.create_subscription(msg_type, topic, callback, qos.CONTROL))
+        self.create_timer(timeout / 2.0, self.watchdog)
+        self.diag.values.update(ready="true", state="running",
+                                configuration=context.configuration)
+        self.diag.set_status(OK, "ready")
+
+    # ------------------------------------------------------------------ inputs
+    def on_driver(self, msg: DriverRequest) -> None:
+        """The driver's request; an invalid one (NaN, negative) counts as 0 N m."""
+        self.diag.tick(topics.DRIVER_REQUEST)
+        valid = convert.valid_driver_torque(msg)
+        if not valid:
+            self.diag.reject(topics.DRIVER_REQUEST,
+                             f"torque={msg.torque}, pedal={msg.pedal}: treated as 0 N m")
+        self.diag.watch.received("driver")  # type: ignore[union-attr]
+        if self.first_driver_ns is None:
+            self.first_driver_ns = self.get_clock().now().nanoseconds
+        self.driver_torque = admissible_driver_torque(msg.torque) if valid else 0.0
+        if self.inputs_stale():
+            self.pass_through(msg.header.stamp)
+        elif self.lockstep and valid:
+            self.offer("driver", msg.header.stamp, float(msg.torque))
+
+    def on_state(self, msg: VehicleState) -> None:
+        """A state estimate (joined with its prediction and preview)."""
+        self.diag.tick(topics.VEHICLE_STATE)
+        state = convert.vehicle_state(msg)
+        if not state.is_finite():
+            self.diag.reject(topics.VEHICLE_STATE, "non-finite value")
+            return
+        self.diag.watch.received("state")  # type: ignore[union-attr]
+        self.offer("state", msg.header.stamp, state)
+
+    def on_preview(self, msg: FrictionPreview) -> None:
+        """A friction preview (joined with its state)."""
+        self.diag.tick(topics.FRICTION_PREVIEW)
+        problem = convert.preview_problem(msg, self.points)
+        if problem:
+            self.diag.reject(topics.FRICTION_PREVIEW, problem)
+            return
+        self.diag.watch.received("preview")  # type: ignore[union-attr]
+        self.offer("preview", msg.source_stamp, convert.friction_preview(msg))
+
+    def on_predicted(self, msg: PredictedState) -> None:
+        """A delay-compensated state (joined with its state)."""
+        self.diag.tick(topics.PREDICTED_STATE)
+        predicted = convert.predicted_state(msg)
+        if not predicted.is_finite():
+            self.diag.reject(topics.PREDICTED_STATE, "non-finite value")
+            return
+        self.diag.watch.received("predicted")  # type: ignore[union-attr]
+        self.offer("predicted", msg.source_stamp, predicted)
+
+    def offer(self, name: str, stamp: Any, value: Any) -> None:
+        """Step the controller once every input of one stamp is there."""
+        complete = self.matcher.put(name, convert.nanoseconds(stamp), value)
+        if complete is None:
+            return
+        torque_driver = complete["driver"] if self.lockstep else self.fresh_driver_torque()
+        command = self.controller.step(complete["state"], complete["predicted"],
+                                       complete["preview"], torque_driver)
+        self.last_step_ns = self.get_clock().now().nanoseconds
+        self.publish(command, stamp)
+        if self.params["publish_debug"]:
+            self.publish_debug(command, stamp, complete["preview"].sigma_ref)
+
+    def fresh_driver_torque(self) -> float:
+        """The latest driver request, or 0 N m when it is stale [N m]."""
+        if self.diag.watch.age_s("driver") > self.params["input_timeout_s"]:  # type: ignore[union-attr]
+            return 0.0
+        return self.driver_torque
+
+    # ------------------------------------------------------------------ outputs
+    def publish(self, command: CoreCommand, stamp: Any) -> None:
+        """Publish a command and note it for the diagnostics."""
+        self.sequence += 1
+        self.command_pub.publish(convert.command_msg(command, stamp, self.sequence))
+        self.diag.tick(topics.TORQUE_COMMAND)
+        self.modes[command.mode] += 1
+        if command.solver_status != "not_run":
+            self.solve_ms.append(command.solve_time_s * 1e3)
+
+    def publish_debug(self, command: CoreCommand, stamp: Any, sigma_ref: np.ndarray) -> None:
+        """Publish the plan over the horizon."""
+        model = self.controller.model
+        xs = command.plan_states
+        slip = np.zeros((2, 0))
+        if xs is not None:
+            slip = np.vstack([
+                slip_ratio(xs[:, X.slip_speed_fl], xs[:, X.omega_fl], model.radius,
+                           model.v_ctrl, np.sqrt),
+                slip_ratio(xs[:, X.slip_speed_fr], xs[:, X.omega_fr], model.radius,
+                           model.v_ctrl, np.sqrt)])
+        self.debug_pub.publish(convert.debug_msg(command, self.settings.horizon.step_s, stamp,
+                                                 self.sequence, sigma_ref, slip))
+        self.diag.tick(topics.CONTROLLER_DEBUG)
+
+    def inputs_stale(self) -> bool:
+        """True when the controller has not stepped for longer than ``input_timeout_s``
+        (node clock) since its last step, or since the first driver request."""
+        reference = self.last_step_ns if self.last_step_ns is not None else self.first_driver_ns
+        if reference is None:
+            return False
+        timeout_ns = self.params["input_timeout_s"] * 1e9
+        return self.get_clock().now().nanoseconds - reference > timeout_ns
+
+    def pass_through(self, stamp: Any) -> None:
+        """Inputs stale: pass the driver's (admissible) torque through, never more."""
+        torque = self.fresh_driver_torque()
+        self.publish(CoreCommand(convert.seconds(stamp), torque, torque, "passthrough", "not_run",
+                                 solver_failures=self.controller.failures), stamp)
+        self.diag.count("passthrough_stale_inputs")
+
+    def watchdog(self) -> None:
+        """Report whether the controller is stepping or passing the driver's torque through."""
+        if self.inputs_stale():
+            stale = ",".join(self.diag.watch.stale()) or "no complete input set"  # type: ignore[union-attr]
+            self.diag.set_status(WARN, f"passthrough: stale inputs: {stale}")
+        else:
+            self.diag.set_status(OK, "running")
+
+    def timings(self) -> dict[str, str]:
+        """Solve times [ms] and mode counts for the diagnostics."""
+        out = {f"mode {k}": str(v) for k, v in self.modes.items()}
+        out["solver_failures"] = str(self.controller.failures)
+        if self.solve_ms:
+            ms = np.array(self.solve_ms)
+            out.update(solve_ms_p50=f"{np.median(ms):.3f}", solve_ms_p99=f"{np.percentile(ms, 99):.3f}",
+                       solve_ms_max=f"{ms.max():.3f}")
+        return out
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run traction_control nmpc_controller``."""
+    from traction_control.nodes.runtime import run_node
+    return run_node(NmpcController, "nmpc_controller", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

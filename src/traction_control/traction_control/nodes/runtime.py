@@ -1,0 +1,66 @@
+"""The ``main()`` shape every node shares (Jazzy): init, build, spin, clean up.
+
+``--help`` (before ``--ros-args``) prints the node's description, topics and parameter table
+and exits 0 without starting ROS. A node whose parameters or configuration files are refused
+prints the reason, naming the parameter or field, and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Sequence
+
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+from traction_control.errors import TractionError
+from traction_control.nodes.params import describe
+
+EXIT_CONFIG_ERROR = 2
+
+
+def make_executor() -> Executor:
+    """The executor nodes spin in: single-threaded, or rclpy's EventsExecutor when
+    ``TRACTION_EXECUTOR=events``."""
+    if os.environ.get("TRACTION_EXECUTOR", "single") == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def help_text(node_class: type[Node], executable: str) -> str:
+    """Usage, the class docstring and the parameter table of a node."""
+    doc = (node_class.__doc__ or "").strip()
+    specs = getattr(node_class, "PARAMETERS", ())
+    return (f"usage: ros2 run traction_control {executable} [--ros-args --params-file "
+            f"config/traction_control.yaml -p NAME:=VALUE ...]\n\n{doc}\n\nParameters:\n"
+            f"{describe(specs)}\n")
+
+
+def run_node(node_class: type[Node], executable: str,
+             args: Sequence[str] | None = None) -> int:
+    """Run one node until Ctrl-C or shutdown; returns the exit status."""
+    argv = list(sys.argv if args is None else args)
+    if {"-h", "--help"} & set(remove_ros_args(argv)[1:]):
+        print(help_text(node_class, executable))
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = node_class()
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except TractionError as exc:
+        print(f"{executable}: error: {exc}", file=sys.stderr, flush=True)
+        return EXIT_CONFIG_ERROR
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,88 @@
+"""``state_estimator``: vehicle speed, distance, slip speeds and ratios from the sensors.
+
+Wraps :class:`~traction_control.estimation.speed.SpeedEstimator` (Kalman filter of V fusing the
+undriven rear wheels with the longitudinal accelerometer; S, eq. 9-10, front loads).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Sequence
+
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+from traction_msgs.msg import PowertrainState, VehicleState, WheelSpeeds
+
+from traction_control.estimation.speed import SpeedEstimator
+from traction_control.nodes import convert, qos, topics
+from traction_control.nodes.context import load_context
+from traction_control.nodes.diagnostics import OK, Diagnostics, InputWatch
+from traction_control.nodes.matching import StampMatcher
+from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable
+
+SENSORS = ("wheels", "imu", "powertrain")
+
+
+class StateEstimator(Node):
+    """Estimates V, S, acceleration, slip and loads from wheel speeds, IMU and motor torque.
+
+    Subscribes /vehicle/wheel_speeds, /vehicle/imu, /powertrain/state (sensor QoS), joined by
+    stamp; publishes /vehicle/state. A sample with a non-finite value or a stamp that does not
+    advance is refused by the filter, counted and not published.
+    """
+
+    PARAMETERS = COMMON + (INPUT_TIMEOUT,)
+
+    def __init__(self) -> None:
+        super().__init__("state_estimator")
+        self.params = ParameterTable(self, self.PARAMETERS)
+        context = load_context(self.params)
+        self.estimator = SpeedEstimator(context.vehicle, context.setup.estimator,
+                                        context.initial_speed_mps)
+        self.matcher = StampMatcher(SENSORS)
+        self.sequence = 0
+        self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=lambda: {
+            "dropped_incomplete_samples": str(self.matcher.dropped),
+            "refused_samples": str(self.estimator.rejected)})
+        self.diag.watch = InputWatch(self, {name: self.params["input_timeout_s"]
+                                            for name in SENSORS})
+        sensor_qos = qos.sensor_profile(reliable=bool(self.params["lockstep"]))
+        self.publisher = self.diag.endpoint(
+            self.create_publisher(VehicleState, topics.VEHICLE_STATE, qos.CONTROL))
+        for name, msg_type, topic in (("wheels", WheelSpeeds, topics.WHEEL_SPEEDS),
+                                      ("imu", Imu, topics.IMU),
+                                      ("powertrain", PowertrainState, topics.POWERTRAIN_STATE)):
+            self.diag.endpoint(self.create_subscription(
+                msg_type, topic, lambda msg, n=name, t=topic: self.on_sensor(n, t, msg),
+                sensor_qos))
+        self.diag.values.update(ready="true", state="running")
+        self.diag.set_status(OK, "ready")
+
+    def on_sensor(self, name: str, topic: str, msg: WheelSpeeds | Imu | PowertrainState) -> None:
+        """Join the three sensor messages of one stamp; estimate when all are there."""
+        self.diag.tick(topic)
+        if not convert.finite_sensor(msg):
+            self.diag.reject(topic, "non-finite value")
+            return
+        self.diag.watch.received(name)  # type: ignore[union-attr]
+        complete = self.matcher.put(name, convert.nanoseconds(msg.header.stamp), msg)
+        if complete is None:
+            return
+        sample = convert.sensor_sample(complete["wheels"], complete["imu"], complete["powertrain"])
+        state = self.estimator.update(sample)
+        if state is None:
+            self.diag.reject("sensor sample", "non-finite value or stamp not advancing")
+            return
+        self.sequence += 1
+        self.publisher.publish(convert.vehicle_state_msg(state, self.sequence))
+        self.diag.tick(topics.VEHICLE_STATE)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run traction_control state_estimator``."""
+    from traction_control.nodes.runtime import run_node
+    return run_node(StateEstimator, "state_estimator", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

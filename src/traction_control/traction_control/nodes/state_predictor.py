@@ -1,0 +1,140 @@
+"""``state_predictor``: delay compensation, the state dt_delay ahead (eq. 21 and Sec. 3.2).
+
+Wraps :class:`~traction_control.control.predictor.DelayPredictor`: it integrates the internal
+model over the powertrain's pure delay from the current estimate with the torque commands
+already sent, which it learns from ``/powertrain/torque_command``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+from rclpy.node import Node
+from traction_msgs.msg import FrictionPreview, PredictedState, TorqueCommand, VehicleState
+
+from traction_control.control.nmpc import make_model
+from traction_control.control.predictor import DelayPredictor
+from traction_control.nodes import convert, qos, topics
+from traction_control.nodes.context import load_context
+from traction_control.nodes.diagnostics import OK, Diagnostics, InputWatch
+from traction_control.nodes.matching import StampMatcher
+from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable
+from traction_control.sim.stack import compensated_delay
+
+
+class StatePredictor(Node):
+    """Predicts x_in at t + dt_delay for every state estimate and its preview.
+
+    Subscribes /vehicle/state, /traction/friction_preview (joined by stamp) and
+    /powertrain/torque_command; publishes /traction/predicted_state. In lockstep the
+    prediction for step k waits for the command of step k-1 (as in the in-process loop),
+    unless step k+1 arrives first. Non-finite inputs and commands whose stamp does not
+    advance are refused and counted.
+    """
+
+    PARAMETERS = COMMON + (INPUT_TIMEOUT,)
+
+    def __init__(self) -> None:
+        super().__init__("state_predictor")
+        self.params = ParameterTable(self, self.PARAMETERS)
+        context = load_context(self.params)
+        settings = context.setup.controller
+        self.lockstep = bool(self.params["lockstep"])
+        self.predictor = DelayPredictor(make_model(context.vehicle, settings),
+                                        compensated_delay(context.configuration, context.vehicle),
+                                        settings.horizon.integration_step_s, settings.integrator)
+        self.points = settings.horizon.horizon_steps + 1
+        self.matcher = StampMatcher(("state", "preview"))
+        self.awaiting_command: int | None = None  # stamp [ns] of the last prediction's state
+        self.pending: dict[str, Any] | None = None
+        self.last_command_ns = -1
+        self.sequence = 0
+        self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=lambda: {
+            "dt_delay_s": repr(self.predictor.dt_delay),
+            "dropped_incomplete_sets": str(self.matcher.dropped)})
+        timeout = self.params["input_timeout_s"]
+        self.diag.watch = InputWatch(self, {"state": timeout, "preview": timeout,
+                                            "command": timeout})
+        self.publisher = self.diag.endpoint(
+            self.create_publisher(PredictedState, topics.PREDICTED_STATE, qos.CONTROL))
+        self.diag.endpoint(self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND,
+                                                    self.on_command, qos.CONTROL))
+        self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,
+                                                    self.on_state, qos.CONTROL))
+        self.diag.endpoint(self.create_subscription(FrictionPreview, topics.FRICTION_PREVIEW,
+                                                    self.on_preview, qos.CONTROL))
+        self.diag.values.update(ready="true", state="running")
+        self.diag.set_status(OK, "ready")
+
+    def on_state(self, msg: VehicleState) -> None:
+        """Keep a state estimate until its preview is there."""
+        self.diag.tick(topics.VEHICLE_STATE)
+        state = convert.vehicle_state(msg)
+        if not state.is_finite():
+            self.diag.reject(topics.VEHICLE_STATE, "non-finite value")
+            return
+        self.diag.watch.received("state")  # type: ignore[union-attr]
+        self.offer("state", convert.nanoseconds(msg.header.stamp), (state, msg.header.stamp))
+
+    def on_preview(self, msg: FrictionPreview) -> None:
+        """Keep a preview until its state is there."""
+        self.diag.tick(topics.FRICTION_PREVIEW)
+        problem = convert.preview_problem(msg, self.points)
+        if problem:
+            self.diag.reject(topics.FRICTION_PREVIEW, problem)
+            return
+        self.diag.watch.received("preview")  # type: ignore[union-attr]
+        self.offer("preview", convert.nanoseconds(msg.source_stamp), convert.friction_preview(msg))
+
+    def offer(self, name: str, stamp_ns: int, value: Any) -> None:
+        """Predict once state and preview of one stamp are there (and, in lockstep, the
+        previous step's command)."""
+        complete = self.matcher.put(name, stamp_ns, value)
+        if complete is None:
+            return
+        if self.lockstep and self.awaiting_command is not None:
+            if self.pending is not None:
+                self.predict(self.pending)  # a newer step came: the command will not
+            self.pending = complete
+            return
+        self.predict(complete)
+
+    def on_command(self, msg: TorqueCommand) -> None:
+        """Remember a command that was sent (it acts after the delay)."""
+        self.diag.tick(topics.TORQUE_COMMAND)
+        stamp_ns = convert.nanoseconds(msg.source_stamp)
+        problem = convert.command_problem(msg)
+        if not problem and stamp_ns <= self.last_command_ns:
+            problem = "stamp does not advance"
+        if problem:
+            self.diag.reject(topics.TORQUE_COMMAND, problem)
+            return
+        self.diag.watch.received("command")  # type: ignore[union-attr]
+        self.last_command_ns = stamp_ns
+        self.predictor.record_command(convert.seconds(msg.source_stamp), float(msg.torque_mod))
+        if self.awaiting_command is not None and stamp_ns >= self.awaiting_command:
+            self.awaiting_command = None
+            if self.pending is not None:
+                pending, self.pending = self.pending, None
+                self.predict(pending)
+
+    def predict(self, inputs: dict[str, Any]) -> None:
+        """Predict and publish for one (state, preview) pair."""
+        state, source = inputs["state"]
+        preview = inputs["preview"]
+        predicted = self.predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
+        self.awaiting_command = convert.nanoseconds(source)
+        self.sequence += 1
+        self.publisher.publish(convert.predicted_msg(predicted, source, self.sequence))
+        self.diag.tick(topics.PREDICTED_STATE)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``ros2 run traction_control state_predictor``."""
+    from traction_control.nodes.runtime import run_node
+    return run_node(StatePredictor, "state_predictor", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
