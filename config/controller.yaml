@@ -20,8 +20,11 @@ weights:
 integral:
   limit_s: 0.05                 # anti-windup clamp of the carried e_int [s]
 solver:
-  kind: rti                     # rti (real-time iteration, default) or ipopt (converged reference)
-  rti_iterations: 1             # Gauss-Newton SQP iterations per control step
+  kind: fast                    # fast (compiled RTI on HPIPM, default), rti (same through CasADi), ipopt (reference)
+  preparation: rollout          # fast: rollout (linearise at the warm start simulated from x_in) or shift (classic split)
+  qp_iter_max: 50               # fast: HPIPM interior-point iterations at most
+  qp_tol: 1.0e-6                # fast: HPIPM residual tolerance
+  rti_iterations: 1             # rti: Gauss-Newton SQP iterations per control step
   rti_torque_damping_s: 0.25     # proximal weight on the torque step x T_s [s] (50 at 5 ms)
   hpipm_mode: robust            # HPIPM preset: speed_abs, speed, balance, robust
   max_iter: 200                 # ipopt iterations

@@ -65,6 +65,25 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from traction_control.analysis.bench import format_table, run_bench
+
+    graph = None
+    if not args.no_graph:
+        try:
+            from traction_control.graph.bench import graph_bench
+        except ImportError as exc:
+            print(f"traction bench: the ROS graph figures are skipped ({exc})", file=sys.stderr)
+        else:
+            def graph():  # type: ignore[no-untyped-def]
+                return graph_bench(realtime_s=args.realtime_s)
+    bench = run_bench(Path(args.out), min_steps=args.steps, graph=graph,
+                      show_progress=not args.quiet)
+    print(format_table(bench))
+    print(f"wrote {args.out}/bench.json")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``traction``."""
     parser = argparse.ArgumentParser(
@@ -101,6 +120,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("bench", help="solver step times, quality and closed-loop speed",
+                       description="Measure the fast RTI against the converged reference "
+                       "(IPOPT) on the step-mu scenario for both presets, the in-process loop "
+                       "and the ROS graph (lockstep and realtime); write bench.json and "
+                       "print a table with the goals met or missed.")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--steps", type=int, default=1000, help="control steps per solver and preset")
+    p.add_argument("--realtime-s", type=float, default=60.0, help="length of the realtime run")
+    p.add_argument("--no-graph", action="store_true", help="skip the ROS graph figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_bench)
 
     try:
         from traction_control.cloud.cli import add_parsers

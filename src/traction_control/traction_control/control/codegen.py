@@ -68,10 +68,10 @@ def nlp_dependencies_source(solver: ca.Function, name: str) -> str:
             os.chdir(here)
 
 
-def library_key(source: str, cc: str) -> str:
+def library_key(source: str, cc: str, flags: Sequence[str] = ()) -> str:
     """Hash of what determines the binary: source, compiler, flags, CasADi version."""
     digest = hashlib.sha256()
-    for part in (source, cc, " ".join(COMPILER_FLAGS), ca.__version__):
+    for part in (source, cc, " ".join(COMPILER_FLAGS), " ".join(flags), ca.__version__):
         digest.update(part.encode("utf-8"))
         digest.update(b"\0")
     return digest.hexdigest()[:24]
@@ -102,13 +102,19 @@ def compile_functions(functions: Sequence[ca.Function], name: str, *,
     return {n: ca.external(n, str(library)) for n in by_name}, origin
 
 
-def compiled_library(source: str, name: str, cc: str) -> tuple[Path, str]:
+def compiled_library(source: str | dict[str, str], name: str, cc: str,
+                     flags: Sequence[str] = ()) -> tuple[Path, str]:
     """The cached shared library built from ``source``, compiling it if needed.
+
+    Args:
+        source: one C source, or several by file name (compiled together).
+        flags: extra compiler and linker flags (include paths, libraries).
 
     Returns:
         (path, origin) with origin ``compiled:<path>`` or ``cache:<path>``.
     """
-    key = library_key(source, cc)
+    sources = {f"{name}.c": source} if isinstance(source, str) else dict(source)
+    key = library_key("\0".join(f"{k}\0{v}" for k, v in sorted(sources.items())), cc, flags)
     directory = cache_dir()
     directory.mkdir(parents=True, exist_ok=True)
     library = directory / f"{name}_{key}.so"
@@ -117,17 +123,20 @@ def compiled_library(source: str, name: str, cc: str) -> tuple[Path, str]:
         with open(directory / f".{name}_{key}.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             if not library.exists():
-                _compile(source, library, cc)
+                _compile(sources, library, cc, flags)
                 origin = f"compiled:{library}"
     return library, origin
 
 
-def _compile(source: str, library: Path, cc: str) -> None:
+def _compile(sources: dict[str, str], library: Path, cc: str, flags: Sequence[str]) -> None:
     with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
-        src = Path(tmp) / "source.c"
-        src.write_text(source, encoding="utf-8")
+        paths = []
+        for file_name, text in sources.items():
+            path = Path(tmp) / file_name
+            path.write_text(text, encoding="utf-8")
+            paths.append(str(path))
         out = Path(tmp) / library.name
-        proc = subprocess.run([cc, *COMPILER_FLAGS, str(src), "-o", str(out)],
+        proc = subprocess.run([cc, *COMPILER_FLAGS, *paths, "-o", str(out), *flags],
                               capture_output=True, text=True, check=False)
         if proc.returncode != 0:
             raise SolverError(f"compiling the NMPC functions with {cc} failed "

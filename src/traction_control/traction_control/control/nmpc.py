@@ -21,6 +21,7 @@ intervention, and still stops a wheel that spins up from rest on ice.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -50,10 +51,19 @@ def make_solver(ocp: TractionOcp, settings: ControllerSettings):  # type: ignore
     if cfg.kind == "ipopt":
         from traction_control.control.ipopt_solver import IpoptSolver
         return IpoptSolver(ocp, cfg)
-    if cfg.kind == "rti":
+    damping = cfg.rti_torque_damping_s / settings.horizon.step_s
+    if cfg.kind == "fast":
+        from traction_control.control.codegen import compiler
+        from traction_control.control.fast_rti import FastRtiSolver
+        if compiler() is not None:
+            return FastRtiSolver(ocp, hpipm_mode=cfg.hpipm_mode, torque_damping=damping,
+                                 iter_max=cfg.qp_iter_max, tol=cfg.qp_tol)
+        print("traction_control: solver 'fast' needs a C compiler; using 'rti' (CasADi's "
+              "virtual machine), same iteration, slower", file=sys.stderr)
+    if cfg.kind in ("rti", "fast"):
         return RtiSolver(ocp, iterations=cfg.rti_iterations, hpipm_mode=cfg.hpipm_mode,
-                         torque_damping=cfg.rti_torque_damping_s / settings.horizon.step_s)
-    raise ConfigError(f"solver.kind={cfg.kind!r}: expected rti or ipopt")
+                         torque_damping=damping)
+    raise ConfigError(f"solver.kind={cfg.kind!r}: expected fast, rti or ipopt")
 
 
 class TractionController:
@@ -82,6 +92,7 @@ class TractionController:
             self.solver = solver or make_solver(self.ocp, settings)
         self.e_int = np.zeros(2)
         self.failures = 0
+        self.solve_log: list[SolveResult] | None = None  # set to a list to keep every solve
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self._plan_age = 0
         self._last: TorqueCommand | None = None
@@ -130,9 +141,15 @@ class TractionController:
         x_in = np.concatenate([predicted.x_phys, self.e_int + predicted.e_int_increment])
         stage_params = self._stage_params(preview, state)
         params = self.ocp.pack_params(x_in, limit, stage_params)
-        lbw, ubw = self.ocp.bounds(x_in, limit)
-        w0 = self._initial_guess(x_in, limit, stage_params)
-        result: SolveResult = self.solver.solve(params, lbw, ubw, w0)
+        split = self.settings.solver.preparation == "shift" and hasattr(self.solver, "prepare_next")
+        if split and self.solver.prepared:
+            result: SolveResult = self.solver.solve_prepared(x_in, limit)
+        else:
+            lbw, ubw = self.ocp.bounds(x_in, limit)
+            result = self.solver.solve(params, lbw, ubw, self._initial_guess(x_in, limit,
+                                                                              stage_params))
+        if self.solve_log is not None:
+            self.solve_log.append(result)
         mode = self.configuration
         if result.success:
             xs, us = self.ocp.split(result.w)
@@ -140,6 +157,8 @@ class TractionController:
             self._plan_age = 0
             candidate = float(us[0, U.torque_mod])
             status = "ok"
+            if split:
+                self._prepare_next(xs, us, stage_params, limit)
         else:
             self.failures += 1
             candidate = self._fallback_torque(limit, state, preview)
@@ -197,6 +216,15 @@ class TractionController:
         us[:, U.torque_mod] = np.clip(us[:, U.torque_mod], 0.0, limit)
         xs, us = self.ocp.consistent_guess(x_in, us, stage_params)
         return self.ocp.join(xs, us)
+
+    def _prepare_next(self, xs: np.ndarray, us: np.ndarray, stage_params: np.ndarray,
+                      limit: float) -> None:
+        """Classic RTI split: linearise for the next step now, at the plan shifted by one
+        step with the preview shifted by one node (constant speed, as eq. 20 assumes)."""
+        xs_next, us_next = shift_trajectory(xs, us, xs[1])
+        params_next = np.vstack([stage_params[1:], stage_params[-1:]])
+        self.solver.prepare_next(limit, params_next, xs_next,
+                                 np.clip(us_next[:, U.torque_mod], 0.0, limit))
 
     def _fallback_torque(self, limit: float, state: VehicleState, preview: FrictionPreview) -> float:
         """Safe output after a failed solve (then clamped to [0, T_driver] by the gate).

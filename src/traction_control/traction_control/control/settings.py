@@ -12,7 +12,7 @@ from traction_control.paths import config_file
 
 CONFIGURATIONS = ("passive", "nmpc", "preview", "preview-nocomp")
 PRESETS = ("experiment", "simulation")
-SOLVERS = ("rti", "ipopt")
+SOLVERS = ("fast", "rti", "ipopt")
 
 
 @register
@@ -71,17 +71,21 @@ class IntegralSettings:
 class SolverSettings:
     """Which solver and its termination.
 
-    ``rti``: Gauss-Newton SQP iterations on HPIPM, ``rti_iterations`` per step (1 is the
-    real-time iteration); ``ipopt``: IPOPT with the exact Hessian on the same OCP to
-    ``tol`` (the converged reference).
+    ``fast``: the real-time iteration as one compiled C step on HPIPM's own interface
+    (default); ``rti``: the same iteration through CasADi's ``conic`` interface,
+    ``rti_iterations`` per step (runs without a compiler); ``ipopt``: IPOPT with the
+    exact Hessian on the same OCP to ``tol`` (the converged reference).
     """
 
     rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
+    qp_iter_max: int = bounded(1, 1000, "HPIPM interior-point iterations at most (fast)")
+    qp_tol: float = bounded(1e-14, 1e-1, "HPIPM residual tolerance (fast)")
     rti_torque_damping_s: float = bounded(0.0, 1e4, "proximal weight x T_s on the scaled torque step [s]")
     max_iter: int = bounded(1, 10000, "iterations of ipopt")
     tol: float = bounded(1e-14, 1.0, "KKT tolerance of ipopt")
     hpipm_mode: str = "robust"
-    kind: str = "rti"
+    preparation: str = "rollout"
+    kind: str = "fast"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,6 +137,9 @@ def load_controller_settings(path: Path | None = None, *, preset: str | None = N
     kind = solver or solver_cfg.kind
     if kind not in SOLVERS:
         raise ConfigError(f"{where}: solver.kind={kind!r}: expected one of {SOLVERS}")
+    if solver_cfg.preparation not in ("rollout", "shift"):
+        raise ConfigError(f"{where}: solver.preparation={solver_cfg.preparation!r}: expected "
+                          "rollout or shift")
     if solver_cfg.hpipm_mode not in ("speed_abs", "speed", "balance", "robust"):
         raise ConfigError(f"{where}: solver.hpipm_mode={solver_cfg.hpipm_mode!r}: expected "
                           "speed_abs, speed, balance or robust")

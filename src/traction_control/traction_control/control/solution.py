@@ -18,6 +18,7 @@ class SolveResult:
         solve_time_s: wall time of the call [s].
         iterations: solver iterations.
         cost: objective value.
+        prepare_s, feedback_s: the two phases of a real-time iteration [s] (0 if none).
     """
 
     w: np.ndarray
@@ -26,6 +27,8 @@ class SolveResult:
     solve_time_s: float
     iterations: int
     cost: float
+    prepare_s: float = 0.0
+    feedback_s: float = 0.0
 
 
 def shift_trajectory(xs: np.ndarray, us: np.ndarray, x_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

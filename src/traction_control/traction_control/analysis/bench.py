@@ -1,0 +1,194 @@
+"""``traction bench``: solver step times, control quality and closed-loop speed, one run.
+
+Every figure in ``bench.json`` is measured in the same invocation on the same machine:
+
+* per preset (``experiment`` N=10, ``simulation`` N=50): the step time of the fast RTI
+  (preparation, feedback, their sum), of the classic split variant and of the converged
+  reference (IPOPT), median / p99 / max over at least ``min_steps`` control steps of the
+  step-mu scenario (repeated with further noise seeds until there are enough), their
+  ratio, and the control quality (peak and RMSE of the front-right slip, seed 1);
+* the in-process closed loop's speed (simulated seconds per wall second);
+* the lockstep and realtime ROS graph figures when the graph runner is installed
+  (:mod:`traction_control.graph`), otherwise ``null`` with the reason.
+
+Goals from the project's issue are checked and the shortfall stated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from tqdm import tqdm
+
+from traction_control.analysis.metrics import compute_metrics
+from traction_control.control.nmpc import TractionController
+from traction_control.sim.experiment import Setup, run
+from traction_control.sim.scenario import load_scenario
+
+GOALS = {
+    "simulation.fast.step_ms.median": ("<=", 0.3),
+    "simulation.fast.step_ms.p99": ("<=", 1.0),
+    "simulation.speedup_median": (">=", 300.0),
+    "simulation.peak_slip_difference": ("<=", 0.005),
+    "simulation.rmse_relative_difference": ("<=", 0.05),
+    "closed_loop.inprocess_realtime_factor": (">=", 20.0),
+    "closed_loop.lockstep_realtime_factor": (">=", 2.0),
+    "realtime.deadline_misses": ("<=", 0),
+}
+
+
+def _stats(values_s: list[float]) -> dict[str, float]:
+    ms = np.asarray(values_s) * 1e3
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),
+            "max": float(np.max(ms)), "steps": int(ms.size)}
+
+
+def _solver_entry(preset: str, solver: str, preparation: str, min_steps: int,
+                  configuration: str, bar: tqdm) -> dict[str, Any]:
+    setup = Setup.load(preset=preset, solver=solver)
+    setup = dataclasses.replace(setup, controller=setup.controller.replace(
+        solver=dataclasses.replace(setup.controller.solver, preparation=preparation)))
+    scenario = load_scenario("step-mu")
+    controller = TractionController(setup.vehicle, setup.controller, configuration)
+    log: list = []
+    quality: dict[str, Any] = {}
+    seed = 1
+    while True:
+        controller.solve_log = log
+        result = run(setup, dataclasses.replace(scenario, seed=seed), configuration,
+                     controller=controller)
+        if seed == 1:
+            quality = compute_metrics(result.trace, result.solver_failures)
+        bar.update(len(result.trace))
+        if len(log) >= min_steps:
+            break
+        seed += 1
+    entry = {"step_ms": _stats([r.solve_time_s for r in log]),
+             "peak_slip_fr": quality["peak_slip_fr"], "rmse_slip_fr": quality["rmse_slip_fr"],
+             "peak_slip_fr_low_mu": quality["peak_slip_fr_low_mu"],
+             "solver_failures": int(sum(not r.success for r in log)), "runs": seed}
+    if solver == "fast":
+        entry["prepare_ms"] = _stats([r.prepare_s for r in log])
+        entry["feedback_ms"] = _stats([r.feedback_s for r in log])
+    return entry
+
+
+def _inprocess_speed(configuration: str) -> dict[str, float]:
+    setup = Setup.load(preset="simulation")
+    scenario = load_scenario("step-mu")
+    controller = TractionController(setup.vehicle, setup.controller, configuration)
+    run(setup, scenario, configuration, controller=controller)  # warm: caches, imports
+    start = time.perf_counter()
+    run(setup, scenario, configuration, controller=controller)
+    wall = time.perf_counter() - start
+    return {"inprocess_realtime_factor": scenario.duration_s / wall,
+            "inprocess_wall_s": wall, "simulated_s": scenario.duration_s}
+
+
+def _lookup(bench: dict[str, Any], dotted: str) -> Any:
+    value: Any = bench
+    for part in dotted.split("."):
+        if not isinstance(value, dict) or part not in value:
+            return None
+        value = value[part]
+    return value
+
+
+def check_goals(bench: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each goal with its measured value, whether it is met and by how much it is missed."""
+    out = []
+    for key, (op, target) in GOALS.items():
+        value = _lookup(bench, key)
+        if value is None:
+            out.append({"goal": key, "target": f"{op} {target}", "measured": None, "met": None,
+                        "note": "not measured"})
+            continue
+        met = value <= target if op == "<=" else value >= target
+        if met:
+            note = "met"
+        elif op == "<=":
+            note = f"missed: {value / target:.2f}x the target" if target else f"missed by {value}"
+        else:
+            note = f"missed: {target / value:.2f}x short" if value else "missed"
+        out.append({"goal": key, "target": f"{op} {target}", "measured": value, "met": met,
+                    "note": note})
+    return out
+
+
+def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "preview",
+              graph: Callable[[], dict[str, Any]] | None = None,
+              show_progress: bool = True) -> dict[str, Any]:
+    """Measure everything and write ``out_dir/bench.json``; returns the dictionary."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bench: dict[str, Any] = {"configuration": configuration, "scenario": "step-mu"}
+    plan = [(p, s, prep) for p in ("experiment", "simulation")
+            for s, prep in (("fast", "rollout"), ("fast", "shift"), ("ipopt", "rollout"))]
+    with tqdm(total=len(plan) * min_steps, desc="bench", unit="step",
+              disable=not show_progress) as bar:
+        for preset, solver, preparation in plan:
+            bar.set_postfix_str(f"{preset} {solver} {preparation}")
+            entry = _solver_entry(preset, solver, preparation, min_steps, configuration, bar)
+            name = {"ipopt": "reference", "fast": "fast" if preparation == "rollout"
+                    else "fast_split"}[solver]
+            bench.setdefault(preset, {})[name] = entry
+    for preset in ("experiment", "simulation"):
+        b = bench[preset]
+        b["speedup_median"] = b["reference"]["step_ms"]["median"] / b["fast"]["step_ms"]["median"]
+        b["speedup_feedback_median"] = (b["reference"]["step_ms"]["median"]
+                                        / b["fast_split"]["feedback_ms"]["median"])
+        b["peak_slip_difference"] = abs(b["fast"]["peak_slip_fr"] - b["reference"]["peak_slip_fr"])
+        b["rmse_relative_difference"] = (abs(b["fast"]["rmse_slip_fr"]
+                                             - b["reference"]["rmse_slip_fr"])
+                                         / b["reference"]["rmse_slip_fr"])
+    bench["closed_loop"] = _inprocess_speed(configuration)
+    if graph is not None:
+        graph_results = graph()
+        bench["closed_loop"].update(graph_results.get("closed_loop", {}))
+        bench["realtime"] = graph_results.get("realtime")
+    else:
+        bench["closed_loop"]["lockstep_realtime_factor"] = None
+        bench["realtime"] = None
+    bench["goals"] = check_goals(bench)
+    with open(out_dir / "bench.json", "w", encoding="utf-8") as stream:
+        json.dump(bench, stream, indent=2)
+    return bench
+
+
+def format_table(bench: dict[str, Any]) -> str:
+    """A plain-text table of the benchmark."""
+    lines = [f"{'preset':11s} {'solver':11s} {'step median':>11s} {'p99':>8s} {'max':>8s} "
+             f"{'prep med':>9s} {'fb med':>8s} {'peak':>7s} {'rmse':>8s} {'fail':>5s}"]
+    for preset in ("experiment", "simulation"):
+        for name in ("fast", "fast_split", "reference"):
+            e = bench[preset][name]
+            prep = e.get("prepare_ms", {}).get("median")
+            fb = e.get("feedback_ms", {}).get("median")
+            lines.append(
+                f"{preset:11s} {name:11s} {e['step_ms']['median']:9.3f}ms "
+                f"{e['step_ms']['p99']:6.3f}ms {e['step_ms']['max']:6.2f}ms "
+                f"{'' if prep is None else f'{prep:7.3f}ms':>9s} "
+                f"{'' if fb is None else f'{fb:6.3f}ms':>8s} {e['peak_slip_fr']:7.4f} "
+                f"{e['rmse_slip_fr']:8.5f} {e['solver_failures']:5d}")
+        b = bench[preset]
+        lines.append(f"{preset:11s} speed-up (median step) {b['speedup_median']:.1f}x, peak "
+                     f"difference {b['peak_slip_difference']:.4f}, RMSE difference "
+                     f"{100 * b['rmse_relative_difference']:.1f} %")
+    cl = bench["closed_loop"]
+    lines.append(f"in-process loop: {cl['inprocess_realtime_factor']:.2f}x real time")
+    if cl.get("lockstep_realtime_factor") is not None:
+        lines.append(f"lockstep ROS graph: {cl['lockstep_realtime_factor']:.2f}x real time")
+    rt = bench.get("realtime")
+    if rt:
+        lines.append(f"realtime graph: latency median {rt['latency_ms']['median']:.2f} ms, p99 "
+                     f"{rt['latency_ms']['p99']:.2f} ms, deadline misses "
+                     f"{rt['deadline_misses']} in {rt['duration_s']:.0f} s")
+    lines.append("goals:")
+    for g in bench["goals"]:
+        lines.append(f"  {g['goal']:40s} {g['target']:>10s}  measured {g['measured']}  "
+                     f"{g['note']}")
+    return "\n".join(lines)

@@ -1,0 +1,230 @@
+"""The fast real-time iteration: one compiled C step over HPIPM's own OCP-QP interface.
+
+The same Gauss-Newton RTI as :mod:`traction_control.control.rti_solver`, with what
+costs time there moved into C (:file:`rti_hpipm.c`): the stage linearisation and the
+rollout are CasADi-generated functions called directly, the QP is HPIPM's OCP QP held
+in persistent memory, the slip slacks are HPIPM's native soft constraints (one control
+per stage instead of three), and there are no artificial boxes on the states. Python
+makes two calls per control step: :meth:`FastRtiSolver.prepare` (linearise; does not
+need the new state when the warm start is shifted) and :meth:`FastRtiSolver.feedback`
+(set x_0 and solve).
+
+The shared library is built from the generated source, the C file and the wheel's
+HPIPM/BLASFEO headers, and cached by a hash like every generated function.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from traction_control.control.codegen import compiled_library, compiler, generate_source
+from traction_control.control.ocp import TractionOcp
+from traction_control.control.solution import SolveResult
+from traction_control.errors import SolverError
+from traction_control.model.internal import P, U, X
+
+HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
+_C_SOURCE = Path(__file__).with_name("rti_hpipm.c")
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+
+
+def _functions(ocp: TractionOcp) -> list[ca.Function]:
+    """tc_lin (scaled stage values and Jacobians, mapped over N) and tc_roll (rollout)."""
+    d = ocp.dims
+    x_scale = ocp.w_scale[ocp.x_index[0]]
+    t_scale = float(ocp.w_scale[ocp.u_index[0, U.torque_mod]])
+    eps_scale = float(ocp.w_scale[ocp.u_index[0, U.eps_fl]])
+    xs = ca.SX.sym("xs", X.size)
+    ts = ca.SX.sym("ts")
+    p = ca.SX.sym("p", P.size)
+    x = xs * x_scale
+    u = ca.vertcat(ts * t_scale, 0.0, 0.0)
+    f_s = ocp.stage(x, u, p) / x_scale
+    e_s = ocp.slip_error(x, p) / eps_scale
+    # dense outputs: the C side reads full column-major blocks, not CasADi's nonzeros
+    stage = ca.Function("tc_stage", [xs, ts, p],
+                        [ca.densify(v) for v in (f_s, ca.jacobian(f_s, xs), ca.jacobian(f_s, ts),
+                                                 e_s, ca.jacobian(e_s, xs))])
+    xs_all = ca.MX.sym("X", X.size, d.n)  # MX: the generated code loops over one stage
+    ts_all = ca.MX.sym("T", 1, d.n)
+    p_all = ca.MX.sym("P", P.size, d.n)
+    lin = ca.Function("tc_lin", [xs_all, ts_all, p_all],
+                      stage.map(d.n)(xs_all, ts_all, p_all))
+    step = ca.Function("tc_step", [xs, ts, p], [f_s])
+    x0 = ca.MX.sym("x0", X.size)
+    t_mx = ca.MX.sym("T", 1, d.n)
+    p_mx = ca.MX.sym("P", P.size, d.n)
+    roll = ca.Function("tc_roll", [x0, t_mx, p_mx], [step.mapaccum(d.n)(x0, t_mx, p_mx)])
+    return [lin, roll]
+
+
+def _casadi_dir() -> Path:
+    return Path(ca.__file__).parent
+
+
+class FastRtiSolver:
+    """RTI step in compiled C on HPIPM.
+
+    Args:
+        ocp: the problem (weights, horizon, scaling, stage function).
+        hpipm_mode: HPIPM preset.
+        torque_damping: proximal weight on the scaled torque step (see RtiSolver).
+        iter_max: HPIPM interior-point iterations at most.
+        tol: HPIPM residual tolerances.
+        mu0: initial barrier parameter (0: HPIPM's default for the mode).
+
+    Raises:
+        SolverError: without a C compiler (the fast solver exists only compiled) or if
+            the build fails.
+    """
+
+    name = "fast"
+
+    def __init__(self, ocp: TractionOcp, *, hpipm_mode: str = "speed", torque_damping: float = 0.0,
+                 iter_max: int = 50, tol: float = 1e-6, mu0: float = 0.0) -> None:
+        cc = compiler()
+        if cc is None:
+            raise SolverError("the fast RTI solver needs a C compiler ($CC, gcc or cc); "
+                              "use solver kind 'rti' (CasADi virtual machine) instead")
+        self.ocp = ocp
+        d = ocp.dims
+        casadi_dir = _casadi_dir()
+        name = f"traction_fast_rti_n{d.n}"
+        sources = {f"{name}_casadi.c": generate_source(_functions(ocp), f"{name}_casadi"),
+                   "rti_hpipm.c": _C_SOURCE.read_text(encoding="utf-8")}
+        flags = [f"-I{casadi_dir / 'include'}", f"-L{casadi_dir}", "-lhpipm", "-lblasfeo",
+                 f"-Wl,-rpath,{casadi_dir}", "-lm", "-O2"]
+        self.library_path, self.origin = compiled_library(sources, name, cc, flags)
+        lib = ctypes.CDLL(str(self.library_path), mode=os.RTLD_LOCAL)
+        lib.rti_create.restype = ctypes.c_void_p
+        lib.rti_create.argtypes = [ctypes.c_int, _DOUBLE_P, _DOUBLE_P, ctypes.c_double,
+                                   ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double]
+        lib.rti_free.argtypes = [ctypes.c_void_p]
+        lib.rti_prepare.restype = ctypes.c_int
+        lib.rti_prepare.argtypes = [ctypes.c_void_p, ctypes.c_double, _DOUBLE_P, _DOUBLE_P,
+                                    _DOUBLE_P, ctypes.c_int]
+        lib.rti_feedback.restype = ctypes.c_int
+        lib.rti_feedback.argtypes = [ctypes.c_void_p, _DOUBLE_P, ctypes.c_double, _DOUBLE_P,
+                                     _DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
+        self._lib = lib
+        wt = ocp.weights
+        weights = np.array([wt.slack, wt.torque, wt.integral])
+        scales = np.concatenate([ocp.w_scale[ocp.x_index[0]],
+                                 [ocp.w_scale[ocp.u_index[0, U.torque_mod]],
+                                  ocp.w_scale[ocp.u_index[0, U.eps_fl]]]])
+        self._handle = lib.rti_create(d.n, _ptr(weights), _ptr(scales), float(torque_damping),
+                                      HPIPM_MODES[hpipm_mode], int(iter_max), float(tol),
+                                      float(mu0))
+        if not self._handle:
+            raise SolverError("rti_create failed (out of memory)")
+        self._x = np.zeros((d.n + 1, X.size))
+        self._t = np.zeros(d.n)
+        self._eps = np.zeros((d.n, 2))
+        self._info = np.zeros(3)
+        self._p = np.zeros((d.n, P.size))
+        self.last_prepare_s = 0.0
+        self.last_feedback_s = 0.0
+        self._prepared = False
+
+    def __del__(self) -> None:
+        handle = getattr(self, "_handle", None)
+        if handle:
+            self._lib.rti_free(handle)
+            self._handle = None
+
+    # --------------------------------------------------------------- phases
+    def prepare(self, torque_driver: float, stage_params: np.ndarray, xs: np.ndarray,
+                torques: np.ndarray, *, rollout: bool) -> bool:
+        """Linearise at (xs, torques); with ``rollout``, at the simulation from xs[0].
+
+        Returns False when the linearisation is not finite.
+        """
+        start = time.perf_counter()
+        self._x[:] = xs
+        self._t[:] = torques
+        self._p[:] = stage_params
+        ok = self._lib.rti_prepare(self._handle, float(torque_driver), _ptr(self._p),
+                                   _ptr(self._x), _ptr(self._t), int(rollout)) == 0
+        self.last_prepare_s = time.perf_counter() - start
+        return ok
+
+    def feedback(self, x_in: np.ndarray, torque_driver: float) -> tuple[int, int]:
+        """Solve with x_0 = x_in; returns (HPIPM status, iterations); the plan is updated."""
+        start = time.perf_counter()
+        x_in = np.ascontiguousarray(x_in, dtype=float)
+        status = self._lib.rti_feedback(self._handle, _ptr(x_in), float(torque_driver),
+                                        _ptr(self._x), _ptr(self._t), _ptr(self._eps),
+                                        _ptr(self._info))
+        self.last_feedback_s = time.perf_counter() - start
+        return int(status), int(self._info[1])
+
+    # --------------------------------------------------------------- the solver interface
+    def solve(self, params: np.ndarray, lbw: np.ndarray, ubw: np.ndarray,
+              w0: np.ndarray) -> SolveResult:
+        """One RTI step from the warm start ``w0`` (rolled out from x_in), physical units."""
+        d = self.ocp.dims
+        x_in = params[: d.nx]
+        torque_driver = float(params[d.nx])
+        stage_params = params[d.nx + 1:].reshape(d.n, P.size)
+        xs, us = self.ocp.split(w0)
+        xs = xs.copy()
+        xs[0] = x_in
+        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))
+                and np.all(np.isfinite(params))):
+            return self._result(False, "non_finite_input", 0)
+        if not self.prepare(torque_driver, stage_params, xs, us[:, U.torque_mod], rollout=True):
+            return self._result(False, "non_finite_linearisation", 0)
+        self._prepared = False
+        status, iterations = self.feedback(x_in, torque_driver)
+        ok = status == 0
+        return self._result(ok, "ok" if ok else f"hpipm_status:{status}", iterations)
+
+    # --------------------------------------------------------------- the classic split
+    def prepare_next(self, torque_driver: float, stage_params: np.ndarray, xs: np.ndarray,
+                     torques: np.ndarray) -> None:
+        """Preparation for the next step, before its state is known: linearise at the
+        shifted plan (no rollout). :meth:`solve_prepared` then only sets x_0 and solves."""
+        self._prepared = bool(np.all(np.isfinite(xs)) and np.all(np.isfinite(torques))
+                              and self.prepare(torque_driver, stage_params, xs, torques,
+                                               rollout=False))
+
+    @property
+    def prepared(self) -> bool:
+        """True when :meth:`prepare_next` ran since the last solve."""
+        return getattr(self, "_prepared", False)
+
+    def solve_prepared(self, x_in: np.ndarray, torque_driver: float) -> SolveResult:
+        """Feedback phase of the split: x_0 = x_in on the prepared QP."""
+        self._prepared = False
+        self.last_prepare_s, prepare_s = 0.0, self.last_prepare_s
+        if not np.all(np.isfinite(x_in)):
+            return self._result(False, "non_finite_input", 0)
+        status, iterations = self.feedback(x_in, torque_driver)
+        ok = status == 0
+        result = self._result(ok, "ok" if ok else f"hpipm_status:{status}", iterations)
+        result.prepare_s = prepare_s
+        result.solve_time_s = prepare_s + self.last_feedback_s
+        return result
+
+    def _result(self, ok: bool, status: str, iterations: int) -> SolveResult:
+        us = np.zeros((self.ocp.dims.n, U.size))
+        us[:, U.torque_mod] = self._t
+        us[:, [U.eps_fl, U.eps_fr]] = self._eps
+        w = self.ocp.join(self._x, us)
+        finite = bool(np.all(np.isfinite(w)))
+        return SolveResult(w=w, success=ok and finite, status=status if finite else "non_finite",
+                           solve_time_s=self.last_prepare_s + self.last_feedback_s,
+                           iterations=iterations, cost=float("nan"),
+                           prepare_s=self.last_prepare_s, feedback_s=self.last_feedback_s)
+
+
+def _ptr(array: np.ndarray) -> "ctypes._Pointer[ctypes.c_double]":
+    if array.dtype != np.float64 or not array.flags["C_CONTIGUOUS"]:
+        raise SolverError("internal: arrays handed to the C solver must be contiguous float64")
+    return array.ctypes.data_as(_DOUBLE_P)
