@@ -53,6 +53,6 @@ def test_bad_controller_value_is_named(tmp_path: Path) -> None:
     path = _edited(tmp_path, "controller.yaml", "fraction_of_peak: 0.85", "fraction_of_peak: 3")
     with pytest.raises(ConfigError, match=r"reference_slip.fraction_of_peak=3 outside"):
         load_controller_settings(path)
-    path = _edited(tmp_path, "controller.yaml", "kind: rti", "kind: magic")
+    path = _edited(tmp_path, "controller.yaml", "kind: fast", "kind: magic")
     with pytest.raises(ConfigError, match="solver.kind='magic'"):
         load_controller_settings(path)
