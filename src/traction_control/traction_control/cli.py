@@ -59,9 +59,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from traction_control.sim.demo import run_demo
+    if args.inprocess:
+        from traction_control.sim.demo import run_demo
 
-    run_demo(Path(args.out), show_progress=not args.quiet)
+        run_demo(Path(args.out), show_progress=not args.quiet)
+        return 0
+    from traction_control.graph.demo import run_graph_demo
+
+    run_graph_demo(Path(args.out), mode=args.mode, configurations=tuple(args.configurations),
+                   preset=args.preset, show_progress=not args.quiet)
+    print(f"wrote {args.out}/report.md, fig3_compare.png and per configuration metrics.json, "
+          "trace.csv, fig3.png")
     return 0
 
 
@@ -113,11 +121,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.set_defaults(func=_cmd_sweep)
 
-    p = sub.add_parser("demo", help="the step-mu experiment in every configuration, with report",
-                       description="Run the step-mu experiment for passive, nmpc, preview and "
-                       "preview-nocomp with both presets; write per-run results, comparison "
-                       "plots and report.md.")
+    p = sub.add_parser("demo", help="the step-mu experiment through the ROS 2 node graph",
+                       description="Start every node as its own process and run the step-mu "
+                       "experiment through the graph for each configuration; write per "
+                       "configuration metrics.json, trace.csv and fig3.png, a comparison plot "
+                       "and report.md. --inprocess: the in-process demo instead (passive, nmpc, "
+                       "preview, preview-nocomp with both presets).")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep (deterministic, default) or realtime (wall-clock rates)")
+    p.add_argument("--configurations", nargs="+", choices=CONFIGURATIONS,
+                   default=["passive", "nmpc", "preview"], metavar="CONFIGURATION",
+                   help="configurations to run (default: passive nmpc preview)")
+    p.add_argument("--preset", choices=PRESETS, default=None,
+                   help="Table 1 settings (default: controller.yaml's choice)")
+    p.add_argument("--inprocess", action="store_true",
+                   help="run the in-process demo (no ROS) instead of the node graph")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
 

@@ -201,6 +201,10 @@ class GraphSession:
                 raise GraphError(f"no progress for {self.spec.stall_timeout_s:.0f} s at step "
                                  f"{done}/{total}; node messages: {self.monitor.messages}")
         self.finished_at = time.monotonic()
+        self.monitor.spin_for(0.6)  # the final status of every node (period 0.25 s)
+        with open(self.out_dir / "diagnostics.json", "w", encoding="utf-8") as stream:
+            json.dump({name: {"message": self.monitor.messages.get(name, ""), **values}
+                       for name, values in sorted(self.monitor.status.items())}, stream, indent=2)
 
     def summary(self) -> dict[str, Any]:
         """The plant's run.json."""

@@ -78,12 +78,13 @@ class FrictionMapServer(Node):
                                 extra=lambda: {"map": self.map_source,
                                                "map_version": str(self.version)})
         self.diag.watch = InputWatch(self, {"state": self.params["input_timeout_s"]})
+        control = qos.control_profile(bool(self.params["lockstep"]))
         self.preview_pub = self.diag.endpoint(self.create_publisher(
-            FrictionPreviewMsg, topics.FRICTION_PREVIEW, qos.CONTROL))
+            FrictionPreviewMsg, topics.FRICTION_PREVIEW, control))
         self.map_pub = self.diag.endpoint(self.create_publisher(
             FrictionMapMsg, topics.FRICTION_MAP, qos.LATCHED))
         self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,
-                                                    self.on_state, qos.CONTROL))
+                                                    self.on_state, control))
         self.diag.endpoint(self.create_subscription(FrictionMapMsg, topics.V2X_FRICTION_MAP,
                                                     self.on_v2x_map, qos.LATCHED))
         self.publish_map()

@@ -65,16 +65,17 @@ class NmpcController(Node):
         timeout = self.params["input_timeout_s"]
         self.diag.watch = InputWatch(self, {n: timeout for n in
                                             ("state", "predicted", "preview", "driver")})
+        control = qos.control_profile(self.lockstep)
         self.command_pub = self.diag.endpoint(
-            self.create_publisher(TorqueCommand, topics.TORQUE_COMMAND, qos.CONTROL))
+            self.create_publisher(TorqueCommand, topics.TORQUE_COMMAND, control))
         self.debug_pub = self.diag.endpoint(
-            self.create_publisher(ControllerDebug, topics.CONTROLLER_DEBUG, qos.CONTROL))
+            self.create_publisher(ControllerDebug, topics.CONTROLLER_DEBUG, control))
         for msg_type, topic, callback in (
                 (DriverRequest, topics.DRIVER_REQUEST, self.on_driver),
                 (VehicleState, topics.VEHICLE_STATE, self.on_state),
                 (FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview),
                 (PredictedState, topics.PREDICTED_STATE, self.on_predicted)):
-            self.diag.endpoint(self.create_subscription(msg_type, topic, callback, qos.CONTROL))
+            self.diag.endpoint(self.create_subscription(msg_type, topic, callback, control))
         self.create_timer(timeout / 2.0, self.watchdog)
         self.diag.values.update(ready="true", state="running",
                                 configuration=context.configuration)

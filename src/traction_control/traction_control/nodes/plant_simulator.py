@@ -105,20 +105,21 @@ class PlantSimulator(Node):
         self.started_at = 0.0
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=self.report)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        sensor_qos = qos.sensor_profile(reliable=self.lockstep)
+        sensor_qos = qos.sensor_profile(self.lockstep)
+        control = qos.control_profile(self.lockstep)
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
         self.wheels_pub = self.diag.endpoint(self.create_publisher(WheelSpeeds, topics.WHEEL_SPEEDS, sensor_qos))
         self.imu_pub = self.diag.endpoint(self.create_publisher(Imu, topics.IMU, sensor_qos))
         self.powertrain_pub = self.diag.endpoint(
             self.create_publisher(PowertrainState, topics.POWERTRAIN_STATE, sensor_qos))
         self.driver_pub = self.diag.endpoint(
-            self.create_publisher(DriverRequest, topics.DRIVER_REQUEST, qos.CONTROL))
+            self.create_publisher(DriverRequest, topics.DRIVER_REQUEST, control))
         self.diag.endpoint(self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND,
-                                                    self.on_command, qos.CONTROL))
+                                                    self.on_command, control))
         self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,
-                                                    self.on_state, qos.CONTROL))
+                                                    self.on_state, control))
         self.diag.endpoint(self.create_subscription(FrictionPreview, topics.FRICTION_PREVIEW,
-                                                    self.on_preview, qos.CONTROL))
+                                                    self.on_preview, control))
         self.create_service(Trigger, "~/start", self.on_start)
         if self.lockstep:
             self.create_timer(0.005, self.lockstep_watchdog, clock=steady)
@@ -238,13 +239,13 @@ class PlantSimulator(Node):
         fresh = self.latest is not None and now - self.latest[2] <= self.params["command_timeout_s"]
         if fresh:
             stamp_ns, torque, _ = self.latest  # type: ignore[misc]
-            self.timing.applied(stamp_ns == self.sample_ns)
+            self.timing.applied(self.sample_ns, stamp_ns == self.sample_ns)
             self.use_controller()
             if torque > self.torque_driver:
                 self.diag.count("commands_clamped_to_driver")
                 torque = self.torque_driver
         else:
-            self.timing.applied(False)
+            self.timing.applied(self.sample_ns, False)
             torque = self.revert()
         self.advance(torque)
 
@@ -265,6 +266,8 @@ class PlantSimulator(Node):
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)
             self.recorder.trace().write_csv(Path(out) / "trace.csv")
+            if not self.lockstep:
+                self.timing.write_csv(Path(out) / "timing.csv")
             with open(Path(out) / "run.json", "w", encoding="utf-8") as stream:
                 json.dump(self.summary, stream, indent=2)
         self.diag.values["state"] = self.state

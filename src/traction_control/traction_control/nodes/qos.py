@@ -5,7 +5,8 @@
   the plant waits for every step's command, so a lost sample would stall a step until the
   plant's timeout: lockstep therefore makes them reliable (``reliable_sensors``).
 * the control chain (state, preview, prediction, driver request, command, debug):
-  reliable, keep last 10, volatile.
+  reliable, volatile; keep last 1 in realtime (a stale estimate is never worth processing,
+  and a queue would only add latency), keep last 10 in lockstep (nothing may be dropped).
 * maps (``/friction/map``, ``/v2x/friction_map``): reliable, transient local, depth 1
   (latched: a node that starts late still gets the current map).
 * ``/diagnostics``: reliable, keep last 50.
@@ -20,6 +21,9 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 SENSOR = qos_profile_sensor_data
 CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+CONTROL_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -31,10 +35,15 @@ CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                    durability=DurabilityPolicy.VOLATILE)
 
 
-def sensor_profile(reliable: bool) -> QoSProfile:
-    """The profile of the sensor streams: sensor data, or reliable for lockstep.
+def sensor_profile(lockstep: bool) -> QoSProfile:
+    """The profile of the sensor streams: sensor data, or reliable in lockstep.
 
     Args:
-        reliable: True in lockstep, where every sample must arrive.
+        lockstep: True in lockstep, where every sample must arrive.
     """
-    return CONTROL if reliable else SENSOR
+    return CONTROL if lockstep else SENSOR
+
+
+def control_profile(lockstep: bool) -> QoSProfile:
+    """The profile of the control chain: keep last 10 in lockstep, last 1 in realtime."""
+    return CONTROL if lockstep else CONTROL_LATEST

@@ -23,9 +23,14 @@ EXIT_CONFIG_ERROR = 2
 
 
 def make_executor() -> Executor:
-    """The executor nodes spin in: single-threaded, or rclpy's EventsExecutor when
-    ``TRACTION_EXECUTOR=events``."""
-    if os.environ.get("TRACTION_EXECUTOR", "single") == "events":
+    """The executor nodes spin in: rclpy's EventsExecutor (about half the CPU time of the
+    SingleThreadedExecutor per message here), or ``TRACTION_EXECUTOR=single`` for that one.
+
+    Both are spun with ``spin_once`` in a loop that ends on shutdown (Ctrl-C, SIGTERM): the
+    EventsExecutor's own ``spin()`` neither fired steady-clock timers nor ended on signals
+    in rclpy 7.1.6.
+    """
+    if os.environ.get("TRACTION_EXECUTOR", "events") == "events":
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
     return SingleThreadedExecutor()
@@ -53,7 +58,8 @@ def run_node(node_class: type[Node], executable: str,
         node = node_class()
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except TractionError as exc:

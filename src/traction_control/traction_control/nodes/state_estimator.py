@@ -46,9 +46,10 @@ class StateEstimator(Node):
             "refused_samples": str(self.estimator.rejected)})
         self.diag.watch = InputWatch(self, {name: self.params["input_timeout_s"]
                                             for name in SENSORS})
-        sensor_qos = qos.sensor_profile(reliable=bool(self.params["lockstep"]))
+        sensor_qos = qos.sensor_profile(bool(self.params["lockstep"]))
+        control = qos.control_profile(bool(self.params["lockstep"]))
         self.publisher = self.diag.endpoint(
-            self.create_publisher(VehicleState, topics.VEHICLE_STATE, qos.CONTROL))
+            self.create_publisher(VehicleState, topics.VEHICLE_STATE, control))
         for name, msg_type, topic in (("wheels", WheelSpeeds, topics.WHEEL_SPEEDS),
                                       ("imu", Imu, topics.IMU),
                                       ("powertrain", PowertrainState, topics.POWERTRAIN_STATE)):

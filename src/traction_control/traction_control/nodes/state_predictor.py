@@ -56,14 +56,15 @@ class StatePredictor(Node):
         timeout = self.params["input_timeout_s"]
         self.diag.watch = InputWatch(self, {"state": timeout, "preview": timeout,
                                             "command": timeout})
+        control = qos.control_profile(self.lockstep)
         self.publisher = self.diag.endpoint(
-            self.create_publisher(PredictedState, topics.PREDICTED_STATE, qos.CONTROL))
+            self.create_publisher(PredictedState, topics.PREDICTED_STATE, control))
         self.diag.endpoint(self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND,
-                                                    self.on_command, qos.CONTROL))
+                                                    self.on_command, control))
         self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,
-                                                    self.on_state, qos.CONTROL))
+                                                    self.on_state, control))
         self.diag.endpoint(self.create_subscription(FrictionPreview, topics.FRICTION_PREVIEW,
-                                                    self.on_preview, qos.CONTROL))
+                                                    self.on_preview, control))
         self.diag.values.update(ready="true", state="running")
         self.diag.set_status(OK, "ready")
 

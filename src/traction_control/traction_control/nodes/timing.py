@@ -9,8 +9,10 @@
 
 from __future__ import annotations
 
+import csv
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -25,11 +27,13 @@ class TimingStats:
     def __init__(self, step_s: float) -> None:
         self.step_s = step_s
         self._published: dict[int, float] = {}
+        self.latency_by_stamp: dict[int, float] = {}
         self.latencies_s: list[float] = []
         self.intervals_s: list[float] = []
         self._last_tick: float | None = None
         self.on_time = 0
         self.misses = 0
+        self.ticks: list[tuple[float, int | None, bool]] = []  # (monotonic, sample ns, on time)
 
     def published(self, stamp_ns: int) -> None:
         """A sample went out now."""
@@ -40,6 +44,7 @@ class TimingStats:
         sent = self._published.pop(stamp_ns, None)
         if sent is not None:
             self.latencies_s.append(now - sent)
+            self.latency_by_stamp[stamp_ns] = now - sent
 
     def tick(self, now: float) -> None:
         """The plant's timer fired at ``now`` (monotonic [s])."""
@@ -47,8 +52,9 @@ class TimingStats:
             self.intervals_s.append(now - self._last_tick)
         self._last_tick = now
 
-    def applied(self, on_time: bool) -> None:
-        """At a tick: was the command for the previous sample there?"""
+    def applied(self, sample_ns: int | None, on_time: bool) -> None:
+        """At a tick: was the command for the previous sample ``sample_ns`` there?"""
+        self.ticks.append((self._last_tick or math.nan, sample_ns, on_time))
         if on_time:
             self.on_time += 1
         else:
@@ -69,3 +75,17 @@ class TimingStats:
                 "jitter_ms_p99": pct(dev, 99), "deadline_misses": self.misses,
                 "deadline_ticks": self.on_time + self.misses,
                 "commands_timed": int(lat.size)}
+
+    def write_csv(self, path: Path) -> None:
+        """One row per tick: time, interval, the sample it closed, on time, its latency."""
+        with open(path, "w", newline="", encoding="utf-8") as stream:
+            writer = csv.writer(stream)
+            writer.writerow(("tick_s", "interval_ms", "sample_time_s", "on_time", "latency_ms"))
+            start = self.ticks[0][0] if self.ticks else 0.0
+            previous = math.nan
+            for tick, sample_ns, on_time in self.ticks:
+                latency = self.latency_by_stamp.get(sample_ns, math.nan) if sample_ns else math.nan
+                writer.writerow((f"{tick - start:.6f}", f"{(tick - previous) * 1e3:.3f}",
+                                 f"{(sample_ns or 0) * 1e-9:.6f}", int(on_time),
+                                 f"{latency * 1e3:.3f}"))
+                previous = tick

@@ -1,0 +1,144 @@
+"""``traction demo``: the step-mu experiment through the ROS 2 node graph.
+
+For each configuration a fresh graph (five node processes on an isolated domain) runs the
+scenario; the plant's trace becomes ``DIR/<configuration>/{metrics.json, trace.csv, fig3.png}``
+exactly as ``traction sim`` writes them, plus the nodes' logs, parameters, final diagnostics
+and (realtime) per-tick timing. Then a comparison plot and ``DIR/report.md`` with the paper's
+numbers, and the graph's timing: realtime factor in lockstep; sensor-to-command latency,
+jitter and deadline misses in realtime.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import threading
+from pathlib import Path
+from typing import Any, Iterator
+
+from tqdm import tqdm
+
+from traction_control.analysis.plots import plot_runs
+from traction_control.analysis.report import write_step_mu_report
+from traction_control.analysis.trace import Trace
+from traction_control.graph.session import GraphSession, GraphSpec
+from traction_control.sim.experiment import Setup, write_run
+
+DEMO_CONFIGURATIONS = ("passive", "nmpc", "preview")
+TIMING_KEYS = ("realtime_factor", "wall_time_s", "latency_ms_p50", "latency_ms_p99",
+               "latency_ms_max", "jitter_ms_std", "jitter_ms_p99", "deadline_misses",
+               "deadline_ticks", "steps_driver_torque", "command_timeouts")
+
+
+class _TerminateAsInterrupt:
+    """SIGTERM raises KeyboardInterrupt while active, so the nodes are stopped either way."""
+
+    def __enter__(self) -> "_TerminateAsInterrupt":
+        self._previous = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._raise)
+        return self
+
+    @staticmethod
+    def _raise(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+
+def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None) -> dict[str, Any]:
+    """Run one configuration through the graph; write its results; return metrics + timing."""
+    setup = Setup.load(preset=spec.preset, solver=spec.solver)
+    with GraphSession(spec, out_dir) as session:
+        if bar is not None:
+            bar.set_postfix_str("starting nodes")
+        session.wait_ready()
+        session.start()
+        if bar is not None:
+            bar.set_postfix_str(f"running (domain {session.domain_id})")
+
+        def progress(done: int, total: int) -> None:
+            if bar is not None:
+                bar.total = total
+                bar.n = done
+                bar.refresh()
+        session.wait_finished(progress)
+        result = session.result()
+        summary = session.summary()
+    timing = {k: summary[k] for k in TIMING_KEYS if k in summary}
+    return write_run(result, out_dir, extra={
+        "preset": setup.controller.preset, "solver": setup.controller.solver.kind,
+        "runner": "ros2 graph", "timing_mode": spec.mode, **timing})
+
+
+def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
+                   configurations: tuple[str, ...] = DEMO_CONFIGURATIONS,
+                   scenario: str = "step-mu", preset: str | None = None,
+                   show_progress: bool = True) -> dict[str, dict[str, Any]]:
+    """Run ``configurations`` through the graph; write per-run results, plot and report.
+
+    Returns:
+        Metrics (with timing) per configuration.
+    """
+    preset_name = Setup.load(preset=preset).controller.preset
+    results: dict[str, dict[str, Any]] = {}
+    traces = {}
+    with _TerminateAsInterrupt():
+        for configuration in configurations:
+            spec = GraphSpec(configuration, mode=mode, scenario=scenario, preset=preset)
+            with tqdm(desc=f"{configuration} ({mode})", unit="step",
+                      disable=not show_progress) as bar:
+                results[configuration] = run_configuration(spec, out_dir / configuration, bar=bar)
+            traces[configuration] = Trace.read_csv(out_dir / configuration / "trace.csv")
+    plot_runs(traces, out_dir / "fig3_compare.png",
+              f"{scenario} through the ROS 2 graph ({mode}), preset {preset_name}")
+    note = (f"Runs made through the ROS 2 node graph: every node its own process, Fast DDS on "
+            f"loopback, timing mode `{mode}`"
+            + (" (deterministic; equal to `traction sim` to 6 significant digits)."
+               if mode == "lockstep" else " (wall-clock rates)."))
+    write_step_mu_report(out_dir / "report.md", {preset_name: results}, note=note)
+    with open(out_dir / "report.md", "a", encoding="utf-8") as stream:
+        stream.write("\n" + "\n".join(timing_section(results, mode)) + "\n")
+    with open(out_dir / "summary.json", "w", encoding="utf-8") as stream:
+        json.dump(results, stream, indent=2, default=lambda v: None)
+    return results
+
+
+def _f(value: Any, digits: int = 2) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
+
+
+def timing_section(results: dict[str, dict[str, Any]], mode: str) -> Iterator[str]:
+    """The report's section on the graph's timing (one row per configuration)."""
+    yield f"## Timing of the graph ({mode})"
+    yield ""
+    if mode == "lockstep":
+        yield ("Lockstep: the plant publishes `/clock`, then waits for each step's command; "
+               "simulated time advances only when the loop has closed. The realtime factor is "
+               "simulated time / wall time on this machine.")
+        yield ""
+        yield "| configuration | wall time [s] | realtime factor | solve median / max [ms] |"
+        yield "|---|---|---|---|"
+        for name, m in results.items():
+            yield (f"| {name} | {_f(m.get('wall_time_s'))} | {_f(m.get('realtime_factor'))} | "
+                   f"{_f(m.get('solve_ms_median'))} / {_f(m.get('solve_ms_max'))} |")
+    else:
+        yield ("Realtime: the plant integrates on a wall-clock timer at T_s with the latest "
+               "command. Latency: from publishing a sensor sample to receiving the command "
+               "computed for it (five hops and the solve). A deadline miss is a tick at which "
+               "the command for the previous sample had not arrived.")
+        yield ""
+        yield ("| configuration | latency p50 / p99 / max [ms] | jitter std / p99 [ms] | "
+               "deadline misses | driver-torque steps |")
+        yield "|---|---|---|---|---|"
+        for name, m in results.items():
+            yield (f"| {name} | {_f(m.get('latency_ms_p50'))} / {_f(m.get('latency_ms_p99'))} / "
+                   f"{_f(m.get('latency_ms_max'))} | {_f(m.get('jitter_ms_std'))} / "
+                   f"{_f(m.get('jitter_ms_p99'))} | {m.get('deadline_misses', '-')} of "
+                   f"{m.get('deadline_ticks', '-')} | {m.get('steps_driver_torque', 0)} |")
+    yield ""
