@@ -92,6 +92,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fleet(args: argparse.Namespace) -> int:
+    from traction_control.cloud.fleet import run_fleet
+
+    rows = run_fleet(Path(args.out), vehicles=args.vehicles, scenario_name=args.scenario,
+                     show_progress=not args.quiet)
+    for row in rows:
+        print(f"{row['vehicle']:8s} map segments {row['map_segments']:3d}  peak slip FR on low mu "
+              f"{row['peak_slip_fr_low_mu']:.3f}  mean accel {row['mean_accel_low_mu_mps2']:.2f} "
+              f"m/s^2  uploaded {row['uploaded']} (accepted {row['accepted']})")
+    print(f"wrote {args.out}/fleet.json, fleet_peak_slip.png and veh-*/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``traction``."""
     parser = argparse.ArgumentParser(
@@ -139,6 +152,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the in-process demo (no ROS) instead of the node graph")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("fleet", help="K vehicles teach one cloud service the road",
+                       description="Start a cloud friction service (loopback) with an empty "
+                       "map; drive K vehicles one after another through the scenario with the "
+                       "preview controller; each fetches the signed map, drives, and uploads "
+                       "what its wheels felt. Writes per-vehicle results and a peak-slip plot.")
+    p.add_argument("--vehicles", type=int, default=4, help="number of vehicles (>= 1)")
+    p.add_argument("--scenario", default="step-mu", help="scenario name or YAML path")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_fleet)
 
     p = sub.add_parser("bench", help="solver step times, quality and closed-loop speed",
                        description="Measure the fast RTI against the converged reference "

@@ -5,18 +5,17 @@ Connected vehicles act as moving friction sensors (the paper, Sec. 1). Per front
 1. Torque balance (5) gives the longitudinal force the tyre transmits,
    F_x = (T_wh - J domega/dt) / R, with T_wh = T_m G / 2 (6) from the measured motor
    torque and domega/dt from the filtered wheel speed; mu_used = F_x / F_z.
-2. The road's mu follows from the tyre curve of eq. (8)-(12): the mu for which
-   D0 mu sin(C0 atan(B0 sigma / mu)) = mu_used at the measured slip ratio sigma.
-   Where the wheel slips beyond the curve's peak for every plausible mu, the tyre is
-   saturated and mu ~ mu_used / D0 directly.
+2. The road's mu follows from the tyre's curve: the mu for which the tyre data's full
+   Magic Formula at the measured slip ratio and load gives mu_used (the tyre data the
+   reference slip (18) is calibrated with; the controller's simplified fit (8) is
+   accurate only up to about twice the peak slip, and underestimated mu by ~20 % in
+   deep spin).
 3. Confidence: at small slip the force hardly depends on mu (the curve's initial slope
    is the same on every road), so nothing can be told; near and past the peak it can.
-   Confidence is the sensitivity of the modelled force to mu, relative to its value at
-   saturation, times a factor that falls off when the wheel is barely turning, times one
-   that falls off beyond twice the peak slip (the simplified curve is fitted up to
-   there; in deep spin it underestimates mu by ~20 %), and it is zero when the torque
-   balance is not trustworthy (wheel acceleration changing fast, standstill,
-   non-finite samples).
+   Confidence is the sensitivity of the force coefficient to mu, relative to the peak
+   coefficient, times a factor that falls off when the wheel is barely turning, and it
+   is zero when the torque balance is not trustworthy (wheel acceleration changing fast,
+   standstill, non-finite samples).
 
 The estimator is deliberately conservative: only confident samples are worth uploading.
 """
@@ -30,6 +29,8 @@ import numpy as np
 
 from traction_control.estimation.state import VehicleState
 from traction_control.model.internal import InternalModelParams
+from traction_control.model.tire import full_mf_force, sigma_to_kappa
+from traction_control.params import Tire
 
 MU_RANGE = (0.05, 1.5)
 
@@ -59,14 +60,16 @@ class FrictionEstimator:
     """Per-wheel mu estimation from torque balance and slip.
 
     Args:
-        model: internal-model constants (inertia, radius, gear ratio, tyre curve).
+        model: internal-model constants (inertia, radius, gear ratio).
+        tire: the tyre's Magic Formula data.
         accel_filter_s: time constant of the wheel-acceleration filter [s].
         min_speed_mps: below this wheel speed (omega R) nothing is estimated [m/s].
     """
 
-    def __init__(self, model: InternalModelParams, accel_filter_s: float = 0.02,
+    def __init__(self, model: InternalModelParams, tire: Tire, accel_filter_s: float = 0.02,
                  min_speed_mps: float = 1.0) -> None:
         self.model = model
+        self.tire = tire
         self.accel_filter_s = accel_filter_s
         self.min_speed_mps = min_speed_mps
         self._last: tuple[float, np.ndarray] | None = None
@@ -96,38 +99,39 @@ class FrictionEstimator:
             force = (t_wheel - m.inertia * self._domega[side]) / m.radius  # (5)
             mu_used = force / fz if fz > 0 else math.nan
             jerk = abs(self._domega[side] - previous[side]) / dt * m.inertia / m.radius / max(fz, 1.0)
-            mu, confidence = self._invert(mu_used, sigma, omega[side] * m.radius, jerk)
+            mu, confidence = self._invert(mu_used, sigma, fz, omega[side] * m.radius, jerk)
             out.append(FrictionEstimate(state.time_s, state.position_m, mu_used, mu, confidence,
                                         sigma))
         return out[0], out[1]
 
-    def _invert(self, mu_used: float, sigma: float, wheel_speed: float,
+    def _coefficient(self, sigma: float, fz: float, mu: np.ndarray | float) -> np.ndarray:
+        """Force coefficient F_x / F_z of the tyre at slip ratio sigma and load fz on road mu."""
+        kappa = sigma_to_kappa(min(sigma, 0.99))
+        return full_mf_force(kappa, fz, mu, self.tire) / fz
+
+    def _invert(self, mu_used: float, sigma: float, fz: float, wheel_speed: float,
                 jerk: float) -> tuple[float, float]:
         """mu of the tyre curve through (sigma, mu_used), and the confidence in it."""
-        if not (math.isfinite(mu_used) and math.isfinite(sigma)) or mu_used <= 0.0 \
-                or sigma <= 0.0 or wheel_speed < self.min_speed_mps:
+        if not (math.isfinite(mu_used) and math.isfinite(sigma) and math.isfinite(fz)) \
+                or mu_used <= 0.0 or sigma <= 0.0 or fz <= 0.0 \
+                or wheel_speed < self.min_speed_mps:
             return math.nan, 0.0
-        mf = self.model.mf
         mus = self._mu_grid
-        curve = mf.force_coefficient(sigma, mus)  # force coefficient on each road at this slip
+        curve = self._coefficient(sigma, fz, mus)  # force coefficient on each road
         residual = curve - mu_used
         crossing = np.nonzero(np.diff(np.sign(residual)))[0]
         if crossing.size:
             i = int(crossing[0])
             w = residual[i] / (residual[i] - residual[i + 1])
             mu = float(mus[i] + w * (mus[i + 1] - mus[i]))
-        elif np.all(residual < 0):  # even the grippiest road gives less: implausible
+        else:  # above the grippiest road's force, or below the slipperiest: implausible
             return math.nan, 0.0
-        else:  # saturated beyond every curve's peak: the force is the peak
-            mu = float(np.clip(mu_used / mf.d0, *MU_RANGE))
-        # sensitivity of the modelled force to mu at this slip, relative to saturation (D0)
+        # sensitivity of the force coefficient to mu at this slip, relative to the peak
         dmu = 1e-3
-        sensitivity = (mf.force_coefficient(sigma, mu + dmu)
-                       - mf.force_coefficient(sigma, mu - dmu)) / (2 * dmu) / mf.d0
+        peak = self.tire.pDx1 + self.tire.pDx2 * (fz - self.tire.nominal_load_n) / self.tire.nominal_load_n
+        sensitivity = float((self._coefficient(sigma, fz, mu + dmu)
+                             - self._coefficient(sigma, fz, mu - dmu)) / (2 * dmu) / peak)
         speed_factor = min(1.0, (wheel_speed - self.min_speed_mps) / self.min_speed_mps + 0.5)
         steadiness = math.exp(-jerk / 5.0)  # 5 /s of change in mu_used terms
-        beyond_fit = sigma / (2.0 * mf.peak_sigma(mu))
-        fit_factor = 1.0 if beyond_fit <= 1.0 else math.exp(-(beyond_fit - 1.0))
-        confidence = float(np.clip(sensitivity, 0.0, 1.0) * speed_factor * steadiness
-                           * fit_factor)
+        confidence = float(np.clip(sensitivity, 0.0, 1.0) * speed_factor * steadiness)
         return mu, confidence

@@ -60,16 +60,20 @@ class PreviewSampler:
         self.fallback_mu = fallback_mu
 
     def sample(self, fmap: FrictionMap, position_m: float, speed_mps: float,
-               fz_n: np.ndarray, *, preview: bool, dt_delay: float = 0.0) -> FrictionPreview:
+               fz_n: np.ndarray, *, preview: bool, dt_delay: float = 0.0,
+               mu_now: np.ndarray | None = None) -> FrictionPreview:
         """Build the preview at position S(k) [m] and speed V(k) [m/s].
 
         Args:
             fz_n: vertical loads of the left and right front wheels [N].
             preview: True for eq. (19)-(20); False for mu now along the whole horizon.
             dt_delay: delay to compensate with eq. (21) [s]; ignored without preview.
+            mu_now: friction under the wheels now, if known better than from the map
+                (e.g. the on-board estimate); default: the map at S.
         """
         speed = max(float(speed_mps), 0.0)
-        mu_now = fmap.sample(position_m)[:, 0]
+        if mu_now is None:
+            mu_now = fmap.sample(position_m)[:, 0]
         mu_now = np.where(np.isnan(mu_now), self.fallback_mu, mu_now)
         if preview:
             dx_delay = speed * dt_delay  # (21)

@@ -38,11 +38,12 @@ class Setup:
 
 def run(setup: Setup, scenario: Scenario, configuration: str, *,
         controller: TractionController | None = None,
-        progress: Callable[[float], None] | None = None) -> RunResult:
-    """One closed-loop run of ``scenario`` in ``configuration``."""
+        progress: Callable[[float], None] | None = None, **options: Any) -> RunResult:
+    """One closed-loop run of ``scenario`` in ``configuration`` (options as
+    :func:`~traction_control.sim.loop.run_closed_loop`: ``arbiter``, ``on_step``)."""
     return run_closed_loop(setup.vehicle, setup.controller, scenario, configuration,
                            setup.sensors, setup.estimator, controller=controller,
-                           progress=progress)
+                           progress=progress, **options)
 
 
 def write_run(result: RunResult, out_dir: Path, *, extra: dict[str, Any] | None = None,

@@ -17,6 +17,7 @@ from traction_control.control.nmpc import TractionController
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.settings import ControllerSettings
 from traction_control.estimation.speed import EstimatorSettings
+from traction_control.friction.arbiter import FrictionArbiter
 from traction_control.model.plant import Plant, true_slip_ratio
 from traction_control.params import VehicleParams
 from traction_control.sim.scenario import Scenario
@@ -67,7 +68,9 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
                     configuration: str, sensor_settings: SensorSettings,
                     estimator_settings: EstimatorSettings, *,
                     controller: TractionController | None = None,
-                    progress: Callable[[float], None] | None = None) -> RunResult:
+                    progress: Callable[[float], None] | None = None,
+                    arbiter: FrictionArbiter | None = None,
+                    on_step: Callable[[StackOutput], None] | None = None) -> RunResult:
     """Run ``scenario`` with the controller in ``configuration``.
 
     Args:
@@ -75,12 +78,15 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
             plant and to the controller alike (the paper matches tau in both).
         controller: reuse a built controller (same settings and vehicle tau).
         progress: called with the fraction done after every step.
+        arbiter: friction from V2X/file maps policed by the on-board estimate (see
+            :class:`~traction_control.sim.stack.VehicleStack`) instead of the scenario's map.
+        on_step: called with every step's stack output.
     """
     vehicle = scenario.vehicle(base_vehicle)
     plant = Plant(vehicle, scenario.road, PLANT_STEP_S, scenario.initial_speed_mps)
     sensors = Sensors(sensor_settings, scenario.seed)
     stack = VehicleStack(vehicle, settings, configuration, scenario.controller_map,
-                         estimator_settings, scenario.initial_speed_mps, controller)
+                         estimator_settings, scenario.initial_speed_mps, controller, arbiter)
     reference = ReferenceSlipMap(vehicle.tire, settings.reference_slip)
     substeps = int(round(settings.horizon.step_s / PLANT_STEP_S))
     steps = int(round(scenario.duration_s / settings.horizon.step_s))
@@ -91,6 +97,8 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         torque_driver = scenario.driver.torque_request(plant.time_s, motor_speed, pt)
         out = stack.step(sample, torque_driver)
+        if on_step is not None:
+            on_step(out)
         trace.append(**trace_row(plant, out, reference))
         for _ in range(substeps):
             plant.step(out.command.torque_mod)
