@@ -63,7 +63,8 @@ class GraphMonitor:
         for node, endpoints in expected_matches().items():
             values = self.status.get(node)
             if values is None or values.get("ready") != "true":
-                missing.append(f"{node} ({values.get('state', 'starting') if values else 'no status'})")
+                state = values.get("state", "starting") if values else "no status"
+                missing.append(f"{node} ({state})")
                 continue
             for key, count in endpoints.items():
                 if int(values.get(key, "0")) < count:

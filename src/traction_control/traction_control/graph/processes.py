@@ -30,10 +30,21 @@ class GraphError(TractionError):
 
 def node_command(executable: str, module: str) -> list[str]:
     """How to start a node: the ament executable ``<prefix>/lib/traction_control/<name>``
-    when it is installed, else ``python -m <module>``."""
-    path = Path(sys.prefix) / "lib" / PACKAGE / executable
-    if path.is_file() and os.access(path, os.X_OK):
-        return [str(path)]
+    (the package's prefix from the ament index, as ``ros2 run`` finds it, or this venv),
+    else ``python -m <module>``."""
+    prefixes = [Path(sys.prefix)]
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+        try:
+            prefixes.insert(0, Path(get_package_prefix(PACKAGE)))
+        except (PackageNotFoundError, OSError):  # OSError: AMENT_PREFIX_PATH not set
+            pass
+    except ImportError:
+        pass
+    for prefix in prefixes:
+        path = prefix / "lib" / PACKAGE / executable
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
     return [sys.executable, "-m", module]
 
 

@@ -88,7 +88,8 @@ def imu_msg(sample: SensorSample, accel_noise_std_mps2: float) -> Imu:
     return msg
 
 
-def powertrain_msg(sample: SensorSample, motor_speed_radps: float, sequence: int) -> PowertrainState:
+def powertrain_msg(sample: SensorSample, motor_speed_radps: float,
+                   sequence: int) -> PowertrainState:
     """The measured motor torque [N m] and speed [rad/s]."""
     msg = PowertrainState()
     msg.header.stamp = stamp(sample.time_s)
@@ -215,7 +216,8 @@ def predicted_msg(predicted: PredictedState, source: Time, sequence: int) -> Pre
     msg.source_stamp = source
     msg.sequence = sequence
     x = predicted.x_phys
-    msg.torque, msg.omega_fl, msg.omega_fr = float(x[X.torque]), float(x[X.omega_fl]), float(x[X.omega_fr])
+    msg.torque = float(x[X.torque])
+    msg.omega_fl, msg.omega_fr = float(x[X.omega_fl]), float(x[X.omega_fr])
     msg.slip_speed_fl, msg.slip_speed_fr = float(x[X.slip_speed_fl]), float(x[X.slip_speed_fr])
     msg.e_int_increment_fl, msg.e_int_increment_fr = (float(v) for v in predicted.e_int_increment)
     msg.dt_delay = float(predicted.dt_delay)

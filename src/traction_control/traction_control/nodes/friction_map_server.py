@@ -77,7 +77,7 @@ class FrictionMapServer(Node):
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"],
                                 extra=lambda: {"map": self.map_source,
                                                "map_version": str(self.version)})
-        self.diag.watch = InputWatch(self, {"state": self.params["input_timeout_s"]})
+        self.watch = self.diag.watch = InputWatch(self, {"state": self.params["input_timeout_s"]})
         control = qos.control_profile(bool(self.params["lockstep"]))
         self.preview_pub = self.diag.endpoint(self.create_publisher(
             FrictionPreviewMsg, topics.FRICTION_PREVIEW, control))
@@ -131,7 +131,7 @@ class FrictionMapServer(Node):
         if not state.is_finite():
             self.diag.reject(topics.VEHICLE_STATE, "non-finite value")
             return
-        self.diag.watch.received("state")  # type: ignore[union-attr]
+        self.watch.received("state")
         problem = self.map_problem()
         fmap = self.map if self.map is not None else FrictionMap([])
         preview = self.sampler.sample(fmap, state.position_m, state.speed_mps,

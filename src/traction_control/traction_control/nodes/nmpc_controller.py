@@ -63,7 +63,7 @@ class NmpcController(Node):
         self.modes: collections.Counter[str] = collections.Counter()
         self.sequence = 0
         timeout = self.params["input_timeout_s"]
-        self.diag.watch = InputWatch(self, {n: timeout for n in
+        self.watch = self.diag.watch = InputWatch(self, {n: timeout for n in
                                             ("state", "predicted", "preview", "driver")})
         control = qos.control_profile(self.lockstep)
         self.command_pub = self.diag.endpoint(
@@ -89,7 +89,7 @@ class NmpcController(Node):
         if not valid:
             self.diag.reject(topics.DRIVER_REQUEST,
                              f"torque={msg.torque}, pedal={msg.pedal}: treated as 0 N m")
-        self.diag.watch.received("driver")  # type: ignore[union-attr]
+        self.watch.received("driver")
         if self.first_driver_ns is None:
             self.first_driver_ns = self.get_clock().now().nanoseconds
         self.driver_torque = admissible_driver_torque(msg.torque) if valid else 0.0
@@ -105,7 +105,7 @@ class NmpcController(Node):
         if not state.is_finite():
             self.diag.reject(topics.VEHICLE_STATE, "non-finite value")
             return
-        self.diag.watch.received("state")  # type: ignore[union-attr]
+        self.watch.received("state")
         self.offer("state", msg.header.stamp, state)
 
     def on_preview(self, msg: FrictionPreview) -> None:
@@ -115,7 +115,7 @@ class NmpcController(Node):
         if problem:
             self.diag.reject(topics.FRICTION_PREVIEW, problem)
             return
-        self.diag.watch.received("preview")  # type: ignore[union-attr]
+        self.watch.received("preview")
         self.offer("preview", msg.source_stamp, convert.friction_preview(msg))
 
     def on_predicted(self, msg: PredictedState) -> None:
@@ -125,7 +125,7 @@ class NmpcController(Node):
         if not predicted.is_finite():
             self.diag.reject(topics.PREDICTED_STATE, "non-finite value")
             return
-        self.diag.watch.received("predicted")  # type: ignore[union-attr]
+        self.watch.received("predicted")
         self.offer("predicted", msg.source_stamp, predicted)
 
     def offer(self, name: str, stamp: Any, value: Any) -> None:
@@ -143,7 +143,7 @@ class NmpcController(Node):
 
     def fresh_driver_torque(self) -> float:
         """The latest driver request, or 0 N m when it is stale [N m]."""
-        if self.diag.watch.age_s("driver") > self.params["input_timeout_s"]:  # type: ignore[union-attr]
+        if self.watch.age_s("driver") > self.params["input_timeout_s"]:
             return 0.0
         return self.driver_torque
 
@@ -191,7 +191,7 @@ class NmpcController(Node):
     def watchdog(self) -> None:
         """Report whether the controller is stepping or passing the driver's torque through."""
         if self.inputs_stale():
-            stale = ",".join(self.diag.watch.stale()) or "no complete input set"  # type: ignore[union-attr]
+            stale = ",".join(self.watch.stale()) or "no complete input set"
             self.diag.set_status(WARN, f"passthrough: stale inputs: {stale}")
         else:
             self.diag.set_status(OK, "running")
@@ -202,8 +202,8 @@ class NmpcController(Node):
         out["solver_failures"] = str(self.controller.failures)
         if self.solve_ms:
             ms = np.array(self.solve_ms)
-            out.update(solve_ms_p50=f"{np.median(ms):.3f}", solve_ms_p99=f"{np.percentile(ms, 99):.3f}",
-                       solve_ms_max=f"{ms.max():.3f}")
+            out.update(solve_ms_p50=f"{np.median(ms):.3f}",
+                       solve_ms_p99=f"{np.percentile(ms, 99):.3f}", solve_ms_max=f"{ms.max():.3f}")
         return out
 
 

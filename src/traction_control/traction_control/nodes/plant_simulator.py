@@ -108,7 +108,8 @@ class PlantSimulator(Node):
         sensor_qos = qos.sensor_profile(self.lockstep)
         control = qos.control_profile(self.lockstep)
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
-        self.wheels_pub = self.diag.endpoint(self.create_publisher(WheelSpeeds, topics.WHEEL_SPEEDS, sensor_qos))
+        self.wheels_pub = self.diag.endpoint(
+            self.create_publisher(WheelSpeeds, topics.WHEEL_SPEEDS, sensor_qos))
         self.imu_pub = self.diag.endpoint(self.create_publisher(Imu, topics.IMU, sensor_qos))
         self.powertrain_pub = self.diag.endpoint(
             self.create_publisher(PowertrainState, topics.POWERTRAIN_STATE, sensor_qos))
@@ -214,7 +215,8 @@ class PlantSimulator(Node):
             self.diag.values["reverted_at_monotonic_s"] = repr(self.reverted_at)
             self.diag.set_status(WARN, "no torque command: applying the driver's torque")
         self.diag.count("steps_driver_torque")
-        self.recorder.applied(self.sample_ns, self.torque_driver, self.torque_driver)  # type: ignore[arg-type]
+        if self.sample_ns is not None:
+            self.recorder.applied(self.sample_ns, self.torque_driver, self.torque_driver)
         return self.torque_driver
 
     def use_controller(self) -> None:

@@ -44,7 +44,7 @@ class StateEstimator(Node):
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=lambda: {
             "dropped_incomplete_samples": str(self.matcher.dropped),
             "refused_samples": str(self.estimator.rejected)})
-        self.diag.watch = InputWatch(self, {name: self.params["input_timeout_s"]
+        self.watch = self.diag.watch = InputWatch(self, {name: self.params["input_timeout_s"]
                                             for name in SENSORS})
         sensor_qos = qos.sensor_profile(bool(self.params["lockstep"]))
         control = qos.control_profile(bool(self.params["lockstep"]))
@@ -65,7 +65,7 @@ class StateEstimator(Node):
         if not convert.finite_sensor(msg):
             self.diag.reject(topic, "non-finite value")
             return
-        self.diag.watch.received(name)  # type: ignore[union-attr]
+        self.watch.received(name)
         complete = self.matcher.put(name, convert.nanoseconds(msg.header.stamp), msg)
         if complete is None:
             return

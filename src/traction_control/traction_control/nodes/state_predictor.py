@@ -54,7 +54,7 @@ class StatePredictor(Node):
             "dt_delay_s": repr(self.predictor.dt_delay),
             "dropped_incomplete_sets": str(self.matcher.dropped)})
         timeout = self.params["input_timeout_s"]
-        self.diag.watch = InputWatch(self, {"state": timeout, "preview": timeout,
+        self.watch = self.diag.watch = InputWatch(self, {"state": timeout, "preview": timeout,
                                             "command": timeout})
         control = qos.control_profile(self.lockstep)
         self.publisher = self.diag.endpoint(
@@ -75,7 +75,7 @@ class StatePredictor(Node):
         if not state.is_finite():
             self.diag.reject(topics.VEHICLE_STATE, "non-finite value")
             return
-        self.diag.watch.received("state")  # type: ignore[union-attr]
+        self.watch.received("state")
         self.offer("state", convert.nanoseconds(msg.header.stamp), (state, msg.header.stamp))
 
     def on_preview(self, msg: FrictionPreview) -> None:
@@ -85,7 +85,7 @@ class StatePredictor(Node):
         if problem:
             self.diag.reject(topics.FRICTION_PREVIEW, problem)
             return
-        self.diag.watch.received("preview")  # type: ignore[union-attr]
+        self.watch.received("preview")
         self.offer("preview", convert.nanoseconds(msg.source_stamp), convert.friction_preview(msg))
 
     def offer(self, name: str, stamp_ns: int, value: Any) -> None:
@@ -111,7 +111,7 @@ class StatePredictor(Node):
         if problem:
             self.diag.reject(topics.TORQUE_COMMAND, problem)
             return
-        self.diag.watch.received("command")  # type: ignore[union-attr]
+        self.watch.received("command")
         self.last_command_ns = stamp_ns
         self.predictor.record_command(convert.seconds(msg.source_stamp), float(msg.torque_mod))
         if self.awaiting_command is not None and stamp_ns >= self.awaiting_command:

@@ -1,0 +1,239 @@
+"""The nodes' glue without processes: message conversion, trace recording, matching, params."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.exceptions import InvalidParameterValueException  # noqa: F401  (rclpy importable)
+
+from traction_control.control.predictor import DelayPredictor
+from traction_control.control.reference_slip import ReferenceSlipMap
+from traction_control.control.command import TorqueCommand
+from traction_control.errors import FrictionMapError
+from traction_control.estimation.speed import SpeedEstimator
+from traction_control.friction.map import FrictionMap, FrictionSegment
+from traction_control.friction.preview import PreviewSampler
+from traction_control.graph.topology import GRAPH, NODES, expected_matches, markdown_table
+from traction_control.model.plant import Plant
+from traction_control.nodes import convert
+from traction_control.nodes.matching import StampMatcher
+from traction_control.nodes.params import CONFIGURATION, INPUT_TIMEOUT, ParamSpec
+from traction_control.nodes.recording import TraceRecorder
+from traction_control.nodes.timing import TimingStats
+from traction_control.sim.experiment import Setup
+from traction_control.sim.loop import PLANT_STEP_S, trace_row
+from traction_control.sim.scenario import load_scenario
+from traction_control.sim.sensors import Sensors
+from traction_control.sim.stack import VehicleStack, compensated_delay
+
+
+@pytest.fixture(scope="module")
+def setup() -> Setup:
+    return Setup.load(preset="experiment")
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("step-mu")
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Bit-for-bit equal arrays of the same shape."""
+    return a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def test_stamps_are_within_one_ulp_of_the_plant_time() -> None:
+    for steps in range(0, 100_000, 7):
+        time_s = steps * PLANT_STEP_S
+        back = convert.seconds(convert.stamp(time_s))
+        assert abs(back - time_s) <= math.ulp(time_s), steps
+    t = convert.stamp(12.345678901)
+    assert (t.sec, t.nanosec) == (12, 345678901)
+    assert convert.nanoseconds(t) == 12_345_678_901
+
+
+def test_state_preview_prediction_and_command_cross_the_edge_unchanged(setup, scenario) -> None:
+    vehicle = scenario.vehicle(setup.vehicle)
+    plant = Plant(vehicle, scenario.road, PLANT_STEP_S, 3.0)
+    for _ in range(40):
+        plant.step(150.0)
+    sample = Sensors(setup.sensors, 4).sample(plant)
+    state = SpeedEstimator(vehicle, setup.estimator, 3.0).update(sample)
+    assert state is not None
+    back = convert.vehicle_state(convert.vehicle_state_msg(state, 7))
+    assert dataclasses.astuple(back)[1:] == dataclasses.astuple(state)[1:]
+    assert abs(back.time_s - state.time_s) <= math.ulp(state.time_s)
+
+    hz = setup.controller.horizon
+    sampler = PreviewSampler(ReferenceSlipMap(vehicle.tire, setup.controller.reference_slip),
+                             hz.horizon_steps, hz.step_s)
+    preview = sampler.sample(scenario.controller_map, 0.9, 8.0, np.array([3900.0, 3950.0]),
+                             preview=True, dt_delay=compensated_delay("preview", vehicle))
+    msg = convert.preview_msg(preview, convert.stamp(state.time_s), 3, mode=0)
+    back_preview = convert.friction_preview(msg)
+    for field in ("distances_m", "mu", "sigma_ref", "mu_now", "sigma_ref_now"):
+        assert _same(getattr(back_preview, field), getattr(preview, field)), field
+    assert (back_preview.dt_delay, back_preview.dx_delay, back_preview.preview) == \
+        (preview.dt_delay, preview.dx_delay, True)
+    assert np.any(preview.mu[0] < 1.0) and preview.mu[0, 0] == 1.0  # the step is ahead
+    assert convert.preview_problem(msg, hz.horizon_steps + 1) == ""
+    assert "points" in convert.preview_problem(msg, hz.horizon_steps + 2)
+    msg.mu_right[3] = math.nan
+    assert convert.preview_problem(msg, hz.horizon_steps + 1) == "non-finite value"
+
+    from traction_control.control.nmpc import make_model
+    predictor = DelayPredictor(make_model(vehicle, setup.controller), 0.02,
+                               hz.integration_step_s, setup.controller.integrator)
+    predictor.record_command(state.time_s - 0.02, 120.0)
+    predicted = predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
+    assert predicted.dt_delay > 0.0
+    back_predicted = convert.predicted_state(convert.predicted_msg(predicted, msg.source_stamp, 1))
+    assert _same(back_predicted.x_phys, predicted.x_phys)
+    assert _same(back_predicted.e_int_increment, predicted.e_int_increment)
+    assert (back_predicted.dt_delay, back_predicted.dx_delay, back_predicted.speed_mps,
+            back_predicted.position_m) == (predicted.dt_delay, predicted.dx_delay,
+                                           predicted.speed_mps, predicted.position_m)
+
+    for mode, status in (("preview", "ok"), ("fallback", "failed"), ("passthrough", "not_run")):
+        command = TorqueCommand(state.time_s, 87.25, 212.0, mode, status, 0.0031, 4)
+        cmsg = convert.command_msg(command, msg.source_stamp, 9)
+        assert convert.command_problem(cmsg) == ""
+        again = convert.torque_command(cmsg)
+        assert (again.torque_mod, again.torque_driver, again.mode, again.solver_status,
+                again.solve_time_s, again.solver_failures) == (87.25, 212.0, mode, status,
+                                                               0.0031, 4)
+    cmsg.torque_mod = math.nan
+    assert convert.command_problem(cmsg) == "non-finite torque"
+    cmsg.torque_mod = -1.0
+    assert "< 0" in convert.command_problem(cmsg)
+
+
+def test_friction_map_round_trip_and_refusal() -> None:
+    fmap = FrictionMap([FrictionSegment(0.0, 1.0, 1.0, 0.9),
+                        FrictionSegment(1.0, 50.0, 0.3, 0.35, confidence=0.8, source="v2x",
+                                        valid_until_s=120.5)], default_mu=0.8)
+    msg = convert.friction_map_msg(fmap, road_id="r1", source="test", version=2,
+                                   now=convert.stamp(3.0))
+    back = convert.friction_map(msg)
+    assert back.segments == fmap.segments and back.default_mu == 0.8
+    msg.segments[1].mu_left = 2.5
+    with pytest.raises(FrictionMapError, match="mu_left=2.5"):
+        convert.friction_map(msg)
+    msg.segments[1].mu_left = math.nan
+    with pytest.raises(FrictionMapError, match="not finite"):
+        convert.friction_map(msg)
+
+
+def test_recorded_rows_equal_the_in_process_trace_rows(setup, scenario) -> None:
+    """Truth at the sample + stack columns joined later == sim.loop.trace_row."""
+    vehicle = scenario.vehicle(setup.vehicle)
+    plant = Plant(vehicle, scenario.road, PLANT_STEP_S, 0.0)
+    sensors = Sensors(setup.sensors, scenario.seed)
+    stack = VehicleStack(vehicle, setup.controller, "nmpc", scenario.controller_map,
+                         setup.estimator)
+    reference = ReferenceSlipMap(vehicle.tire, setup.controller.reference_slip)
+    recorder = TraceRecorder(reference)
+    expected = []
+    substeps = int(round(setup.controller.horizon.step_s / PLANT_STEP_S))
+    for _ in range(12):
+        sample = sensors.sample(plant)
+        stamp_ns = convert.nanoseconds(convert.stamp(plant.time_s))
+        recorder.truth(stamp_ns, plant)
+        torque_driver = scenario.driver.torque_request(
+            plant.time_s, vehicle.powertrain.gear_ratio * 0.5 * plant.omega[:2].sum(),
+            vehicle.powertrain)
+        out = stack.step(sample, torque_driver)
+        expected.append(trace_row(plant, out, reference))
+        recorder.preview(stamp_ns, out.preview)
+        recorder.command(stamp_ns, out.command)
+        recorder.estimate(stamp_ns, out.state)
+        for _ in range(substeps):
+            plant.step(out.command.torque_mod)
+    trace = recorder.trace()
+    assert recorder.missing() == {"rows_without_command": 0, "rows_without_estimate": 0}
+    assert any(row["solver_ok"] == 1 for row in expected)
+    for column in expected[0]:
+        assert _same(trace[column], np.array([row[column] for row in expected],
+                                             dtype=float)), column
+
+
+def test_stamp_matcher_joins_by_stamp_whatever_the_order() -> None:
+    matcher = StampMatcher(("state", "preview"))
+    assert matcher.put("preview", 20, "p20") is None
+    assert matcher.put("state", 10, "s10") is None
+    assert matcher.put("state", 20, "s20") == {"preview": "p20", "state": "s20"}
+    assert matcher.dropped == 1  # stamp 10 can never complete now
+    assert matcher.put("preview", 10, "p10") is None  # older than the last released
+    assert matcher.dropped == 2 and matcher.pending() == 0
+
+
+def test_parameter_specs_refuse_out_of_range_wrong_type_and_unknown_choices() -> None:
+    assert INPUT_TIMEOUT.problem(0.1) == ""
+    assert "outside [0.001, 10.0]" in INPUT_TIMEOUT.problem(-1.0)
+    assert "expected a floating-point number" in INPUT_TIMEOUT.problem(1)
+    assert "expected one of" in CONFIGURATION.problem("bogus")
+    assert CONFIGURATION.problem("preview-nocomp") == ""
+    descriptor = INPUT_TIMEOUT.descriptor()
+    assert descriptor.floating_point_range[0].from_value == 0.001
+    assert descriptor.floating_point_range[0].to_value == 10.0
+    assert not descriptor.read_only and CONFIGURATION.descriptor().read_only
+    assert ParamSpec("n", 3, "count", limits=(1, 9)).descriptor().integer_range[0].to_value == 9
+
+
+def test_timing_stats_percentiles_and_deadlines() -> None:
+    stats = TimingStats(0.005)
+    for k in range(100):
+        stats.published(k)
+    sent = {k: stats._published[k] for k in range(100)}
+    for k in range(100):
+        stats.command(k, sent[k] + 0.001 * (1 + k % 10))
+    for k, tick in enumerate(np.arange(0.0, 0.1, 0.005) + 0.0002 * (np.arange(20) % 2)):
+        stats.tick(float(tick))
+        stats.applied(k, on_time=k % 4 != 0)
+    summary = stats.summary()
+    assert summary["latency_ms_p50"] == pytest.approx(5.5)
+    assert summary["latency_ms_max"] == pytest.approx(10.0)
+    assert summary["deadline_misses"] == 5 and summary["deadline_ticks"] == 20
+    assert summary["jitter_ms_p99"] == pytest.approx(0.2, abs=1e-9)
+
+
+def test_topology_names_every_node_and_matches_are_consistent() -> None:
+    names = {t.name for t in GRAPH}
+    assert {"/vehicle/wheel_speeds", "/vehicle/imu", "/powertrain/state", "/driver/torque_request",
+            "/vehicle/state", "/traction/friction_preview", "/traction/predicted_state",
+            "/powertrain/torque_command", "/traction/controller_debug", "/friction/map",
+            "/diagnostics", "/clock"} <= names
+    matches = expected_matches()
+    assert set(matches) == set(NODES)
+    assert matches["state_estimator"]["pub /vehicle/state"] == 4
+    assert matches["nmpc_controller"]["sub /traction/predicted_state"] == 1
+    assert markdown_table().count("\n") == len(GRAPH) + 1
+
+
+def _setup_nodes(repo: Path) -> list[str]:
+    tree = ast.parse((repo / "src/traction_control/setup.py").read_text(encoding="utf-8"))
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "NODES"
+                                                for t in node.targets):
+            return [name for name, _ in ast.literal_eval(node.value)]
+    raise AssertionError("setup.py has no NODES")
+
+
+def test_launch_file_starts_every_node_with_the_parameter_file(repo: Path) -> None:
+    path = repo / "src/traction_control/launch/traction_control.launch.py"
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
+               and isinstance(n.value, str)}
+    functions = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+    imports = {(n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+               for a in n.names}
+    assert "generate_launch_description" in functions
+    assert ("launch_ros.actions", "Node") in imports
+    assert set(_setup_nodes(repo)) == set(NODES) <= strings
+    assert "traction_control.yaml" in strings and (repo / "config/traction_control.yaml").is_file()
+    assert {"configuration", "lockstep", "use_sim_time", "params_file"} <= strings

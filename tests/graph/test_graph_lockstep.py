@@ -1,0 +1,82 @@
+"""Lockstep: the graph of five node processes gives the in-process loop's numbers.
+
+This is what proves the wiring: every block runs in its own process, every number crosses
+Fast DDS as float64, and the metrics equal those of ``traction_control.sim.experiment.run``
+to 6 significant digits (in practice to about 1e-13; stamps are integer nanoseconds).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from traction_control.analysis.metrics import compute_metrics
+from traction_control.graph.session import GraphSession, GraphSpec
+from traction_control.paths import scenario_file
+from traction_control.sim.experiment import Setup, run
+from traction_control.sim.scenario import load_scenario
+
+SIGNIFICANT = 6
+
+
+def _agree(a: float, b: float) -> bool:
+    """Equal to SIGNIFICANT significant digits (NaN equals NaN)."""
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return abs(a - b) <= 0.5 * 10 ** (1 - SIGNIFICANT) * max(abs(a), abs(b), 1e-300)
+
+
+def _delayed_step_mu(directory: Path) -> str:
+    """step-mu with a 40 ms powertrain delay, so the predictor compensates a real delay."""
+    data = yaml.safe_load(scenario_file("step-mu").read_text(encoding="utf-8"))
+    data["powertrain"] = {"delay_s": 0.04}
+    path = directory / "step-mu-delay40.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize("configuration,delayed", [("nmpc", False), ("preview", False),
+                                                   ("preview", True)],
+                         ids=["nmpc", "preview", "preview-delay40ms"])
+def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
+                                               tmp_path: Path) -> None:
+    scenario_name = _delayed_step_mu(tmp_path) if delayed else "step-mu"
+    spec = GraphSpec(configuration, mode="lockstep", scenario=scenario_name)
+    with GraphSession(spec, tmp_path / "graph") as session:
+        session.wait_ready()
+        session.start()
+        started = time.monotonic()
+        session.wait_finished()
+        wall_s = time.monotonic() - started
+        graph = session.result()
+        summary = session.summary()
+    scenario = load_scenario(scenario_name)
+    reference = run(Setup.load(), scenario, configuration)
+    expected = compute_metrics(reference.trace, reference.solver_failures)
+    measured = compute_metrics(graph.trace, graph.solver_failures)
+
+    # every step closed through the graph: no timeouts, no missing commands or estimates
+    assert summary["steps"] == len(reference.trace) == len(graph.trace)
+    assert summary.get("command_timeouts", 0) == 0
+    assert summary.get("steps_driver_torque", 0) == 0
+    assert summary["rows_without_command"] == 0 and summary["rows_without_estimate"] == 0
+    compared = [k for k in expected if not k.startswith("solve_ms")]
+    different = {k: (expected[k], measured[k]) for k in compared
+                 if not _agree(expected[k], measured[k])}
+    assert not different, f"lockstep metrics differ from the in-process run: {different}"
+    assert expected["peak_slip_fr"] > 0.0 and expected["steps"] > 400
+    # and the whole trace, column by column (solver wall times aside)
+    for column in reference.trace.arrays():
+        if column != "solve_ms":
+            np.testing.assert_allclose(graph.trace[column], reference.trace[column],
+                                       rtol=1e-9, atol=1e-12, err_msg=column)
+    if delayed:
+        assert summary["sim_time_s"] == pytest.approx(scenario.duration_s)
+    print(f"\n{configuration}{' delay 40 ms' if delayed else ''}: lockstep wall {wall_s:.2f} s "
+          f"for {summary['sim_time_s']:.2f} s simulated, realtime factor "
+          f"{summary['realtime_factor']:.2f}")
