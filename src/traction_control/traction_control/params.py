@@ -170,18 +170,23 @@ class Powertrain:
     motor_max_power_w: float = bounded(1e3, 1e6, "peak motor power [W]")
     motor_max_speed_radps: float = bounded(10.0, 3000.0, "motor speed where torque ends [rad/s]")
 
-    def envelope_nm(self, motor_speed_radps: float) -> float:
+    def envelope_nm(self, motor_speed_radps: Any, ops: Any = None) -> Any:
         """Peak motor torque available at ``motor_speed_radps`` [N m].
 
         Constant torque up to the base speed P_max/T_max, constant power above,
         zero at and beyond the maximum speed.
+
+        Args:
+            ops: :mod:`traction_control.model.mathops` namespace for arrays or CasADi
+                symbols; plain floats by default.
         """
-        speed = abs(motor_speed_radps)
-        if speed >= self.motor_max_speed_radps:
-            return 0.0
-        if speed * self.motor_max_torque_nm <= self.motor_max_power_w:
-            return self.motor_max_torque_nm
-        return self.motor_max_power_w / speed
+        if ops is None:
+            from traction_control.model.mathops import SCALAR as ops
+        speed = ops.fabs(motor_speed_radps)
+        constant_power = self.motor_max_power_w / ops.max(speed, 1e-9)
+        torque = ops.if_else(speed * self.motor_max_torque_nm <= self.motor_max_power_w,
+                             self.motor_max_torque_nm, constant_power)
+        return ops.if_else(speed >= self.motor_max_speed_radps, 0.0, torque)
 
 
 @register

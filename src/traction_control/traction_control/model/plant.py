@@ -17,18 +17,23 @@ What it has that the controller's model (eq. 1-18) leaves out:
 
 Per-wheel friction comes from the ground-truth road (front wheels at S, rear wheels
 at S - wheelbase). Integration: classical RK4 at a fixed step (0.5 ms by default),
-well inside the stability limit of the fastest tyre-wheel mode (about 40 Hz).
+well inside the stability limit of the fastest tyre-wheel mode (about 40 Hz). The
+dynamics (:func:`plant_rhs`) are written once against :mod:`~traction_control.model.mathops`
+and run as generated C, one call per integration step.
 """
 
 from __future__ import annotations
 
 import collections
 import dataclasses
+from typing import Any
 
-
+import casadi as ca
 import numpy as np
 
+from traction_control.control.codegen import compile_functions
 from traction_control.friction.map import FrictionMap
+from traction_control.model.mathops import CASADI
 from traction_control.model.tire import full_mf_force, relaxation_length, slip_stiffness
 from traction_control.params import VehicleParams
 
@@ -62,6 +67,98 @@ class PlantOutputs:
     mu: np.ndarray          # per wheel [-]
 
 
+def plant_rhs(y: Any, torque_in: Any, mu: Any, vehicle: VehicleParams,
+              ops: Any = CASADI) -> tuple[Any, Any, Any, Any, Any]:
+    """Right-hand side of the plant, dy/dt, for one state (CasADi symbols by default).
+
+    Args:
+        y: state (see :class:`PlantIndex`).
+        torque_in: the motor torque request reaching the powertrain now (after the delay) [N m].
+        mu: road friction under fl, fr, rl, rr [-].
+
+    Returns:
+        (dy, tyre forces per wheel [N], acceleration [m/s^2], vertical loads per wheel [N],
+        delivered motor torque [N m]).
+    """
+    b, w, pt, tire = vehicle.body, vehicle.wheels, vehicle.powertrain, vehicle.tire
+    r = w.radius_m
+    v = y[Y.speed]
+    g2, jm = pt.gear_ratio**2, pt.motor_inertia_kgm2
+    # front pair through the open differential: motor speed = G (w_L + w_R) / 2
+    front_inv = np.linalg.inv(np.array([[w.front_inertia_kgm2 + jm * g2 / 4.0, jm * g2 / 4.0],
+                                        [jm * g2 / 4.0, w.front_inertia_kgm2 + jm * g2 / 4.0]]))
+    static = [0.5 * b.mass_kg * b.gravity_mps2 * b.front_weight_fraction] * 2 \
+        + [0.5 * b.mass_kg * b.gravity_mps2 * (1.0 - b.front_weight_fraction)] * 2
+    transfer = b.mass_kg * b.cog_height_m / b.wheelbase_m / 2.0
+    signs = (-1.0, -1.0, 1.0, 1.0)  # load leaves the front axle when accelerating
+    omega = [y[2 + i] for i in range(4)]
+    kappa = [y[6 + i] for i in range(4)]
+    fz, force, d_kappa, rolling = [], [], [], []
+    for i in range(4):
+        fz_i = ops.max(static[i] + signs[i] * transfer * y[Y.accel_lag], 50.0)
+        slip_speed = omega[i] * r - v
+        # relaxation length model: sigma_k dk/dt + |V| k = V_sx, with carcass damping
+        deflection_rate = slip_speed - ops.fabs(v) * kappa[i]
+        d_kappa.append(deflection_rate / relaxation_length(fz_i, tire, ops))
+        kappa_eff = kappa[i] + tire.carcass_damping_nspm * deflection_rate \
+            / slip_stiffness(fz_i, tire, ops)
+        force.append(full_mf_force(kappa_eff, fz_i, mu[i], tire, ops))
+        rolling.append(b.rolling_resistance * fz_i * r * ops.tanh(omega[i] * r / 0.05))
+        fz.append(fz_i)
+    motor_speed = pt.gear_ratio * 0.5 * (omega[0] + omega[1])
+    envelope = pt.envelope_nm(motor_speed, ops)
+    torque = ops.min(y[Y.torque], envelope)
+    t_wheel = pt.efficiency * pt.gear_ratio * torque / 2.0
+    net = [-force[i] * r - rolling[i] for i in range(4)]
+    d_omega = [front_inv[0, 0] * (net[0] + t_wheel) + front_inv[0, 1] * (net[1] + t_wheel),
+               front_inv[1, 0] * (net[0] + t_wheel) + front_inv[1, 1] * (net[1] + t_wheel),
+               net[2] / w.rear_inertia_kgm2, net[3] / w.rear_inertia_kgm2]
+    drag = 0.5 * b.air_density_kgpm3 * b.drag_area_m2 * v * ops.fabs(v)
+    accel = (force[0] + force[1] + force[2] + force[3] - drag) / b.mass_kg
+    d_torque = (ops.min(ops.max(torque_in, 0.0), envelope) - y[Y.torque]) / pt.time_constant_s
+    d_accel = (accel - y[Y.accel_lag]) / b.pitch_time_constant_s
+    dy = ca.vertcat(accel, v, *d_omega, *d_kappa, d_torque, d_accel)
+    return dy, ca.vertcat(*force), accel, ca.vertcat(*fz), torque
+
+
+_FUNCTIONS: dict[tuple[VehicleParams, float, bool], tuple[dict[str, ca.Function], str]] = {}
+BATCHES = (10, 50)  # plant_steps_<n>: one control step of either preset at 0.5 ms
+
+
+def plant_functions(vehicle: VehicleParams, dt: float,
+                    use_codegen: bool = True) -> tuple[dict[str, ca.Function], str]:
+    """Compiled ``plant_substep`` (y, T_in, mu) -> y+ (RK4 over dt), ``plant_steps_<n>``
+    (y, T_in[n], mu) -> y after each of n substeps (the same substep, accumulated), and
+    ``plant_outputs`` (y, T_in, mu) -> (delivered torque, motor speed, acceleration,
+    loads, forces)."""
+    key = (vehicle, dt, use_codegen)
+    if key not in _FUNCTIONS:
+        y = ca.SX.sym("y", Y.size)
+        t_in = ca.SX.sym("t_in")
+        mu = ca.SX.sym("mu", 4)
+        dy, force, accel, fz, torque = plant_rhs(y, t_in, mu, vehicle)
+        f = ca.Function("plant_rhs", [y, t_in, mu], [dy])
+        k1 = dy
+        k2 = f(y + 0.5 * dt * k1, t_in, mu)
+        k3 = f(y + 0.5 * dt * k2, t_in, mu)
+        k4 = f(y + dt * k3, t_in, mu)
+        step = ca.Function("plant_substep", [y, t_in, mu],
+                           [y + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        motor_speed = vehicle.powertrain.gear_ratio * 0.5 * (y[2] + y[3])
+        outputs = ca.Function("plant_outputs", [y, t_in, mu],
+                              [torque, motor_speed, accel, fz, force])
+        batches = []
+        for n in BATCHES:
+            y0 = ca.MX.sym("y0", Y.size)
+            t_seq = ca.MX.sym("t_in", 1, n)
+            mu_mx = ca.MX.sym("mu", 4)
+            batches.append(ca.Function(f"plant_steps_{n}", [y0, t_seq, mu_mx],
+                                       [step.mapaccum(n)(y0, t_seq, ca.repmat(mu_mx, 1, n))]))
+        _FUNCTIONS[key] = compile_functions([step, *batches, outputs], "plant",
+                                            use_codegen=use_codegen)
+    return _FUNCTIONS[key]
+
+
 class Plant:
     """Ground-truth vehicle.
 
@@ -70,27 +167,17 @@ class Plant:
         road: ground-truth friction per side along the road.
         dt: integration step [s].
         initial_speed_mps: V at t = 0 (wheels rolling freely at that speed).
+        use_codegen: run the dynamics as generated C (cached), else in CasADi's VM.
     """
 
     def __init__(self, vehicle: VehicleParams, road: FrictionMap, dt: float = 5e-4,
-                 initial_speed_mps: float = 0.0) -> None:
+                 initial_speed_mps: float = 0.0, use_codegen: bool = True) -> None:
         self.vehicle = vehicle
         self.road = road
         self.dt = dt
-        b, w, pt = vehicle.body, vehicle.wheels, vehicle.powertrain
-        self._r = w.radius_m
-        g2 = pt.gear_ratio**2
-        jm = pt.motor_inertia_kgm2
-        # Front pair through the open differential: motor speed = G (w_L + w_R) / 2.
-        mass_matrix = np.array([[w.front_inertia_kgm2 + jm * g2 / 4.0, jm * g2 / 4.0],
-                                [jm * g2 / 4.0, w.front_inertia_kgm2 + jm * g2 / 4.0]])
-        self._front_inv = np.linalg.inv(mass_matrix)
-        self._rear_inertia = w.rear_inertia_kgm2
-        self._static_fz = np.array([0.5 * b.mass_kg * b.gravity_mps2 * b.front_weight_fraction] * 2
-                                   + [0.5 * b.mass_kg * b.gravity_mps2 * (1 - b.front_weight_fraction)] * 2)
-        self._transfer = b.mass_kg * b.cog_height_m / b.wheelbase_m / 2.0
-        self._sign_transfer = np.array([-1.0, -1.0, 1.0, 1.0])
-        self._delay_steps = int(round(pt.delay_s / dt))
+        self._r = vehicle.wheels.radius_m
+        self._fn, self.origin = plant_functions(vehicle, dt, use_codegen)
+        self._delay_steps = int(round(vehicle.powertrain.delay_s / dt))
         self._queue: collections.deque[float] = collections.deque(
             [0.0] * self._delay_steps, maxlen=self._delay_steps or None)
         self.steps = 0
@@ -98,51 +185,34 @@ class Plant:
         self.y[Y.speed] = initial_speed_mps
         self.y[Y.omega] = initial_speed_mps / self._r
         self._torque_input = 0.0
+        self._mu_cache: tuple[float, float, np.ndarray] | None = None  # (lo, hi, mu) of S
+        bounds = sorted({b for seg in road.segments for b in (seg.start_m, seg.end_m)})
+        self._bounds = np.array(bounds, dtype=float)
 
-    # ------------------------------------------------------------------ dynamics
+    def _constant_range(self, position_m: float) -> tuple[float, float]:
+        """The stretch of S around ``position_m`` where no wheel meets a map boundary."""
+        wheelbase = self.vehicle.body.wheelbase_m
+        lo, hi = -np.inf, np.inf
+        for offset in (0.0, wheelbase):
+            x = position_m - offset
+            i = int(np.searchsorted(self._bounds, x, side="right"))
+            if i > 0:
+                lo = max(lo, self._bounds[i - 1] + offset)
+            if i < self._bounds.size:
+                hi = min(hi, self._bounds[i] + offset)
+        return lo, hi
+
     def _wheel_mu(self, position_m: float) -> np.ndarray:
+        cache = self._mu_cache
+        if cache is not None and cache[0] <= position_m < cache[1]:
+            return cache[2]
         front = self.road.sample(position_m)[:, 0]
         rear = self.road.sample(position_m - self.vehicle.body.wheelbase_m)[:, 0]
         mu = np.array([front[0], front[1], rear[0], rear[1]])
-        return np.where(np.isnan(mu), 1.0, mu)
-
-    def _loads(self, accel_lag: float) -> np.ndarray:
-        return np.maximum(self._static_fz + self._sign_transfer * self._transfer * accel_lag, 50.0)
-
-    def _derivative(self, y: np.ndarray, torque_in: float, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        veh = self.vehicle
-        b, pt, tire = veh.body, veh.powertrain, veh.tire
-        v = y[Y.speed]
-        omega = y[Y.omega]
-        kappa = y[Y.kappa]
-        fz = self._loads(y[Y.accel_lag])
-        slip_speed = omega * self._r - v
-        # relaxation length model: sigma_k dk/dt + |V| k = V_sx
-        sigma_k = relaxation_length(fz, tire)
-        deflection_rate = slip_speed - abs(v) * kappa
-        d_kappa = deflection_rate / sigma_k
-        kappa_eff = kappa + tire.carcass_damping_nspm * deflection_rate / slip_stiffness(fz, tire)
-        force = full_mf_force(kappa_eff, fz, mu, tire)
-        motor_speed = pt.gear_ratio * 0.5 * (omega[0] + omega[1])
-        envelope = pt.envelope_nm(motor_speed)
-        torque = min(y[Y.torque], envelope)
-        t_wheel = pt.efficiency * pt.gear_ratio * torque / 2.0
-        rolling = b.rolling_resistance * fz * self._r * np.tanh(omega * self._r / 0.05)
-        net = -force * self._r - rolling
-        d_omega = np.empty(4)
-        d_omega[:2] = self._front_inv @ (net[:2] + t_wheel)
-        d_omega[2:] = net[2:] / self._rear_inertia
-        drag = 0.5 * b.air_density_kgpm3 * b.drag_area_m2 * v * abs(v)
-        accel = (force.sum() - drag) / b.mass_kg
-        d_torque = (min(max(torque_in, 0.0), envelope) - y[Y.torque]) / pt.time_constant_s
-        dy = np.empty(Y.size)
-        dy[Y.speed] = accel
-        dy[Y.position] = v
-        dy[Y.omega] = d_omega
-        dy[Y.kappa] = d_kappa
-        dy[Y.torque] = d_torque
-        dy[Y.accel_lag] = (accel - y[Y.accel_lag]) / b.pitch_time_constant_s
-        return dy, force, accel
+        mu = np.where(np.isnan(mu), 1.0, mu)
+        lo, hi = self._constant_range(position_m)
+        self._mu_cache = (lo, hi, mu)
+        return mu
 
     # ------------------------------------------------------------------ stepping
     def step(self, torque_command_nm: float) -> None:
@@ -154,14 +224,31 @@ class Plant:
             delayed = float(torque_command_nm)
         self._torque_input = delayed
         mu = self._wheel_mu(self.y[Y.position])
-        h = self.dt
-        y = self.y
-        k1 = self._derivative(y, delayed, mu)[0]
-        k2 = self._derivative(y + 0.5 * h * k1, delayed, mu)[0]
-        k3 = self._derivative(y + 0.5 * h * k2, delayed, mu)[0]
-        k4 = self._derivative(y + h * k3, delayed, mu)[0]
-        self.y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self.y = np.asarray(self._fn["plant_substep"](self.y, delayed, mu)).ravel()
         self.steps += 1
+
+    def advance(self, torque_command_nm: float, substeps: int) -> None:
+        """``substeps`` calls of :meth:`step` with the same command, in one compiled call
+        when no wheel can reach a friction boundary meanwhile (bit-identical results:
+        the same substep code, accumulated)."""
+        mu = self._wheel_mu(self.y[Y.position])
+        reach = (abs(self.y[Y.speed]) + 20.0) * substeps * self.dt
+        if substeps not in BATCHES or not (self._mu_cache[0] <= self.y[Y.position]
+                                           and self.y[Y.position] + reach < self._mu_cache[1]):
+            for _ in range(substeps):
+                self.step(torque_command_nm)
+            return
+        inputs = np.zeros(substeps)
+        for i in range(substeps):
+            if self._delay_steps:
+                inputs[i] = self._queue[0]
+                self._queue.append(float(torque_command_nm))
+            else:
+                inputs[i] = float(torque_command_nm)
+        states = np.asarray(self._fn[f"plant_steps_{substeps}"](self.y, inputs, mu))
+        self.y = states[:, -1].copy()
+        self._torque_input = float(inputs[substeps - 1])
+        self.steps += substeps
 
     @property
     def time_s(self) -> float:
@@ -171,13 +258,11 @@ class Plant:
     def outputs(self) -> PlantOutputs:
         """Ground-truth quantities at the current state."""
         mu = self._wheel_mu(self.y[Y.position])
-        _, force, accel = self._derivative(self.y, self._torque_input, mu)
-        pt = self.vehicle.powertrain
-        motor_speed = pt.gear_ratio * 0.5 * (self.y[Y.omega][0] + self.y[Y.omega][1])
-        torque = min(self.y[Y.torque], pt.envelope_nm(motor_speed))
+        torque, motor_speed, accel, fz, force = self._fn["plant_outputs"](
+            self.y, self._torque_input, mu)
         return PlantOutputs(motor_torque_nm=float(torque), motor_speed_radps=float(motor_speed),
-                            accel_mps2=float(accel), fz_n=self._loads(self.y[Y.accel_lag]),
-                            force_n=force, mu=mu)
+                            accel_mps2=float(accel), fz_n=np.asarray(fz).ravel(),
+                            force_n=np.asarray(force).ravel(), mu=mu)
 
     @property
     def speed_mps(self) -> float:

@@ -20,42 +20,44 @@ from typing import Any
 
 import numpy as np
 
+from traction_control.model.mathops import NUMPY
 from traction_control.params import Tire
 
 
-def full_mf_force(kappa: Any, fz: Any, mu: Any, tire: Tire) -> Any:
+def full_mf_force(kappa: Any, fz: Any, mu: Any, tire: Tire, ops: Any = NUMPY) -> Any:
     """Pure longitudinal force of the Pacejka 2002 Magic Formula [N].
 
     Args:
-        kappa: practical longitudinal slip [-] (float or array).
+        kappa: practical longitudinal slip [-] (float, array or CasADi symbol).
         fz: vertical load [N], > 0.
         mu: road friction scaling lambda_mu [-], > 0.
         tire: Magic Formula coefficients.
+        ops: :mod:`traction_control.model.mathops` namespace matching the arguments.
 
     Returns:
         F_x [N], positive in traction.
     """
-    fz = np.maximum(fz, 1.0)
+    fz = ops.max(fz, 1.0)
     dfz = (fz - tire.nominal_load_n) / tire.nominal_load_n
     c = tire.pCx1
     d = mu * (tire.pDx1 + tire.pDx2 * dfz) * fz
-    e = np.minimum((tire.pEx1 + tire.pEx2 * dfz + tire.pEx3 * dfz**2)
-                   * (1.0 - tire.pEx4 * np.sign(kappa)), 1.0)
-    k = slip_stiffness(fz, tire)
+    e = ops.min((tire.pEx1 + tire.pEx2 * dfz + tire.pEx3 * dfz**2)
+                * (1.0 - tire.pEx4 * ops.sign(kappa)), 1.0)
+    k = slip_stiffness(fz, tire, ops)
     b = k / (c * d)
     bk = b * kappa
-    return d * np.sin(c * np.arctan(bk - e * (bk - np.arctan(bk))))
+    return d * ops.sin(c * ops.atan(bk - e * (bk - ops.atan(bk))))
 
 
-def slip_stiffness(fz: Any, tire: Tire) -> Any:
+def slip_stiffness(fz: Any, tire: Tire, ops: Any = NUMPY) -> Any:
     """Longitudinal slip stiffness K_x = dF_x/dkappa at kappa = 0 [N] (independent of mu)."""
     dfz = (fz - tire.nominal_load_n) / tire.nominal_load_n
-    return fz * (tire.pKx1 + tire.pKx2 * dfz) * np.exp(tire.pKx3 * dfz)
+    return fz * (tire.pKx1 + tire.pKx2 * dfz) * ops.exp(tire.pKx3 * dfz)
 
 
-def relaxation_length(fz: Any, tire: Tire) -> Any:
+def relaxation_length(fz: Any, tire: Tire, ops: Any = NUMPY) -> Any:
     """Longitudinal relaxation length sigma_kappa = K_x / carcass stiffness [m]."""
-    return slip_stiffness(fz, tire) / tire.carcass_stiffness_npm
+    return slip_stiffness(fz, tire, ops) / tire.carcass_stiffness_npm
 
 
 def full_mf_peak_kappa(fz: float, mu: float, tire: Tire) -> float:

@@ -100,8 +100,7 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         if on_step is not None:
             on_step(out)
         trace.append(**trace_row(plant, out, reference))
-        for _ in range(substeps):
-            plant.step(out.command.torque_mod)
+        plant.advance(out.command.torque_mod, substeps)
         if progress is not None:
             progress((k + 1) / steps)
     return RunResult(trace=trace, solver_failures=stack.controller.failures,
