@@ -112,6 +112,7 @@ class ProcessGroup:
 
     def __init__(self) -> None:
         self.processes: dict[str, NodeProcess] = {}
+        self.expected_exits: set[str] = set()
 
     def start(self, name: str, command: Sequence[str], env: dict[str, str],
               log_path: Path) -> NodeProcess:
@@ -128,9 +129,16 @@ class ProcessGroup:
         """
         for process in self.processes.values():
             code = process.popen.poll()
-            if code is not None:
+            if code is not None and process.name not in self.expected_exits:
                 raise GraphError(f"node {process.name} exited with status {code}; last output "
                                  f"({process.log_path}):\n{process.log_tail()}")
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> NodeProcess:
+        """Send ``sig`` to one node on purpose (its exit is then not an error)."""
+        process = self.processes[name]
+        self.expected_exits.add(name)
+        process.signal(sig)
+        return process
 
     def stop(self, grace_s: float = 5.0) -> dict[str, int]:
         """Stop every node: SIGINT, then SIGTERM, then SIGKILL; returns the exit statuses."""

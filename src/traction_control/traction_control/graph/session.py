@@ -174,13 +174,11 @@ class GraphSession:
                 raise GraphError(f"timed out after {timeout_s:.0f} s waiting for {what}")
             self.spin_for(0.05)
 
-    def wait_finished(self, progress: Callable[[int, int], None] | None = None,
-                      check_alive: bool = True) -> None:
+    def wait_finished(self, progress: Callable[[int, int], None] | None = None) -> None:
         """Wait until the plant has finished the scenario and written its outputs.
 
         Args:
             progress: called with (steps done, total) as they advance.
-            check_alive: False when a test has killed a node on purpose.
 
         Raises:
             GraphError: a node died, or no progress for ``stall_timeout_s``.
@@ -189,8 +187,7 @@ class GraphSession:
         last, last_change = -1, time.monotonic()
         while self.monitor.plant().get("state") != "finished" \
                 or not (self.out_dir / "run.json").is_file():
-            if check_alive:
-                self.processes.check_alive()
+            self.processes.check_alive()
             self.monitor.spin_for(0.1)
             done, total = self.step()
             if done != last:

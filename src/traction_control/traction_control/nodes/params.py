@@ -9,6 +9,10 @@ answered with ``successful=False`` and the same message, and the node keeps runn
 
 Values live in :class:`ParameterTable`: ``table["command_timeout_s"]`` is always the current,
 validated value.
+
+On the command line, a parameter that the file sets in a node's own section is overridden with
+the node's name in front (``-p plant_simulator:command_timeout_s:=0.1``): ROS 2 gives a node's
+own section precedence over plain ``-p name:=value``, which applies to every node (``/**``).
 """
 
 from __future__ import annotations
@@ -122,11 +126,9 @@ class ParameterTable(Mapping[str, Value]):
         try:
             declared = node.declare_parameters(
                 "", [(s.name, s.default, s.descriptor()) for s in self._specs.values()])
-        except InvalidParameterTypeException as exc:
-            raise NodeParameterError(f"{self._node_name}: parameter {exc.parameter.name}: "
-                                     f"{exc}") from None
-        except (InvalidParameterValueException, ParameterException) as exc:
-            raise NodeParameterError(f"{self._node_name}: {_reason(exc)}") from None
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterException) as exc:
+            raise NodeParameterError(f"parameter refused: {_reason(exc)}") from None
         for parameter in declared:
             self._values[parameter.name] = parameter.value
 

@@ -41,8 +41,9 @@ def help_text(node_class: type[Node], executable: str) -> str:
     doc = (node_class.__doc__ or "").strip()
     specs = getattr(node_class, "PARAMETERS", ())
     return (f"usage: ros2 run traction_control {executable} [--ros-args --params-file "
-            f"config/traction_control.yaml -p NAME:=VALUE ...]\n\n{doc}\n\nParameters:\n"
-            f"{describe(specs)}\n")
+            f"config/traction_control.yaml -p {executable}:NAME:=VALUE ...]\n\n{doc}\n\n"
+            f"Parameters (-p {executable}:NAME:=VALUE overrides the file's {executable} "
+            f"section; plain -p NAME:=VALUE only its /** section):\n{describe(specs)}\n")
 
 
 def run_node(node_class: type[Node], executable: str,

@@ -1,0 +1,32 @@
+"""``traction demo``: the README's main command runs the graph and writes the results."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+
+def test_demo_runs_the_graph_and_writes_results_and_report(venv_bin: Path, tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    process = subprocess.run([str(venv_bin / "traction"), "demo", "--out", str(out),
+                              "--configurations", "passive", "--quiet"],
+                             capture_output=True, text=True, timeout=300)
+    assert process.returncode == 0, process.stderr
+    for name in ("metrics.json", "trace.csv", "fig3.png", "run.json", "params.yaml",
+                 "diagnostics.json", "logs/plant_simulator.log"):
+        assert (out / "passive" / name).is_file(), name
+    metrics = json.loads((out / "passive" / "metrics.json").read_text(encoding="utf-8"))
+    assert metrics["runner"] == "ros2 graph" and metrics["timing_mode"] == "lockstep"
+    assert metrics["configuration"] == "passive" and metrics["steps"] > 400
+    assert metrics["peak_slip_fr"] > 0.7  # passive spins up on the low-friction boards
+    assert metrics["realtime_factor"] > 0.0
+    report = (out / "report.md").read_text(encoding="utf-8")
+    assert "ROS 2 node graph" in report and "## Timing of the graph (lockstep)" in report
+    assert (out / "fig3_compare.png").stat().st_size > 10_000
+
+
+def test_demo_refuses_an_unknown_mode(venv_bin: Path, tmp_path: Path) -> None:
+    process = subprocess.run([str(venv_bin / "traction"), "demo", "--out", str(tmp_path),
+                              "--mode", "fastest"], capture_output=True, text=True, timeout=60)
+    assert process.returncode == 2 and "--mode" in process.stderr

@@ -1,0 +1,104 @@
+"""Node executables: --help, parameters refused with a message naming them, live changes."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from traction_control.graph.processes import ProcessGroup
+from traction_control.graph.topology import NODES
+from traction_control.nodes.runtime import EXIT_CONFIG_ERROR
+
+
+def _params_file(repo: Path) -> list[str]:
+    return ["--ros-args", "--params-file", str(repo / "config" / "traction_control.yaml")]
+
+
+def test_every_executable_has_help_and_exits_without_spinning(node_executables: Path,
+                                                              isolated_env: dict) -> None:
+    started = time.monotonic()
+    runs = {name: subprocess.Popen([str(node_executables / name), "--help"], env=isolated_env,
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for name in NODES}
+    for name, process in runs.items():
+        out, err = process.communicate(timeout=60)
+        assert process.returncode == 0, err
+        assert f"ros2 run traction_control {name}" in out and "Parameters (" in out
+        assert "configuration = 'preview'" in out and "[0.05, 10.0]" in out, out
+    assert time.monotonic() - started < 60
+
+
+@pytest.mark.parametrize("node,override,named,with_file", [
+    ("nmpc_controller", "configuration:=bogus", "configuration='bogus': expected one of", True),
+    ("plant_simulator", "plant_simulator:command_timeout_s:=-1.0",
+     "command_timeout_s out of range", True),
+    ("friction_map_server", "friction_map_server:map_max_age_s:=1", "'map_max_age_s'", True),
+    ("state_estimator", "input_timeout_s:=fast", "'input_timeout_s' to 'fast'", False),
+    ("state_predictor", "scenario:=no-such-scenario", "scenario 'no-such-scenario' not found",
+     True),
+])
+def test_an_invalid_parameter_is_refused_naming_it(node: str, override: str, named: str,
+                                                   with_file: bool, node_executables: Path,
+                                                   repo: Path, isolated_env: dict) -> None:
+    files = _params_file(repo) if with_file else ["--ros-args"]
+    process = subprocess.run([str(node_executables / node), *files, "-p", override],
+                             env=isolated_env, capture_output=True, text=True, timeout=60)
+    assert process.returncode == EXIT_CONFIG_ERROR, (process.stdout, process.stderr)
+    assert named in process.stderr and f"{node}: error:" in process.stderr, process.stderr
+
+
+def _value(value: float) -> ParameterValue:
+    return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+
+
+def _call(node: Node, executor: SingleThreadedExecutor, client, request, timeout_s: float = 20):
+    assert client.wait_for_service(timeout_sec=timeout_s), client.srv_name
+    future = client.call_async(request)
+    deadline = time.monotonic() + timeout_s
+    while not future.done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    assert future.done(), f"no answer from {client.srv_name}"
+    return future.result()
+
+
+def test_a_live_parameter_change_is_validated_and_the_node_keeps_running(
+        node_executables: Path, repo: Path, domain_env: dict, tmp_path: Path) -> None:
+    with ProcessGroup() as group:
+        process = group.start("friction_map_server",
+                              [str(node_executables / "friction_map_server"), *_params_file(repo)],
+                              domain_env, tmp_path / "friction_map_server.log")
+        context = Context()
+        rclpy.init(context=context, domain_id=int(domain_env["ROS_DOMAIN_ID"]),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = Node("param_test", context=context)
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            setter = node.create_client(SetParameters, "/friction_map_server/set_parameters")
+            getter = node.create_client(GetParameters, "/friction_map_server/get_parameters")
+            refused = _call(node, executor, setter, SetParameters.Request(parameters=[
+                Parameter(name="map_max_age_s", value=_value(-5.0))])).results[0]
+            assert not refused.successful and "map_max_age_s" in refused.reason
+            read_only = _call(node, executor, setter, SetParameters.Request(parameters=[
+                Parameter(name="configuration", value=ParameterValue(
+                    type=ParameterType.PARAMETER_STRING, string_value="nmpc"))])).results[0]
+            assert not read_only.successful and "configuration" in read_only.reason
+            accepted = _call(node, executor, setter, SetParameters.Request(parameters=[
+                Parameter(name="map_max_age_s", value=_value(30.0))])).results[0]
+            assert accepted.successful, accepted.reason
+            values = _call(node, executor, getter, GetParameters.Request(
+                names=["map_max_age_s", "configuration"])).values
+            assert values[0].double_value == 30.0 and values[1].string_value == "preview"
+            assert process.running()
+        finally:
+            context.try_shutdown()
