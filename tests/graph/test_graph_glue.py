@@ -237,3 +237,20 @@ def test_launch_file_starts_every_node_with_the_parameter_file(repo: Path) -> No
     assert set(_setup_nodes(repo)) == set(NODES) <= strings
     assert "traction_control.yaml" in strings and (repo / "config/traction_control.yaml").is_file()
     assert {"configuration", "lockstep", "use_sim_time", "params_file"} <= strings
+
+
+def test_docker_files_build_the_workspace_and_run_every_node(repo: Path) -> None:
+    import yaml
+    dockerfile = (repo / "docker/Dockerfile").read_text(encoding="utf-8")
+    assert dockerfile.startswith("#") and "\nFROM ros:jazzy\n" in dockerfile
+    assert "colcon build" in dockerfile and 'CMD ["traction", "demo", "--out", "/out"]' in dockerfile
+    for line in dockerfile.replace("\\\n", " ").splitlines():
+        if line.startswith("COPY "):
+            for source in line.split()[1:-1]:
+                assert (repo / source).exists(), f"Dockerfile copies missing {source}"
+    compose = yaml.safe_load((repo / "docker/compose.yaml").read_text(encoding="utf-8"))
+    services = compose["services"]
+    assert set(NODES) <= set(services)
+    for name in NODES:
+        assert services[name]["entrypoint"][-3:] == ["run", "traction_control", name]
+    assert (repo / "docker/entrypoint.sh").stat().st_mode & 0o111
