@@ -254,3 +254,25 @@ def test_docker_files_build_the_workspace_and_run_every_node(repo: Path) -> None
     for name in NODES:
         assert services[name]["entrypoint"][-3:] == ["run", "traction_control", name]
     assert (repo / "docker/entrypoint.sh").stat().st_mode & 0o111
+
+
+def test_actuation_interval_applies_a_command_from_its_arrival() -> None:
+    from traction_control.nodes.actuation import ActuationInterval
+    pieces: list[tuple[int, float]] = []
+    interval = ActuationInterval(substeps=10, substep_s=0.0005)
+    interval.held = 50.0
+    interval.open(100.0)
+    interval.change(100.0 + 0.0012, 80.0)  # arrives during sub-step 3: acts from sub-step 3
+    interval.close(lambda n, torque: pieces.append((n, torque)))
+    assert pieces == [(3, 50.0), (7, 80.0)] and interval.done and interval.held == 80.0
+    pieces.clear()
+    interval.open(200.0)
+    interval.change(200.1, 90.0)  # after the interval's end: none of it
+    interval.close(lambda n, torque: pieces.append((n, torque)))
+    assert pieces == [(10, 80.0)] and interval.held == 90.0
+    interval.change(201.0, 70.0)  # between intervals: in force from the next start
+    pieces.clear()
+    interval.open(202.0)
+    interval.override(0.0)
+    interval.close(lambda n, torque: pieces.append((n, torque)))
+    assert pieces == [(10, 0.0)]

@@ -8,8 +8,11 @@ held (zero-order hold). The plant owns the simulated time and publishes ``/clock
 * lockstep: after publishing step k it waits for the command of step k, then integrates;
   deterministic and independent of machine speed. No command within ``lockstep_wait_s``
   (wall clock): the driver's torque is applied for that step.
-* realtime: a wall-clock timer at T_s integrates with the latest command; when no command
-  came for ``command_timeout_s`` the driver's torque is applied (revert).
+* realtime: a wall-clock timer at T_s publishes each sample on the tick; the interval after
+  it is integrated when its command arrives, the held command acting until the arrival
+  (actuation latency to 0.5 ms), or at the next tick with the held command if it did not
+  come (a deadline miss). No command for ``command_timeout_s``: the driver's torque is
+  applied (revert).
 
 At the end of the scenario it writes ``trace.csv`` and ``run.json`` (counters, timing) into
 ``output_dir``.
@@ -38,6 +41,7 @@ from traction_control.errors import ConfigError
 from traction_control.model.plant import Plant
 from traction_control.nodes import convert, qos, topics
 from traction_control.nodes.context import load_context
+from traction_control.nodes.actuation import ActuationInterval
 from traction_control.nodes.diagnostics import OK, WARN, Diagnostics
 from traction_control.nodes.params import COMMON, ParameterTable, ParamSpec
 from traction_control.nodes.recording import TraceRecorder
@@ -96,7 +100,8 @@ class PlantSimulator(Node):
         self.sample_ns: int | None = None     # stamp of the last sample [ns]
         self.torque_driver = 0.0         # driver's request at the last sample [N m]
         self.wait_started = 0.0          # lockstep: monotonic time the wait began [s]
-        self.latest: tuple[int, float, float] | None = None  # (stamp ns, T_mod, monotonic)
+        self.interval = ActuationInterval(self.substeps, PLANT_STEP_S)  # realtime
+        self.last_command_at: float | None = None  # monotonic time of the last command [s]
         self.torque_source = "controller"
         self.reverted_at: float | None = None
         self.solver_failures = 0
@@ -165,6 +170,7 @@ class PlantSimulator(Node):
         self.started_at = time.monotonic()
         self.publish_sample()
         if not self.lockstep:
+            self.interval.open(time.monotonic())
             self.tick_timer.reset()
         return True
 
@@ -196,7 +202,11 @@ class PlantSimulator(Node):
 
     def integrate(self, torque_nm: float) -> None:
         """Hold ``torque_nm`` over one control step."""
-        for _ in range(self.substeps):
+        self.integrate_substeps(self.substeps, torque_nm)
+
+    def integrate_substeps(self, count: int, torque_nm: float) -> None:
+        """Hold ``torque_nm`` over ``count`` plant sub-steps."""
+        for _ in range(count):
             self.plant.step(torque_nm)
 
     def advance(self, torque_nm: float) -> None:
@@ -233,23 +243,24 @@ class PlantSimulator(Node):
             self.advance(self.revert())
 
     def realtime_tick(self) -> None:
-        """Realtime: integrate the last step with the latest command, publish the next."""
+        """Realtime: close the interval if its command never came, then publish the next
+        sample (sensors go out on the tick; the interval is integrated when its command
+        arrives, see on_command)."""
         if self.state != "running":
             return
         now = time.monotonic()
         self.timing.tick(now)
-        fresh = self.latest is not None and now - self.latest[2] <= self.params["command_timeout_s"]
-        if fresh:
-            stamp_ns, torque, _ = self.latest  # type: ignore[misc]
-            self.timing.applied(self.sample_ns, stamp_ns == self.sample_ns)
-            self.use_controller()
-            if torque > self.torque_driver:
-                self.diag.count("commands_clamped_to_driver")
-                torque = self.torque_driver
-        else:
+        if not self.interval.done:  # deadline miss: no command for the last sample in T_s
             self.timing.applied(self.sample_ns, False)
-            torque = self.revert()
-        self.advance(torque)
+            if self.last_command_at is None \
+                    or now - self.last_command_at > self.params["command_timeout_s"]:
+                self.interval.override(self.revert())
+            self.interval.close(self.integrate_substeps)
+        if self.k >= self.steps:
+            self.finish()
+            return
+        self.publish_sample()
+        self.interval.open(time.monotonic())
 
     def finish(self) -> None:
         """End of the scenario: write the trace and the run summary."""
@@ -290,16 +301,22 @@ class PlantSimulator(Node):
         self.solver_failures = max(self.solver_failures, command.solver_failures)
         self.recorder.command(stamp_ns, command)
         self.timing.command(stamp_ns, now)
-        if not self.lockstep:
-            self.latest = (stamp_ns, command.torque_mod, now)
-            return
-        if self.state != "running" or stamp_ns != self.sample_ns:
-            self.diag.count("commands_not_for_this_step")
-            return
         torque = command.torque_mod
         if torque > self.torque_driver:
             self.diag.count("commands_clamped_to_driver")
             torque = self.torque_driver
+        if not self.lockstep:
+            self.last_command_at = now
+            on_time = not self.interval.done and stamp_ns == self.sample_ns
+            self.interval.change(now, torque)
+            if on_time:  # the command for the open interval: integrate it now
+                self.timing.applied(self.sample_ns, True)
+                self.use_controller()
+                self.interval.close(self.integrate_substeps)
+            return
+        if self.state != "running" or stamp_ns != self.sample_ns:
+            self.diag.count("commands_not_for_this_step")
+            return
         self.use_controller()
         self.advance(torque)
 
