@@ -16,7 +16,9 @@ import pytest
 import yaml
 
 from traction_control.analysis.metrics import compute_metrics
+from graph_probe import GraphProbe
 from traction_control.graph.session import GraphSession, GraphSpec
+from traction_control.nodes import convert, topics
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
@@ -48,13 +50,25 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
     scenario_name = _delayed_step_mu(tmp_path) if delayed else "step-mu"
     spec = GraphSpec(configuration, mode="lockstep", scenario=scenario_name)
     with GraphSession(spec, tmp_path / "graph") as session:
-        session.wait_ready()
-        session.start()
-        started = time.monotonic()
-        session.wait_finished()
-        wall_s = time.monotonic() - started
+        probe = GraphProbe(session.domain_id, topics=(topics.DIAGNOSTICS,))
+        try:
+            session.wait_ready()
+            session.start()
+            started = time.monotonic()
+            session.wait_finished()
+            wall_s = time.monotonic() - started
+            stamps = {}  # node -> stamps of its statuses [s], on the node's own clock
+            for array in probe.messages(topics.DIAGNOSTICS):
+                for status in array.status:
+                    stamps.setdefault(status.name, []).append(convert.seconds(array.header.stamp))
+        finally:
+            probe.close()
         graph = session.result()
         summary = session.summary()
+    # use_sim_time: the stack's nodes run on the plant's /clock, the plant on the wall clock
+    for node in ("state_estimator", "friction_map_server", "state_predictor", "nmpc_controller"):
+        assert 0.0 < max(stamps[node]) <= 3.0, (node, max(stamps[node]))
+    assert min(stamps["plant_simulator"]) > 1e9
     scenario = load_scenario(scenario_name)
     reference = run(Setup.load(), scenario, configuration)
     expected = compute_metrics(reference.trace, reference.solver_failures)

@@ -8,7 +8,8 @@
 
 Isolation: a random ``ROS_DOMAIN_ID`` per session and ``ROS_AUTOMATIC_DISCOVERY_RANGE=
 LOCALHOST``, so runs on one machine (parallel tests, a user's own ROS graph) do not see each
-other. Leaving the ``with`` block, normally or by an exception or Ctrl-C, stops every node.
+other; a Fast DDS profile (:mod:`.dds`) makes discovery quicker. The orchestrator's own
+process takes the same settings (it joins the domain to read /diagnostics). Leaving the ``with`` block, normally or by an exception or Ctrl-C, stops every node.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Any, Callable, Mapping
 import yaml
 
 from traction_control.analysis.trace import Trace
+from traction_control.graph.dds import PROFILE_VARIABLES, write_profile
 from traction_control.graph.monitor import GraphMonitor
 from traction_control.graph.processes import GraphError, ProcessGroup, node_command
 from traction_control.graph.topology import NODES
@@ -64,9 +66,16 @@ class GraphSpec:
             raise GraphError(f"timing mode {self.mode!r}: expected one of {TIMING_MODES}")
 
 
-def isolated_environment(domain_id: int) -> dict[str, str]:
-    """The environment of the run's processes: own domain, loopback discovery only."""
+def isolated_environment(domain_id: int, dds_profile: Path | None = None) -> dict[str, str]:
+    """The environment of the run's processes: own domain, loopback discovery only.
+
+    Args:
+        dds_profile: Fast DDS XML profile (see :mod:`.dds`); a profile the user set already
+            in the environment is kept.
+    """
     env = dict(os.environ)
+    if dds_profile is not None and not any(env.get(v) for v in PROFILE_VARIABLES):
+        env.update({v: str(dds_profile) for v in PROFILE_VARIABLES})
     env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; replaced by the range below
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_STATIC_PEERS="", RMW_IMPLEMENTATION=env.get("RMW_IMPLEMENTATION",
@@ -106,6 +115,7 @@ class GraphSession:
         self.monitor: GraphMonitor | None = None
         self.started_at = 0.0
         self.finished_at = 0.0
+        self._saved_env: dict[str, str | None] = {}
 
     def __enter__(self) -> "GraphSession":
         try:
@@ -127,15 +137,20 @@ class GraphSession:
         params = self.out_dir / "params.yaml"
         params.write_text(yaml.safe_dump(run_parameters(self.spec, self.out_dir),
                                          sort_keys=False), encoding="utf-8")
-        env = isolated_environment(self.domain_id)
+        env = isolated_environment(self.domain_id, write_profile(self.out_dir))
         base = config_file(PARAMS_FILE)
         for name in NODES:
             command = node_command(name, f"traction_control.nodes.{name}") + [
                 "--ros-args", "--params-file", str(base), "--params-file", str(params)]
             self.processes.start(name, command, env, self.out_dir / "logs" / f"{name}.log")
-        os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                                "ROS_STATIC_PEERS")})
-        os.environ.pop("ROS_LOCALHOST_ONLY", None)
+        keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY",
+                *PROFILE_VARIABLES)
+        self._saved_env = {k: os.environ.get(k) for k in keys}
+        for key in keys:
+            if key in env:
+                os.environ[key] = env[key]
+            else:
+                os.environ.pop(key, None)
         self.monitor = GraphMonitor(self.domain_id)
 
     def wait_ready(self) -> None:
@@ -223,3 +238,9 @@ class GraphSession:
             if self.monitor is not None:
                 self.monitor.close()
                 self.monitor = None
+            for key, value in self._saved_env.items():  # the caller's environment again
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
+            self._saved_env = {}

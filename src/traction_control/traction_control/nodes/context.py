@@ -1,14 +1,20 @@
-"""What every node loads from ``config/``: the setup, the scenario and the vehicle."""
+"""What every node loads from ``config/``: settings, the scenario and the vehicle.
+
+The same files and loaders as :meth:`traction_control.sim.experiment.Setup.load`, without
+importing the experiment module (it pulls in matplotlib, half a second per node at start-up).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 from typing import Mapping
 
+from traction_control.control.settings import ControllerSettings, load_controller_settings
+from traction_control.estimation.speed import EstimatorSettings, load_estimator_settings
 from traction_control.friction.map import FrictionMap
-from traction_control.params import VehicleParams
-from traction_control.sim.experiment import Setup
+from traction_control.params import VehicleParams, load_vehicle
 from traction_control.sim.scenario import Scenario, load_scenario
+from traction_control.sim.sensors import SensorSettings, load_sensor_settings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -16,14 +22,18 @@ class StackContext:
     """The configuration files as one node of the stack sees them.
 
     Attributes:
-        setup: vehicle, controller, sensor and estimator settings.
+        controller: controller.yaml with the selected preset and solver.
+        sensors: sensors.yaml (the plant simulator's sensor models).
+        estimator: estimator.yaml.
         scenario: the experiment, or None on a vehicle (no scenario).
-        vehicle: the vehicle with the scenario's powertrain overrides (tau, delay), the same
+        vehicle: vehicle.yaml with the scenario's powertrain overrides (tau, delay), the same
             for the plant and for the controller, as in the in-process loop.
         configuration: passive, nmpc, preview or preview-nocomp.
     """
 
-    setup: Setup
+    controller: ControllerSettings
+    sensors: SensorSettings
+    estimator: EstimatorSettings
     scenario: Scenario | None
     vehicle: VehicleParams
     configuration: str
@@ -45,9 +55,12 @@ def load_context(params: Mapping[str, object]) -> StackContext:
     Raises:
         ConfigError: a file is missing or malformed (the message names the field).
     """
-    setup = Setup.load(preset=str(params["preset"]) or None, solver=str(params["solver"]) or None)
+    controller = load_controller_settings(preset=str(params["preset"]) or None,
+                                          solver=str(params["solver"]) or None)
     name = str(params["scenario"])
     scenario = load_scenario(name) if name else None
-    vehicle = scenario.vehicle(setup.vehicle) if scenario else setup.vehicle
-    return StackContext(setup=setup, scenario=scenario, vehicle=vehicle,
+    base = load_vehicle()
+    return StackContext(controller=controller, sensors=load_sensor_settings(),
+                        estimator=load_estimator_settings(), scenario=scenario,
+                        vehicle=scenario.vehicle(base) if scenario else base,
                         configuration=str(params["configuration"]))

@@ -62,7 +62,7 @@ class FrictionMapServer(Node):
         super().__init__("friction_map_server")
         self.params = ParameterTable(self, self.PARAMETERS)
         context = load_context(self.params)
-        settings = context.setup.controller
+        settings = context.controller
         self.uses_preview = context.configuration in ("preview", "preview-nocomp")
         self.dt_delay = compensated_delay(context.configuration, context.vehicle)
         self.sampler = PreviewSampler(ReferenceSlipMap(context.vehicle.tire,

@@ -47,7 +47,7 @@ class NmpcController(Node):
         super().__init__("nmpc_controller")
         self.params = ParameterTable(self, self.PARAMETERS)
         context = load_context(self.params)
-        self.settings = context.setup.controller
+        self.settings = context.controller
         self.lockstep = bool(self.params["lockstep"])
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=self.timings)
         self.diag.values["state"] = "building the solver"

@@ -85,15 +85,15 @@ class PlantSimulator(Node):
         self.scenario = context.scenario
         self.vehicle = context.vehicle
         self.lockstep = bool(self.params["lockstep"])
-        self.step_s = context.setup.controller.horizon.step_s
+        self.step_s = context.controller.horizon.step_s
         self.substeps = int(round(self.step_s / PLANT_STEP_S))
         duration = float(self.params["duration_s"]) or self.scenario.duration_s
         self.steps = int(round(duration / self.step_s))
         self.plant = Plant(self.vehicle, self.scenario.road, PLANT_STEP_S,
                            self.scenario.initial_speed_mps)
-        self.sensors = Sensors(context.setup.sensors, self.scenario.seed)
+        self.sensors = Sensors(context.sensors, self.scenario.seed)
         self.recorder = TraceRecorder(ReferenceSlipMap(self.vehicle.tire,
-                                                       context.setup.controller.reference_slip))
+                                                       context.controller.reference_slip))
         self.timing = TimingStats(self.step_s)
         self.k = 0                       # samples published
         self.state = "waiting"           # waiting, running, finished

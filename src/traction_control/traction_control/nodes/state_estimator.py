@@ -37,7 +37,7 @@ class StateEstimator(Node):
         super().__init__("state_estimator")
         self.params = ParameterTable(self, self.PARAMETERS)
         context = load_context(self.params)
-        self.estimator = SpeedEstimator(context.vehicle, context.setup.estimator,
+        self.estimator = SpeedEstimator(context.vehicle, context.estimator,
                                         context.initial_speed_mps)
         self.matcher = StampMatcher(SENSORS)
         self.sequence = 0

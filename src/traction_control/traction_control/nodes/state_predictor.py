@@ -39,7 +39,7 @@ class StatePredictor(Node):
         super().__init__("state_predictor")
         self.params = ParameterTable(self, self.PARAMETERS)
         context = load_context(self.params)
-        settings = context.setup.controller
+        settings = context.controller
         self.lockstep = bool(self.params["lockstep"])
         self.predictor = DelayPredictor(make_model(context.vehicle, settings),
                                         compensated_delay(context.configuration, context.vehicle),
