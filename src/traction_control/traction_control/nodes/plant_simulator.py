@@ -128,7 +128,7 @@ class PlantSimulator(Node):
                                                     self.on_preview, control))
         self.create_service(Trigger, "~/start", self.on_start)
         if self.lockstep:
-            self.create_timer(0.005, self.lockstep_watchdog, clock=steady)
+            self.create_timer(0.02, self.lockstep_watchdog, clock=steady)
         else:
             self.tick_timer = self.create_timer(self.step_s, self.realtime_tick, clock=steady,
                                                 autostart=False)
