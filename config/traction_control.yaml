@@ -5,6 +5,9 @@
 # Every value is refused at start-up (naming the parameter) when out of its declared range;
 # `ros2 run traction_control <node> --help` lists each node's parameters with their ranges.
 # Floating-point parameters need a decimal point (1.0, not 1): ROS parameters are typed.
+# On the command line, override a value of a node's own section with the node's name in front,
+# `-p plant_simulator:command_timeout_s:=0.1`: a node's section takes precedence over a plain
+# `-p name:=value`, which only overrides the shared /** section.
 
 /**:                             # shared by every node of the stack
   ros__parameters:
