@@ -205,9 +205,9 @@ class PlantSimulator(Node):
         self.integrate_substeps(self.substeps, torque_nm)
 
     def integrate_substeps(self, count: int, torque_nm: float) -> None:
-        """Hold ``torque_nm`` over ``count`` plant sub-steps."""
-        for _ in range(count):
-            self.plant.step(torque_nm)
+        """Hold ``torque_nm`` over ``count`` plant sub-steps (as the in-process loop does)."""
+        if count > 0:
+            self.plant.advance(torque_nm, count)
 
     def advance(self, torque_nm: float) -> None:
         """Integrate one step, then publish the next sample or finish."""
