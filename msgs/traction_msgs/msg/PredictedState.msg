@@ -17,5 +17,5 @@ float64 e_int_increment_fr                  # [s] change of the front-right slip
 float64 dt_delay                            # [s] delay the prediction covers (0 = no compensation)
 float64 dx_delay                            # [m] distance travelled over the delay (eq. 21)
 
-float64 speed                               # [m/s] vehicle speed V at t + dt_delay
-float64 position                            # [m] travelled distance S at t + dt_delay
+float64 speed                               # [m/s] vehicle speed V at t (the source state), as eq. (20)-(21) use it
+float64 position                            # [m] travelled distance S at t (the source state)
