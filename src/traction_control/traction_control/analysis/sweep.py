@@ -89,7 +89,67 @@ def run_sweep(out_dir: Path, *, scenario_name: str = "step-mu", preset: str | No
         writer.writeheader()
         writer.writerows(rows)
     _figures(out_dir, traces, rows)
+    write_sweep_report(out_dir / "report.md", rows)
     return rows
+
+
+def _value(rows: list[dict[str, Any]], controller: str, tau: float, delay: float,
+           key: str) -> float:
+    for r in rows:
+        if r["controller"] == controller and abs(r["tau_s"] - tau) < 1e-9 \
+                and abs(r["delay_s"] - delay) < 1e-9:
+            return float(r[key])
+    return float("nan")
+
+
+def trend_checks(rows: list[dict[str, Any]]) -> list[tuple[str, bool, str]]:
+    """The paper's Sec. 5 trends, each with whether it holds here and the numbers."""
+    taus = sorted({r["tau_s"] for r in rows})
+    delays = sorted({r["delay_s"] for r in rows})
+    out = []
+    tau_max, d_max = max(taus), max(delays)
+    nmpc_tau = [_value(rows, "nmpc", t, 0.0, "peak_slip_fr") for t in taus]
+    out.append(("NMPC: peak slip grows with tau (no delay, Fig. 5)",
+                all(b > a for a, b in zip(nmpc_tau, nmpc_tau[1:])),
+                " -> ".join(f"{v:.3f}" for v in nmpc_tau)))
+    nmpc_d = [_value(rows, "nmpc", tau_max, d, "rmse_slip_fr") for d in delays]
+    out.append((f"NMPC: RMSE grows with delay (tau = {tau_max * 1e3:.0f} ms, Fig. 7)",
+                all(b > a for a, b in zip(nmpc_d, nmpc_d[1:])),
+                " -> ".join(f"{v:.4f}" for v in nmpc_d)))
+    comp = [_value(rows, "preview", tau_max, d, "rmse_slip_fr") for d in delays]
+    spread = (max(comp) - min(comp)) / min(comp)
+    out.append((f"Pre-NMPC with compensation: RMSE within 25 % from 0 to {d_max * 1e3:.0f} ms "
+                "(Fig. 6)", spread <= 0.25,
+                " / ".join(f"{v:.4f}" for v in comp) + f" (spread {100 * spread:.1f} %)"))
+    nocomp = [_value(rows, "preview-nocomp", tau_max, d, "rmse_slip_fr") for d in delays]
+    out.append(("Pre-NMPC without compensation: RMSE grows with delay (Fig. 6)",
+                all(b >= a for a, b in zip(nocomp, nocomp[1:])) and nocomp[-1] > 1.25 * nocomp[0],
+                " -> ".join(f"{v:.4f}" for v in nocomp)))
+    better = all(_value(rows, "preview", t, d, "rmse_slip_fr")
+                 <= _value(rows, "nmpc", t, d, "rmse_slip_fr") for t in taus for d in delays)
+    out.append(("Pre-NMPC (with compensation) at least as good as NMPC in every case (Fig. 7)",
+                better, f"{len(taus) * len(delays)} cases"))
+    return out
+
+
+def write_sweep_report(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Markdown: the trend checks and the table of every case."""
+    lines = ["# Sensitivity to the powertrain's tau and pure delay (the paper's Sec. 5)", "",
+             "Step-mu scenario; tau changed in both the plant and the internal model (Sec. 5.2), "
+             "the delay in the plant; `preview` compensates it (eq. 21), `preview-nocomp` and "
+             "`nmpc` do not. Figures: fig5_nmpc.png, fig5_preview.png, fig6.png, fig7.png.", "",
+             "The paper's trends, checked on these numbers:", ""]
+    for statement, holds, numbers in trend_checks(rows):
+        lines.append(f"- [{'x' if holds else ' '}] {statement}: {numbers}")
+    lines += ["", "| controller | tau [ms] | delay [ms] | peak sigma_FR | RMSE sigma_FR | "
+              "peak on low mu | mean accel. low mu [m/s^2] | distance [m] | failures |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['controller']} | {r['tau_s'] * 1e3:.0f} | {r['delay_s'] * 1e3:.0f} | "
+                     f"{r['peak_slip_fr']:.4f} | {r['rmse_slip_fr']:.4f} | "
+                     f"{r['peak_slip_fr_low_mu']:.4f} | {r['mean_accel_low_mu_mps2']:.2f} | "
+                     f"{r['distance_m']:.2f} | {r['solver_failures']} |")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def _figures(out_dir: Path, traces: dict[Case, Trace], rows: list[dict[str, Any]]) -> None:
