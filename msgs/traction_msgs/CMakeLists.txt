@@ -20,6 +20,7 @@ set(msg_files
   "msg/FrictionPreview.msg"
   "msg/TorqueCommand.msg"
   "msg/ControllerDebug.msg"
+  "msg/GroundTruth.msg"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

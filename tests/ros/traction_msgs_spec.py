@@ -72,6 +72,17 @@ FIELDS: dict[str, list[tuple[str, str]]] = {
         ("eps_fl", "sequence<double>"), ("eps_fr", "sequence<double>"),
         ("cost", "double"),
     ],
+    "GroundTruth": [
+        HEADER, ("sequence", "uint64"),
+        ("time", "double"), ("motor_torque", "double"), ("speed", "double"),
+        ("position", "double"), ("acceleration", "double"),
+        ("omega_fl", "double"), ("omega_fr", "double"),
+        ("omega_rl", "double"), ("omega_rr", "double"),
+        ("wheel_speed_fl", "double"), ("wheel_speed_fr", "double"),
+        ("slip_ratio_fl", "double"), ("slip_ratio_fr", "double"),
+        ("sigma_ref_fl", "double"), ("sigma_ref_fr", "double"),
+        ("mu_fl", "double"), ("mu_fr", "double"), ("fz_fl", "double"), ("fz_fr", "double"),
+    ],
 }
 
 CONSTANTS: dict[str, dict[str, int]] = {
