@@ -20,6 +20,8 @@ set(msg_files
   "msg/FrictionPreview.msg"
   "msg/TorqueCommand.msg"
   "msg/ControllerDebug.msg"
+  "msg/FrictionEstimate.msg"
+  "msg/V2xStatus.msg"
   "msg/GroundTruth.msg"
 )
 

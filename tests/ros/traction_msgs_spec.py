@@ -72,6 +72,21 @@ FIELDS: dict[str, list[tuple[str, str]]] = {
         ("eps_fl", "sequence<double>"), ("eps_fr", "sequence<double>"),
         ("cost", "double"),
     ],
+    "FrictionEstimate": [
+        HEADER, ("sequence", "uint64"), ("position", "double"), ("speed", "double"),
+        ("mu_left", "double"), ("mu_right", "double"),
+        ("confidence_left", "double"), ("confidence_right", "double"),
+        ("mu_used_left", "double"), ("mu_used_right", "double"),
+        ("slip_ratio_left", "double"), ("slip_ratio_right", "double"),
+        ("sigma_ref_left", "double"), ("sigma_ref_right", "double"),
+        ("mu_assumed_left", "double"), ("mu_assumed_right", "double"),
+    ],
+    "V2xStatus": [
+        HEADER, ("sequence", "uint64"), ("link_up", "boolean"), ("road_id", "string"),
+        ("map_held", "boolean"), ("map_version", "uint64"), ("map_age", "double"),
+        ("map_start", "double"), ("map_end", "double"), ("maps_rejected", "uint32"),
+        ("observations_accepted", "uint32"), ("detail", "string"),
+    ],
     "GroundTruth": [
         HEADER, ("sequence", "uint64"),
         ("time", "double"), ("motor_torque", "double"), ("speed", "double"),
@@ -89,7 +104,7 @@ CONSTANTS: dict[str, dict[str, int]] = {
     "FrictionPreview": {"MODE_PREVIEW": 0, "MODE_CURRENT": 1, "MODE_FALLBACK": 2},
     "TorqueCommand": {
         "MODE_PASSIVE": 0, "MODE_NMPC": 1, "MODE_PREVIEW": 2, "MODE_PREVIEW_NOCOMP": 3,
-        "MODE_PASSTHROUGH": 4, "MODE_FALLBACK": 5,
+        "MODE_PASSTHROUGH": 4, "MODE_FALLBACK": 5, "MODE_MAP_FALLBACK": 6,
         "SOLVER_OK": 0, "SOLVER_FAILED": 1, "SOLVER_NOT_RUN": 2,
     },
 }

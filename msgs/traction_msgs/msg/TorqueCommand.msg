@@ -7,6 +7,9 @@ uint8 MODE_PREVIEW=2          # NMPC with mu preview and delay compensation
 uint8 MODE_PREVIEW_NOCOMP=3   # NMPC with mu preview, delay assumed 0
 uint8 MODE_PASSTHROUGH=4      # inputs stale or invalid: the driver's torque passed through
 uint8 MODE_FALLBACK=5         # solver failed: safe output
+uint8 MODE_MAP_FALLBACK=6     # preview configured, but the map is stale, invalid, contradicted
+                              # or its V2X link is down: NMPC with the current mu (see the
+                              # FrictionPreview's reason)
 
 uint8 SOLVER_OK=0             # the solver converged
 uint8 SOLVER_FAILED=1         # the solver failed; see solver_failures

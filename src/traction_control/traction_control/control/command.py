@@ -7,7 +7,11 @@ import math
 
 import numpy as np
 
-MODES = ("passive", "nmpc", "preview", "preview-nocomp", "passthrough", "fallback")
+MODES = ("passive", "nmpc", "preview", "preview-nocomp", "passthrough", "fallback",
+         "map-fallback")
+"""Controller modes. ``map-fallback``: a preview configuration running the current mu along
+the horizon because the preview was refused (map stale, invalid or contradicted by the
+wheels, V2X link down; see :mod:`traction_control.friction.arbiter`)."""
 SOLVER_STATUSES = ("ok", "failed", "not_run")
 
 

@@ -151,6 +151,8 @@ class TractionController:
         if self.solve_log is not None:
             self.solve_log.append(result)
         mode = self.configuration
+        if self.uses_preview and not preview.preview:  # the preview was refused
+            mode = "map-fallback"
         if result.success:
             xs, us = self.ocp.split(result.w)
             self._plan = (xs, us)

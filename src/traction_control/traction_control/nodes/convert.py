@@ -36,7 +36,8 @@ COMMAND_MODE = {"passive": TorqueCommandMsg.MODE_PASSIVE, "nmpc": TorqueCommandM
                 "preview": TorqueCommandMsg.MODE_PREVIEW,
                 "preview-nocomp": TorqueCommandMsg.MODE_PREVIEW_NOCOMP,
                 "passthrough": TorqueCommandMsg.MODE_PASSTHROUGH,
-                "fallback": TorqueCommandMsg.MODE_FALLBACK}
+                "fallback": TorqueCommandMsg.MODE_FALLBACK,
+                "map-fallback": TorqueCommandMsg.MODE_MAP_FALLBACK}
 SOLVER_STATUS = {"ok": TorqueCommandMsg.SOLVER_OK, "failed": TorqueCommandMsg.SOLVER_FAILED,
                  "not_run": TorqueCommandMsg.SOLVER_NOT_RUN}
 MODE_NAME = {v: k for k, v in COMMAND_MODE.items()}
