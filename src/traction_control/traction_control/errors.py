@@ -23,3 +23,7 @@ class FrictionMapError(TractionError):
 
 class SolverError(TractionError):
     """The optimal control problem could not be built or solved."""
+
+
+class BagError(TractionError):
+    """A bag is missing, unreadable, cut short beyond use, or lacks what was asked of it."""

@@ -33,8 +33,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
-from traction_msgs.msg import (DriverRequest, FrictionPreview, PowertrainState, TorqueCommand,
-                               VehicleState, WheelSpeeds)
+from traction_msgs.msg import (DriverRequest, FrictionPreview, GroundTruth, PowertrainState,
+                               TorqueCommand, VehicleState, WheelSpeeds)
 
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.errors import ConfigError
@@ -43,6 +43,7 @@ from traction_control.nodes import convert, qos, topics
 from traction_control.nodes.context import load_context
 from traction_control.nodes.actuation import ActuationInterval
 from traction_control.nodes.diagnostics import OK, WARN, Diagnostics
+from traction_control.nodes.ground_truth import ground_truth_msg
 from traction_control.nodes.params import COMMON, ParameterTable, ParamSpec
 from traction_control.nodes.recording import TraceRecorder
 from traction_control.nodes.timing import TimingStats
@@ -67,7 +68,7 @@ class PlantSimulator(Node):
     """Simulates the vehicle for the stack: sensors and driver out, torque command in.
 
     Publishes /clock, /vehicle/wheel_speeds, /vehicle/imu, /powertrain/state (sensor QoS),
-    /driver/torque_request; subscribes /powertrain/torque_command, and /vehicle/state and
+    /driver/torque_request, /sim/ground_truth (for bags and reports); subscribes /powertrain/torque_command, and /vehicle/state and
     /traction/friction_preview for the trace. Service ~/start (std_srvs/Trigger) starts the
     scenario. A non-finite or negative command is refused and counted; a command above the
     driver's current request is clamped to it and counted.
@@ -120,6 +121,7 @@ class PlantSimulator(Node):
             self.create_publisher(PowertrainState, topics.POWERTRAIN_STATE, sensor_qos))
         self.driver_pub = self.diag.endpoint(
             self.create_publisher(DriverRequest, topics.DRIVER_REQUEST, control))
+        self.truth_pub = self.create_publisher(GroundTruth, topics.GROUND_TRUTH, control)
         self.diag.endpoint(self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND,
                                                     self.on_command, control))
         self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,
@@ -184,7 +186,7 @@ class PlantSimulator(Node):
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         self.torque_driver = self.scenario.driver.torque_request(time_s, motor_speed, pt)
         self.sample_ns = convert.nanoseconds(convert.stamp(time_s))
-        self.recorder.truth(self.sample_ns, plant)
+        truth = self.recorder.truth(self.sample_ns, plant)
         self.sequence += 1
         accel_std = self.sensors.settings.accelerometer.noise_std_mps2
         self.wheels_pub.publish(convert.wheel_speeds_msg(sample, self.sequence))
@@ -193,11 +195,12 @@ class PlantSimulator(Node):
         self.driver_pub.publish(convert.driver_msg(time_s, self.torque_driver,
                                                    self.scenario.driver.pedal_at(time_s),
                                                    self.sequence))
+        self.truth_pub.publish(ground_truth_msg(truth, convert.stamp(time_s), self.sequence))
         self.timing.published(self.sample_ns)
         self.wait_started = time.monotonic()
         self.k += 1
         for topic in (topics.CLOCK, topics.WHEEL_SPEEDS, topics.IMU, topics.POWERTRAIN_STATE,
-                      topics.DRIVER_REQUEST):
+                      topics.DRIVER_REQUEST, topics.GROUND_TRUTH):
             self.diag.tick(topic)
 
     def integrate(self, torque_nm: float) -> None:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from traction_control.analysis.trace import Trace
+from traction_control.analysis.trace import COLUMNS, Trace
 from traction_control.control.command import MODES, TorqueCommand
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.estimation.state import VehicleState
@@ -25,6 +25,8 @@ from traction_control.sim.stack import StackOutput
 
 STACK_COLUMNS = ("torque_driver_nm", "torque_mod_nm", "speed_est_mps", "position_est_m",
                  "ctrl_sigma_ref_fl", "ctrl_sigma_ref_fr", "mode", "solver_ok", "solve_ms")
+# The plant's own columns: its ground truth at the sample (published as /sim/ground_truth).
+TRUTH_COLUMNS = tuple(c for c in COLUMNS if c not in STACK_COLUMNS)
 
 _NAN2 = np.full(2, math.nan)
 _BLANK = StackOutput(
@@ -72,9 +74,20 @@ class TraceRecorder:
         self.reference = reference
         self._steps: dict[int, _Step] = {}
 
-    def truth(self, stamp_ns: int, plant: Plant) -> None:
-        """The ground truth at the sample instant (call before the plant steps)."""
-        self._steps[stamp_ns] = _Step(truth=trace_row(plant, _BLANK, self.reference))
+    def truth(self, stamp_ns: int, plant: Plant) -> dict[str, float]:
+        """The ground truth at the sample instant (call before the plant steps).
+
+        Returns:
+            Its :data:`TRUTH_COLUMNS` (what the plant publishes on /sim/ground_truth).
+        """
+        row = trace_row(plant, _BLANK, self.reference)
+        truth = {c: row[c] for c in TRUTH_COLUMNS}
+        self.truth_columns(stamp_ns, truth)
+        return truth
+
+    def truth_columns(self, stamp_ns: int, truth: dict[str, float]) -> None:
+        """The ground truth of the sample ``stamp_ns`` as columns (e.g. read from a bag)."""
+        self._steps[stamp_ns] = _Step(truth=dict(truth))
 
     def command(self, stamp_ns: int, command: TorqueCommand) -> None:
         """The controller's command computed for the sample ``stamp_ns``."""

@@ -15,5 +15,6 @@ TORQUE_COMMAND = "/powertrain/torque_command"   # traction_msgs/TorqueCommand
 CONTROLLER_DEBUG = "/traction/controller_debug"  # traction_msgs/ControllerDebug
 DIAGNOSTICS = "/diagnostics"                    # diagnostic_msgs/DiagnosticArray
 CLOCK = "/clock"                                # rosgraph_msgs/Clock (plant, sim time)
+GROUND_TRUTH = "/sim/ground_truth"              # traction_msgs/GroundTruth (plant, for bags)
 
 START_SERVICE = "/plant_simulator/start"        # std_srvs/Trigger: start the scenario
