@@ -2,8 +2,9 @@
 
 For each configuration a fresh graph (five node processes on an isolated domain) runs the
 scenario; the plant's trace becomes ``DIR/<configuration>/{metrics.json, trace.csv, fig3.png}``
-exactly as ``traction sim`` writes them, plus the nodes' logs, parameters, final diagnostics
-and (realtime) per-tick timing. Then a comparison plot and ``DIR/report.md`` with the paper's
+exactly as ``traction sim`` writes them, plus the nodes' logs, parameters, final diagnostics,
+(realtime) per-tick timing and, by default, a bag of every topic (``DIR/<configuration>/bag``,
+rosbag2 with MCAP storage; ``traction report`` on it gives the same metrics). Then a comparison plot and ``DIR/report.md`` with the paper's
 numbers, and the graph's timing: realtime factor in lockstep; sensor-to-command latency,
 jitter and deadline misses in realtime.
 """
@@ -77,8 +78,11 @@ def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None
 def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
                    configurations: tuple[str, ...] = DEMO_CONFIGURATIONS,
                    scenario: str = "step-mu", preset: str | None = None,
-                   show_progress: bool = True) -> dict[str, dict[str, Any]]:
+                   show_progress: bool = True, record: bool = True) -> dict[str, dict[str, Any]]:
     """Run ``configurations`` through the graph; write per-run results, plot and report.
+
+    Args:
+        record: record a bag of each run (``DIR/<configuration>/bag``).
 
     Returns:
         Metrics (with timing) per configuration.
@@ -88,7 +92,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
     traces = {}
     with _TerminateAsInterrupt():
         for configuration in configurations:
-            spec = GraphSpec(configuration, mode=mode, scenario=scenario, preset=preset)
+            spec = GraphSpec(configuration, mode=mode, scenario=scenario, preset=preset,
+                             record=record)
             with tqdm(desc=f"{configuration} ({mode})", unit="step",
                       disable=not show_progress) as bar:
                 results[configuration] = run_configuration(spec, out_dir / configuration, bar=bar)

@@ -25,6 +25,7 @@ from typing import Any, Callable, Mapping
 import yaml
 
 from traction_control.analysis.trace import Trace
+from traction_control.graph import bag_recording
 from traction_control.graph.dds import PROFILE_VARIABLES, write_profile
 from traction_control.graph.monitor import GraphMonitor
 from traction_control.graph.processes import GraphError, ProcessGroup, node_command
@@ -50,6 +51,7 @@ class GraphSpec:
         overrides: per node name, parameters overriding config/traction_control.yaml.
         ready_timeout_s: wall time allowed for start-up (a cold solver cache compiles C) [s].
         stall_timeout_s: wall time without progress before the run is declared stalled [s].
+        record: also run the recorder: a bag of every topic in ``out_dir/bag``.
     """
 
     configuration: str
@@ -60,6 +62,7 @@ class GraphSpec:
     overrides: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
     ready_timeout_s: float = 600.0
     stall_timeout_s: float = 60.0
+    record: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in TIMING_MODES:
@@ -143,6 +146,9 @@ class GraphSession:
             command = node_command(name, f"traction_control.nodes.{name}") + [
                 "--ros-args", "--params-file", str(base), "--params-file", str(params)]
             self.processes.start(name, command, env, self.out_dir / "logs" / f"{name}.log")
+        if self.spec.record:
+            bag_recording.start_recorder(self.processes, self.spec, self.out_dir, env,
+                                         [base, params])
         keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY",
                 *PROFILE_VARIABLES)
         self._saved_env = {k: os.environ.get(k) for k in keys}
@@ -157,6 +163,9 @@ class GraphSession:
         """Wait until every node is ready and connected (see GraphMonitor.wait_ready)."""
         assert self.monitor is not None
         self.monitor.wait_ready(self.spec.ready_timeout_s, self.processes.check_alive)
+        if self.spec.record:
+            bag_recording.wait_recorder_ready(self.monitor, self.spec.ready_timeout_s,
+                                              self.processes.check_alive)
 
     def start(self) -> None:
         """Start the scenario."""
@@ -214,6 +223,8 @@ class GraphSession:
                                  f"{done}/{total}; node messages: {self.monitor.messages}")
         self.finished_at = time.monotonic()
         self.monitor.spin_for(0.6)  # the final status of every node (period 0.25 s)
+        if self.spec.record:
+            bag_recording.wait_recorded(self.monitor, self.step()[1])
         with open(self.out_dir / "diagnostics.json", "w", encoding="utf-8") as stream:
             json.dump({name: {"message": self.monitor.messages.get(name, ""), **values}
                        for name, values in sorted(self.monitor.status.items())}, stream, indent=2)

@@ -12,6 +12,8 @@ from traction_control.nodes import topics
 
 NODES = ("plant_simulator", "state_estimator", "friction_map_server", "state_predictor",
          "nmpc_controller")
+TOOLS = ("recorder",)
+"""Node executables that are tools, not part of a run's graph (``traction record``)."""
 
 
 @dataclasses.dataclass(frozen=True)
