@@ -17,6 +17,7 @@ from typing import Any, Callable
 
 import yaml
 
+from traction_control.control.settings import load_controller_settings
 from traction_control.graph.monitor import GraphMonitor
 from traction_control.graph.processes import GraphError, ProcessGroup, node_command
 from traction_control.nodes import topics
@@ -28,9 +29,12 @@ QUIET_S = 0.6  # [s] no new message for this long after the last step: all is re
 
 
 def run_info(spec: Any) -> dict[str, Any]:
-    """What the bag says about the run (``spec`` is a GraphSpec)."""
+    """What the bag says about the run (``spec`` is a GraphSpec): preset and solver as
+    controller.yaml resolves them, as the run's metrics.json names them."""
+    settings = load_controller_settings(preset=spec.preset, solver=spec.solver)
     return {"scenario": spec.scenario, "configuration": spec.configuration, "mode": spec.mode,
-            "preset": spec.preset or "", "solver": spec.solver or "",
+            "preset": settings.preset, "solver": settings.solver.kind,
+            "step_s": settings.horizon.step_s,
             "overrides": {k: dict(v) for k, v in spec.overrides.items()}}
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from traction_control.analysis.trace import COLUMNS, Trace
 from traction_control.control.command import MODES, TorqueCommand
 from traction_control.control.reference_slip import ReferenceSlipMap
+from traction_control.errors import TractionError
 from traction_control.estimation.state import VehicleState
 from traction_control.friction.preview import FrictionPreview
 from traction_control.model.plant import Plant
@@ -67,10 +68,11 @@ class TraceRecorder:
     """Rows keyed by the sample stamp [ns], completed as the stack's messages arrive.
 
     Args:
-        reference: eq. (18), for the true reference slip of each row.
+        reference: eq. (18), for the true reference slip of each row (None when the truth
+            comes as columns, see :meth:`truth_columns`).
     """
 
-    def __init__(self, reference: ReferenceSlipMap) -> None:
+    def __init__(self, reference: ReferenceSlipMap | None) -> None:
         self.reference = reference
         self._steps: dict[int, _Step] = {}
 
@@ -80,6 +82,8 @@ class TraceRecorder:
         Returns:
             Its :data:`TRUTH_COLUMNS` (what the plant publishes on /sim/ground_truth).
         """
+        if self.reference is None:
+            raise TractionError("TraceRecorder.truth needs the reference slip map")
         row = trace_row(plant, _BLANK, self.reference)
         truth = {c: row[c] for c in TRUTH_COLUMNS}
         self.truth_columns(stamp_ns, truth)

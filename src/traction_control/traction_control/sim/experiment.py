@@ -49,15 +49,22 @@ def run(setup: Setup, scenario: Scenario, configuration: str, *,
 def write_run(result: RunResult, out_dir: Path, *, extra: dict[str, Any] | None = None,
               title: str | None = None) -> dict[str, Any]:
     """Write ``metrics.json``, ``trace.csv`` and ``fig3.png`` for one run into ``out_dir``."""
+    return write_results(result.trace, result.solver_failures, out_dir,
+                         scenario=result.scenario.name, configuration=result.configuration,
+                         extra=extra, title=title)
+
+
+def write_results(trace: Trace, solver_failures: int, out_dir: Path, *, scenario: str,
+                  configuration: str, extra: dict[str, Any] | None = None,
+                  title: str | None = None) -> dict[str, Any]:
+    """What :func:`write_run` writes, from a trace and labels (e.g. a trace read from a bag)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    metrics = compute_metrics(result.trace, result.solver_failures)
-    metrics = {"scenario": result.scenario.name, "configuration": result.configuration,
-               **(extra or {}), **metrics}
+    metrics = compute_metrics(trace, solver_failures)
+    metrics = {"scenario": scenario, "configuration": configuration, **(extra or {}), **metrics}
     with open(out_dir / "metrics.json", "w", encoding="utf-8") as stream:
         json.dump(json_ready(metrics), stream, indent=2)
-    result.trace.write_csv(out_dir / "trace.csv")
-    plot_runs({result.configuration: result.trace}, out_dir / "fig3.png",
-              title or f"{result.scenario.name}: {result.configuration}")
+    trace.write_csv(out_dir / "trace.csv")
+    plot_runs({configuration: trace}, out_dir / "fig3.png", title or f"{scenario}: {configuration}")
     return metrics
 
 
