@@ -67,7 +67,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from traction_control.graph.demo import run_graph_demo
 
     run_graph_demo(Path(args.out), mode=args.mode, configurations=tuple(args.configurations),
-                   preset=args.preset, show_progress=not args.quiet)
+                   preset=args.preset, show_progress=not args.quiet,
+                   record=not args.no_record)
     print(f"wrote {args.out}/report.md, fig3_compare.png and per configuration metrics.json, "
           "trace.csv, fig3.png")
     return 0
@@ -150,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Table 1 settings (default: controller.yaml's choice)")
     p.add_argument("--inprocess", action="store_true",
                    help="run the in-process demo (no ROS) instead of the node graph")
+    p.add_argument("--no-record", action="store_true",
+                   help="do not record a bag of each run (default: DIR/<configuration>/bag)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
 
@@ -176,6 +179,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_bench)
 
+    try:
+        from traction_control.bags.cli import add_parsers as add_bag_parsers
+    except ImportError:  # rosbags/mcap or rclpy not installed
+        pass
+    else:
+        add_bag_parsers(sub)
     try:
         from traction_control.cloud.cli import add_parsers
     except ImportError:  # the cloud extra (zenoh) is not installed
