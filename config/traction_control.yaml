@@ -35,7 +35,12 @@ friction_map_server:
   ros__parameters:
     input_timeout_s: 0.05        # [s] state estimate older than this is reported stale
     map_file: ""                 # YAML map (default_mu, segments); '' = the scenario's map
-    map_max_age_s: 0.0           # [s] V2X map older than this: preview falls back; 0 = never
+    scenario_map: true           # map_file '': the scenario's map is the file map (false: none)
+    v2x_enabled: false           # true with a v2x_bridge: preview needs its map and heartbeat
+    map_max_age_s: 300.0         # [s] V2X map received longer ago: stale (preview refused); 0 = never
+    link_timeout_s: 1.0          # [s] no /v2x/status with link_up this long: link down
+    contradiction_mu: 0.15       # [-] confident wheel estimate this far from the map contradicts it
+    distrust_length_m: 20.0      # [m] road ahead not previewed after a contradiction
 
 state_predictor:
   ros__parameters:
@@ -45,3 +50,24 @@ nmpc_controller:
   ros__parameters:
     input_timeout_s: 0.05        # [s] no step for this long: pass the driver's torque through
     publish_debug: true          # the plan over the horizon on /traction/controller_debug
+
+v2x_bridge:                      # the vehicle's Zenoh link to the friction cloud (config/zenoh/)
+  ros__parameters:
+    vehicle_id: veh-1            # its Zenoh user and the key of its observations
+    road_id: ""                  # road followed; '' = the scenario's name
+    zenoh_config: ""             # '' = config/zenoh/vehicle.json5 (client, TLS, login)
+    certs_dir: ""                # '' = config/zenoh/certs (written by `traction cloud certs`)
+    credentials: ""              # '' = <certs_dir>/credentials/<vehicle_id>.json
+    trusted_keys: ""             # map signing keys (PEM, comma-separated); '' = <certs_dir>/map_signing.pub
+    connect: ""                  # router endpoints (comma-separated); '' = the config's
+    insecure_loopback: false     # plain TCP without login: tests and the demo on 127.0.0.1 only
+    lookahead_m: 100.0           # [m] road fetched beyond the horizon's reach at the current speed
+    behind_m: 10.0               # [m] road kept behind the vehicle
+    refresh_period_s: 30.0       # [s] the held map is fetched again this often (wall clock)
+    heartbeat_period_s: 0.1      # [s] /v2x/status period (wall clock)
+    query_timeout_s: 3.0         # [s] a map query or an acknowledged upload may take this long
+    max_map_age_s: 60.0          # [s] maps and updates issued longer ago are refused
+    retry_period_s: 1.0          # [s] wait after a failed connect, fetch or upload
+    upload: true                 # upload the vehicle's confident friction observations
+    upload_period_s: 5.0         # [s] cells left behind are uploaded this often (wall clock)
+    shutdown_upload_s: 5.0       # [s] at shutdown, wait this long for the last uploads

@@ -9,6 +9,8 @@ DRIVER_REQUEST = "/driver/torque_request"       # traction_msgs/DriverRequest
 VEHICLE_STATE = "/vehicle/state"                # traction_msgs/VehicleState
 FRICTION_MAP = "/friction/map"                  # traction_msgs/FrictionMap, latched
 V2X_FRICTION_MAP = "/v2x/friction_map"          # traction_msgs/FrictionMap, latched (bridge)
+V2X_STATUS = "/v2x/status"                      # traction_msgs/V2xStatus, bridge heartbeat
+FRICTION_ESTIMATE = "/friction/estimate"        # traction_msgs/FrictionEstimate (on-board)
 FRICTION_PREVIEW = "/traction/friction_preview"  # traction_msgs/FrictionPreview
 PREDICTED_STATE = "/traction/predicted_state"   # traction_msgs/PredictedState
 TORQUE_COMMAND = "/powertrain/torque_command"   # traction_msgs/TorqueCommand
@@ -18,3 +20,4 @@ CLOCK = "/clock"                                # rosgraph_msgs/Clock (plant, si
 GROUND_TRUTH = "/sim/ground_truth"              # traction_msgs/GroundTruth (plant, for bags)
 
 START_SERVICE = "/plant_simulator/start"        # std_srvs/Trigger: start the scenario
+V2X_UPLOAD_SERVICE = "/v2x_bridge/upload"       # std_srvs/Trigger: upload observations now
