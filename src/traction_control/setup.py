@@ -20,6 +20,7 @@ NODES = [
     ("state_predictor", "traction_control.nodes.state_predictor"),
     ("friction_map_server", "traction_control.nodes.friction_map_server"),
     ("nmpc_controller", "traction_control.nodes.nmpc_controller"),
+    ("v2x_bridge", "traction_control.nodes.v2x_bridge"),
     ("recorder", "traction_control.nodes.recorder"),
 ]
 

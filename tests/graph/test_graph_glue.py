@@ -18,7 +18,8 @@ from traction_control.errors import FrictionMapError
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import PreviewSampler
-from traction_control.graph.topology import GRAPH, NODES, TOOLS, expected_matches, markdown_table
+from traction_control.graph.topology import (ALL_NODES, GRAPH, NODES, TOOLS, expected_matches,
+                                             markdown_table)
 from traction_control.model.plant import Plant
 from traction_control.nodes import convert
 from traction_control.nodes.matching import StampMatcher
@@ -234,7 +235,7 @@ def test_launch_file_starts_every_node_with_the_parameter_file(repo: Path) -> No
                for a in n.names}
     assert "generate_launch_description" in functions
     assert ("launch_ros.actions", "Node") in imports
-    assert set(_setup_nodes(repo)) - set(TOOLS) == set(NODES) <= strings
+    assert set(_setup_nodes(repo)) - set(TOOLS) == set(ALL_NODES) <= strings  # + v2x_bridge
     assert "traction_control.yaml" in strings and (repo / "config/traction_control.yaml").is_file()
     assert {"configuration", "lockstep", "use_sim_time", "params_file"} <= strings
 

@@ -3,6 +3,7 @@
     ros2 launch traction_control traction_control.launch.py
     ros2 launch traction_control traction_control.launch.py configuration:=nmpc
     ros2 launch traction_control traction_control.launch.py simulate:=false   # on the vehicle
+    ros2 launch traction_control traction_control.launch.py v2x:=true         # + v2x_bridge
 
 Every node is started with the same parameter file as ``traction demo`` uses
 (``share/traction_control/config/traction_control.yaml``, or ``params_file:=...``), plus the
@@ -10,6 +11,9 @@ launch arguments below. ``lockstep:=true`` makes the plant wait for each command
 nodes follow its ``/clock`` (use_sim_time); the default is wall-clock rates. With
 ``simulate:=false`` the plant simulator is not started: the stack then expects the vehicle's
 own wheel-speed, IMU, powertrain and driver topics (``scenario:=''`` for no scenario).
+``v2x:=true`` starts the ``v2x_bridge`` too (the friction cloud over Zenoh; its section of the
+parameter file names the router, credentials and keys) and sets the map server's
+``v2x_enabled``.
 """
 
 import os
@@ -26,6 +30,7 @@ PACKAGE = "traction_control"
 PARAMS_FILE = "traction_control.yaml"
 PLANT = "plant_simulator"
 STACK = ("state_estimator", "friction_map_server", "state_predictor", "nmpc_controller")
+BRIDGE = "v2x_bridge"
 CONFIGURATIONS = ("passive", "nmpc", "preview", "preview-nocomp")
 
 
@@ -49,11 +54,18 @@ def generate_launch_description():
                               description="plant waits for every command; nodes use /clock"),
         DeclareLaunchArgument("simulate", default_value="true", choices=["true", "false"],
                               description="start the plant simulator (false on the vehicle)"),
+        DeclareLaunchArgument("v2x", default_value="false", choices=["true", "false"],
+                              description="start the v2x_bridge (friction cloud over Zenoh)"),
     ]
+    v2x = ParameterValue(LaunchConfiguration("v2x"), value_type=bool)
     plant = Node(package=PACKAGE, executable=PLANT, name=PLANT, output="screen",
                  emulate_tty=True, condition=IfCondition(LaunchConfiguration("simulate")),
                  parameters=[params_file, {**shared, "use_sim_time": False}])
     stack = [Node(package=PACKAGE, executable=name, name=name, output="screen", emulate_tty=True,
-                  parameters=[params_file, {**shared, "use_sim_time": lockstep}])
+                  parameters=[params_file, {**shared, "use_sim_time": lockstep},
+                              {"v2x_enabled": v2x} if name == "friction_map_server" else {}])
              for name in STACK]
-    return LaunchDescription(arguments + [plant] + stack)
+    bridge = Node(package=PACKAGE, executable=BRIDGE, name=BRIDGE, output="screen",
+                  emulate_tty=True, condition=IfCondition(LaunchConfiguration("v2x")),
+                  parameters=[params_file, {**shared, "use_sim_time": lockstep}])
+    return LaunchDescription(arguments + [plant] + stack + [bridge])

@@ -12,6 +12,10 @@ from traction_control.nodes import topics
 
 NODES = ("plant_simulator", "state_estimator", "friction_map_server", "state_predictor",
          "nmpc_controller")
+"""The nodes of every run (the simulated vehicle and its traction-control stack)."""
+V2X_BRIDGE = "v2x_bridge"
+ALL_NODES = NODES + (V2X_BRIDGE,)
+"""Every node executable (setup.py's NODES): the bridge runs in V2X set-ups only."""
 TOOLS = ("recorder",)
 """Node executables that are tools, not part of a run's graph (``traction record``)."""
 
@@ -27,7 +31,8 @@ class Topic:
         subscribers: nodes that subscribe to it.
         qos: profile name (see :mod:`traction_control.nodes.qos`).
         rate: ``step`` (one message per control step, 1/T_s), ``latched`` (on change),
-            ``diagnostics`` (each node every diagnostics_period_s) or ``external``.
+            ``diagnostics`` (each node every diagnostics_period_s), ``heartbeat`` (the
+            bridge's, every heartbeat_period_s) or ``external``.
     """
 
     name: str
@@ -72,14 +77,40 @@ GRAPH = (
 )
 
 
-def expected_matches() -> dict[str, dict[str, int]]:
+V2X_TOPICS = (
+    Topic(topics.V2X_FRICTION_MAP, "traction_msgs/msg/FrictionMap", (V2X_BRIDGE,),
+          ("friction_map_server",), "reliable, transient local, depth 1", "latched"),
+    Topic(topics.V2X_STATUS, "traction_msgs/msg/V2xStatus", (V2X_BRIDGE,), ("friction_map_server",),
+          "reliable, keep last 10", "heartbeat"),
+    Topic(topics.FRICTION_ESTIMATE, "traction_msgs/msg/FrictionEstimate", ("friction_map_server",),
+          (V2X_BRIDGE,), "reliable, keep last 10 (realtime: 1)", "step"),
+)
+"""What the V2X bridge adds: the verified cloud map, its heartbeat, the on-board estimates."""
+
+
+def run_nodes(v2x: bool = False) -> tuple[str, ...]:
+    """The nodes of a run: :data:`NODES`, plus the bridge with ``v2x``."""
+    return ALL_NODES if v2x else NODES
+
+
+def graph(v2x: bool = False) -> tuple[Topic, ...]:
+    """The topics of a run: :data:`GRAPH`, or with the bridge's (:data:`V2X_TOPICS`)."""
+    if not v2x:
+        return GRAPH
+    added = {t.name: t for t in V2X_TOPICS}
+    out = [dataclasses.replace(t, publishers=ALL_NODES) if t.name == topics.DIAGNOSTICS
+           else added.pop(t.name, t) for t in GRAPH]
+    return tuple(out) + tuple(added.values())
+
+
+def expected_matches(v2x: bool = False) -> dict[str, dict[str, int]]:
     """Per node, the matched count each of its endpoints must reach before the run starts.
 
     Keys are the diagnostics keys the nodes report (``pub <topic>``, ``sub <topic>``);
-    only the data-flow topics between the five nodes are included.
+    only the data-flow topics between the nodes of the run are included.
     """
-    out: dict[str, dict[str, int]] = {n: {} for n in NODES}
-    for t in GRAPH:
+    out: dict[str, dict[str, int]] = {n: {} for n in run_nodes(v2x)}
+    for t in graph(v2x):
         if t.name in (topics.CLOCK, topics.DIAGNOSTICS) or not (t.publishers and t.subscribers):
             continue
         for node in t.publishers:
