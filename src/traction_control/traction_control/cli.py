@@ -59,6 +59,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    if args.v2x and args.inprocess:
+        raise TractionError("demo: --v2x runs the v2x_bridge node: it needs the node graph, "
+                            "not --inprocess")
     if args.inprocess:
         from traction_control.sim.demo import run_demo
 
@@ -67,7 +70,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from traction_control.graph.demo import run_graph_demo
 
     run_graph_demo(Path(args.out), mode=args.mode, configurations=tuple(args.configurations),
-                   preset=args.preset, show_progress=not args.quiet,
+                   preset=args.preset, show_progress=not args.quiet, v2x=args.v2x,
                    record=not args.no_record)
     print(f"wrote {args.out}/report.md, fig3_compare.png and per configuration metrics.json, "
           "trace.csv, fig3.png")
@@ -151,6 +154,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Table 1 settings (default: controller.yaml's choice)")
     p.add_argument("--inprocess", action="store_true",
                    help="run the in-process demo (no ROS) instead of the node graph")
+    p.add_argument("--v2x", action="store_true",
+                   help="the friction map from a real cloud service process (loopback, signed "
+                   "maps, seeded with the scenario's friction) through the v2x_bridge node "
+                   "instead of the file; the report compares with the file-map runs")
     p.add_argument("--no-record", action="store_true",
                    help="do not record a bag of each run (default: DIR/<configuration>/bag)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

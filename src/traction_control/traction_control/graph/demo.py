@@ -16,7 +16,7 @@ import math
 import signal
 import threading
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 from tqdm import tqdm
 
@@ -25,6 +25,8 @@ from traction_control.analysis.report import write_step_mu_report
 from traction_control.analysis.trace import Trace
 from traction_control.graph.session import GraphSession, GraphSpec
 from traction_control.sim.experiment import Setup, write_run
+
+AfterRun = Callable[[GraphSession], dict[str, Any]]
 
 DEMO_CONFIGURATIONS = ("passive", "nmpc", "preview")
 TIMING_KEYS = ("realtime_factor", "wall_time_s", "latency_ms_p50", "latency_ms_p99",
@@ -50,8 +52,14 @@ class _TerminateAsInterrupt:
             signal.signal(signal.SIGTERM, self._previous)
 
 
-def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None) -> dict[str, Any]:
-    """Run one configuration through the graph; write its results; return metrics + timing."""
+def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None,
+                      after: AfterRun | None = None) -> dict[str, Any]:
+    """Run one configuration through the graph; write its results; return metrics + timing.
+
+    Args:
+        after: called with the session once the run has finished (nodes still up); what
+            it returns is added to the metrics.
+    """
     setup = Setup.load(preset=spec.preset, solver=spec.solver)
     with GraphSession(spec, out_dir) as session:
         if bar is not None:
@@ -69,20 +77,38 @@ def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None
         session.wait_finished(progress)
         result = session.result()
         summary = session.summary()
+        added = after(session) if after is not None else {}
     timing = {k: summary[k] for k in TIMING_KEYS if k in summary}
     return write_run(result, out_dir, extra={
         "preset": setup.controller.preset, "solver": setup.controller.solver.kind,
-        "runner": "ros2 graph", "timing_mode": spec.mode, **timing})
+        "runner": "ros2 graph", "timing_mode": spec.mode, **timing, **added})
+
+
+def run_v2x_configuration(spec: GraphSpec, out_dir: Path, *,
+                          bar: tqdm | None = None) -> dict[str, Any]:
+    """One configuration with its map from a seeded cloud service through the bridge
+    (see :mod:`traction_control.graph.v2x`); uploads what the wheels felt at the end."""
+    from traction_control.graph import v2x
+
+    with v2x.demo_cloud(spec, out_dir / "cloud") as (v2x_spec, cloud):
+        if bar is not None:
+            bar.set_postfix_str(f"cloud seeded ({cloud.seeded} observations)")
+        metrics = run_configuration(v2x_spec, out_dir, bar=bar,
+                                    after=lambda session: v2x.after_run(session, cloud))
+    return metrics
 
 
 def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
                    configurations: tuple[str, ...] = DEMO_CONFIGURATIONS,
                    scenario: str = "step-mu", preset: str | None = None,
-                   show_progress: bool = True, record: bool = True) -> dict[str, dict[str, Any]]:
+                   show_progress: bool = True, record: bool = True,
+                   v2x: bool = False) -> dict[str, dict[str, Any]]:
     """Run ``configurations`` through the graph; write per-run results, plot and report.
 
     Args:
         record: record a bag of each run (``DIR/<configuration>/bag``).
+        v2x: the friction map from a real cloud service process through the v2x_bridge
+            (:mod:`traction_control.graph.v2x`); the report compares with the file map.
 
     Returns:
         Metrics (with timing) per configuration.
@@ -96,7 +122,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
                              record=record)
             with tqdm(desc=f"{configuration} ({mode})", unit="step",
                       disable=not show_progress) as bar:
-                results[configuration] = run_configuration(spec, out_dir / configuration, bar=bar)
+                runner = run_v2x_configuration if v2x else run_configuration
+                results[configuration] = runner(spec, out_dir / configuration, bar=bar)
             traces[configuration] = Trace.read_csv(out_dir / configuration / "trace.csv")
     plot_runs(traces, out_dir / "fig3_compare.png",
               f"{scenario} through the ROS 2 graph ({mode}), preset {preset_name}")
@@ -107,6 +134,10 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
     write_step_mu_report(out_dir / "report.md", {preset_name: results}, note=note)
     with open(out_dir / "report.md", "a", encoding="utf-8") as stream:
         stream.write("\n" + "\n".join(timing_section(results, mode)) + "\n")
+        if v2x:
+            from traction_control.graph.v2x import file_map_reference, report_section
+            reference = file_map_reference(tuple(results), scenario, preset)
+            stream.write("\n" + "\n".join(report_section(results, reference)) + "\n")
     with open(out_dir / "summary.json", "w", encoding="utf-8") as stream:
         json.dump(results, stream, indent=2, default=lambda v: None)
     return results

@@ -28,9 +28,11 @@ class GraphMonitor:
 
     Args:
         domain_id: the run's ROS_DOMAIN_ID.
+        v2x: the run includes the v2x_bridge (its endpoints are awaited too).
     """
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, v2x: bool = False) -> None:
+        self.matches = expected_matches(v2x)
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -60,7 +62,7 @@ class GraphMonitor:
     def unready(self) -> list[str]:
         """What is not ready yet: nodes not reporting ready, endpoints not matched."""
         missing = []
-        for node, endpoints in expected_matches().items():
+        for node, endpoints in self.matches.items():
             values = self.status.get(node)
             if values is None or values.get("ready") != "true":
                 state = values.get("state", "starting") if values else "no status"
@@ -108,6 +110,29 @@ class GraphMonitor:
         result = future.result()
         if result is None or not result.success:
             raise GraphError(f"plant refused to start: {result.message if result else 'no reply'}")
+
+    def trigger(self, service: str, timeout_s: float = 10.0) -> str:
+        """Call a std_srvs/Trigger service; returns its message.
+
+        Raises:
+            GraphError: the service is not there, does not answer or refuses.
+        """
+        client = self.node.create_client(Trigger, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout_s):
+                raise GraphError(f"service {service} not available")
+            future = client.call_async(Trigger.Request())
+            deadline = time.monotonic() + timeout_s
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise GraphError(f"service {service} did not answer")
+                self.executor.spin_once(timeout_sec=0.05)
+        finally:
+            self.node.destroy_client(client)
+        result = future.result()
+        if result is None or not result.success:
+            raise GraphError(f"{service} refused: {result.message if result else 'no reply'}")
+        return str(result.message)
 
     def plant(self) -> dict[str, str]:
         """The plant simulator's latest values."""

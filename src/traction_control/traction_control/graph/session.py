@@ -29,7 +29,8 @@ from traction_control.graph import bag_recording
 from traction_control.graph.dds import PROFILE_VARIABLES, write_profile
 from traction_control.graph.monitor import GraphMonitor
 from traction_control.graph.processes import GraphError, ProcessGroup, node_command
-from traction_control.graph.topology import NODES
+from traction_control.graph.topology import V2X_BRIDGE, run_nodes
+from traction_control.nodes import topics
 from traction_control.paths import config_file
 from traction_control.sim.loop import RunResult
 from traction_control.sim.scenario import load_scenario
@@ -49,6 +50,8 @@ class GraphSpec:
         preset: Table 1 preset (None: controller.yaml's).
         solver: rti or ipopt (None: controller.yaml's).
         overrides: per node name, parameters overriding config/traction_control.yaml.
+        v2x: the v2x_bridge runs too (its parameters in ``overrides``); the plant starts
+            once the map server holds a V2X map and hears the link.
         ready_timeout_s: wall time allowed for start-up (a cold solver cache compiles C) [s].
         stall_timeout_s: wall time without progress before the run is declared stalled [s].
         record: also run the recorder: a bag of every topic in ``out_dir/bag``.
@@ -60,6 +63,7 @@ class GraphSpec:
     preset: str | None = None
     solver: str | None = None
     overrides: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
+    v2x: bool = False
     ready_timeout_s: float = 600.0
     stall_timeout_s: float = 60.0
     record: bool = False
@@ -142,7 +146,7 @@ class GraphSession:
                                          sort_keys=False), encoding="utf-8")
         env = isolated_environment(self.domain_id, write_profile(self.out_dir))
         base = config_file(PARAMS_FILE)
-        for name in NODES:
+        for name in run_nodes(self.spec.v2x):
             command = node_command(name, f"traction_control.nodes.{name}") + [
                 "--ros-args", "--params-file", str(base), "--params-file", str(params)]
             self.processes.start(name, command, env, self.out_dir / "logs" / f"{name}.log")
@@ -157,7 +161,7 @@ class GraphSession:
                 os.environ[key] = env[key]
             else:
                 os.environ.pop(key, None)
-        self.monitor = GraphMonitor(self.domain_id)
+        self.monitor = GraphMonitor(self.domain_id, v2x=self.spec.v2x)
 
     def wait_ready(self) -> None:
         """Wait until every node is ready and connected (see GraphMonitor.wait_ready)."""
@@ -170,6 +174,9 @@ class GraphSession:
     def start(self) -> None:
         """Start the scenario."""
         assert self.monitor is not None
+        if self.spec.v2x:
+            self.wait_until(_holds_v2x_map, self.spec.ready_timeout_s,
+                            "friction_map_server to hold the V2X map and hear the link")
         self.monitor.start_plant()
         self.started_at = time.monotonic()
 
@@ -241,6 +248,19 @@ class GraphSession:
                          configuration=self.spec.configuration,
                          scenario=load_scenario(self.spec.scenario))
 
+    def upload_observations(self, timeout_s: float = 30.0) -> dict[str, str]:
+        """V2X: the bridge uploads what the wheels felt; returns its values once done.
+
+        Raises:
+            GraphError: the upload service is missing or the uploads do not finish in time.
+        """
+        assert self.monitor is not None
+        self.monitor.trigger(topics.V2X_UPLOAD_SERVICE)
+        self.spin_for(0.3)
+        self.wait_until(_uploads_done, timeout_s, "the bridge's uploads")
+        self.spin_for(0.6)  # its next status, with the final counters
+        return dict(self.monitor.status.get(V2X_BRIDGE, {}))
+
     def close(self) -> None:
         """Stop every node and the monitor."""
         try:
@@ -255,3 +275,17 @@ class GraphSession:
                 else:
                     os.environ[key] = value
             self._saved_env = {}
+
+
+def _holds_v2x_map(session: GraphSession) -> bool:
+    assert session.monitor is not None
+    values = session.monitor.status.get("friction_map_server", {})
+    return values.get("v2x_map", "none") != "none" and values.get("link") == "up"
+
+
+def _uploads_done(session: GraphSession) -> bool:
+    assert session.monitor is not None
+    values = session.monitor.status.get(V2X_BRIDGE, {})
+    return (values.get("uploads_pending") == "0"
+            and int(values.get("uploads_done", "0")) >= int(values.get("observations_queued",
+                                                                       "0")))
