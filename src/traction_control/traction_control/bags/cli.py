@@ -21,6 +21,8 @@ from traction_control.bags.writer import DEFAULT_CHUNK_BYTES
 from traction_control.control.settings import CONFIGURATIONS
 from traction_control.errors import BagError
 
+RECORD_NODE = "traction_record"
+
 
 def _cmd_record(args: argparse.Namespace) -> int:
     import rclpy
@@ -36,9 +38,11 @@ def _cmd_record(args: argparse.Namespace) -> int:
                   "use_sim_time": args.use_sim_time}
     with tempfile.TemporaryDirectory() as tmp:
         params = Path(tmp) / "recorder.yaml"
-        params.write_text(yaml.safe_dump({"recorder": {"ros__parameters": parameters}}),
+        params.write_text(yaml.safe_dump({"/**": {"ros__parameters": parameters}}),
                           encoding="utf-8")
-        rclpy.init(args=["traction-record", "--ros-args", "--params-file", str(params)])
+        # its own node name, so that it does not pose as a run's recorder on /diagnostics
+        rclpy.init(args=["traction-record", "--ros-args", "-r", f"__node:={RECORD_NODE}",
+                         "--params-file", str(params)])
         node = None
         try:
             node = Recorder()
@@ -109,10 +113,10 @@ def _rerun(args: argparse.Namespace) -> int:
         for topic, comparison in result["topics"].items():
             worst = max(comparison["fields"].items(), key=lambda kv: kv[1]["max_abs"],
                         default=(None, None))
+            largest = (f"; largest difference {worst[1]['max_abs']:.6g} in {worst[0]}"
+                       if worst[0] and worst[1]["max_abs"] > 0 else "; every field equal")
             print(f"{topic}: {comparison['steps_compared']} steps compared, "
-                  f"{comparison['identical_steps']} identical"
-                  + (f"; largest difference {worst[1]['max_abs']:.6g} in {worst[0]}"
-                     if worst[0] else ""))
+                  f"{comparison['identical_steps']} identical{largest}")
         print(f"wrote {args.out}/compare.md, compare.json, compare.png")
     return 0
 

@@ -330,9 +330,10 @@ class _RecoveredMcapBag(Bag):
             if scan.footer:
                 parts.append(f"{file.name} is complete ({scan.chunks} chunks)")
             else:
+                tail = (f"{scan.cut_off} bytes of a record cut off after them" if scan.cut_off
+                        else "nothing cut off after them")
                 parts.append(f"{file.name} has no summary (not closed): read its {scan.chunks} "
-                             f"complete chunks, {scan.cut_off} bytes after the last complete "
-                             f"record cut off")
+                             f"complete chunks, {tail}")
         parts += self._errors
         parts += [f"skipped {why}" for why in self._skipped.values()]
         parts.append(f"{self.message_count} messages on {len(self.topics)} topics recovered")

@@ -38,10 +38,19 @@ from traction_control.graph.session import GraphSpec, isolated_environment, run_
 from traction_control.nodes import topics
 from traction_control.paths import config_file
 
-OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 OPTIONAL_INPUTS = (topics.CLOCK, topics.V2X_FRICTION_MAP)  # made up / absent without V2X
+
+
+def output_qos(bag: Bag, topic: str) -> QoSProfile:
+    """How the part's output ``topic`` is taken: reliable, keep 1000, and transient local
+    where it was recorded so (a latched map published before the match)."""
+    info = bag.topics.get(topic)
+    latched = info is not None and bool(info.qos) and all(
+        q.durability.name == "TRANSIENT_LOCAL" for q in info.qos)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
 
 
 def rerun_spec(bag: Bag, *, configuration: str | None, scenario: str | None,
@@ -164,7 +173,7 @@ def rerun_part(path: Path, part_name: str, out_dir: Path, *, configuration: str 
         recorded_topics = [t for t in p.outputs if t in bag.topics]
         recorded = _by_step(bag, recorded_topics)
         latched, steps = _input_steps(bag, inputs)
-        notes = [f"bag {path}: {bag.describe().splitlines()[0]}",
+        notes = [bag.describe().splitlines()[0],
                  f"re-run of {', '.join(p.nodes)} as {spec.configuration}, scenario "
                  f"{spec.scenario}, preset {spec.preset or 'default'}, lockstep, open loop"]
         if bag.recovery:
@@ -186,7 +195,7 @@ def rerun_part(path: Path, part_name: str, out_dir: Path, *, configuration: str 
                 _start_part(spec, p, out_dir / "run", domain_id, processes)
             node = ReplayNode(bag, inputs, domain_id=domain_id, clock=not clock_recorded)
             for topic, msgtype in p.outputs.items():
-                node.subscribe(topic, msgtype, outputs.callback(topic), OUTPUT_QOS)
+                node.subscribe(topic, msgtype, outputs.callback(topic), output_qos(bag, topic))
             _wait_matched(node, p, [t for t in inputs if t != topics.V2X_FRICTION_MAP],
                           outputs, ready_timeout_s, processes.check_alive)
             for message in latched:
