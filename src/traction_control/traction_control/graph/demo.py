@@ -135,9 +135,9 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
     with open(out_dir / "report.md", "a", encoding="utf-8") as stream:
         stream.write("\n" + "\n".join(timing_section(results, mode)) + "\n")
         if v2x:
-            from traction_control.graph.v2x import file_map_reference, report_section
-            reference = file_map_reference(tuple(results), scenario, preset)
-            stream.write("\n" + "\n".join(report_section(results, reference)) + "\n")
+            from traction_control.graph.v2x import references, report_section
+            files, arbiters = references(results, scenario, preset)
+            stream.write("\n" + "\n".join(report_section(results, files, arbiters)) + "\n")
     with open(out_dir / "summary.json", "w", encoding="utf-8") as stream:
         json.dump(results, stream, indent=2, default=lambda v: None)
     return results

@@ -13,7 +13,8 @@ For every configuration run (so that runs do not learn from one another):
    key) and the map server V2X-only (``scenario_map: false``, ``v2x_enabled: true``): the
    preview comes from the cloud or not at all. The plant starts once the map server holds
    the verified map and hears the link;
-4. after the run the bridge's ``~/upload`` sends what the wheels felt (acknowledged).
+4. during the run the bridge uploads the cells it has left behind, after the run (its
+   ``~/upload``) all the rest of what the wheels felt (acknowledged).
 
 The report compares each configuration with the same run in process with the file map.
 """
@@ -34,6 +35,7 @@ from traction_control.analysis.trace import Trace
 from traction_control.cloud.fleet import CloudProcess
 from traction_control.control.command import MODES
 from traction_control.errors import TractionError
+from traction_control.friction.arbiter import DEFAULT_SETTINGS, FrictionArbiter
 from traction_control.friction.map import FrictionMap
 from traction_control.graph.session import GraphSession, GraphSpec
 from traction_control.sim.experiment import Setup, run
@@ -78,6 +80,7 @@ class DemoCloud:
         self.road = road
         self.process = CloudProcess(work_dir, road)
         self.seeded = 0
+        self.initial_map: FrictionMap | None = None  # served right after seeding
 
     def seed(self, fmap: FrictionMap, length_m: float = SEED_LENGTH_M) -> int:
         """Submit ``fmap`` as acknowledged observations; returns how many were accepted.
@@ -121,6 +124,7 @@ def demo_cloud(spec: GraphSpec, work_dir: Path) -> Iterator[tuple[GraphSpec, Dem
     cloud = DemoCloud(work_dir, scenario.name)
     try:
         cloud.seed(scenario.controller_map)
+        cloud.initial_map = cloud.served_map()
         overrides = {node: dict(values) for node, values in spec.overrides.items()}
         for node, values in cloud.overrides().items():
             overrides.setdefault(node, {}).update(values)
@@ -140,12 +144,21 @@ def trace_summary(trace: Trace) -> dict[str, Any]:
 
 
 def after_run(session: GraphSession, cloud: DemoCloud) -> dict[str, Any]:
-    """After a V2X run: upload, and what the map was before and after (for the metrics)."""
-    before = cloud.served_map()
+    """After a V2X run: upload; the map at the start and after the upload (for the metrics).
+
+    The bridge uploads cells left behind during the run too (every ``upload_period_s``), so
+    the map at the start is the one served right after seeding.
+    """
+    before = cloud.initial_map or FrictionMap([])
     values = session.upload_observations()
     after = cloud.served_map()
     mid = 0.5 * (session.result().trace["position_m"][-1] + 1.0)
+    assert session.monitor is not None
+    server = session.monitor.status.get("friction_map_server", {})
     return {"v2x_seeded": cloud.seeded, "v2x_map_segments": len(before.segments),
+            "v2x_map": before.to_dicts(),
+            "v2x_steps_refused": int(server.get("steps_refused", "0")),
+            "v2x_contradictions": int(server.get("contradictions", "0")),
             "v2x_maps_rejected": int(values.get("maps_rejected", "0")),
             "v2x_map_updates": int(values.get("updates", "0")),
             "v2x_uploaded": int(values.get("uploads_sent", "0")),
@@ -155,16 +168,29 @@ def after_run(session: GraphSession, cloud: DemoCloud) -> dict[str, Any]:
             **trace_summary(session.result().trace)}
 
 
-def file_map_reference(configurations: tuple[str, ...], scenario: str,
-                       preset: str | None) -> dict[str, dict[str, Any]]:
-    """The same configurations in process with the scenario's file map (metrics + modes)."""
+def references(results: dict[str, dict[str, Any]], scenario: str,
+               preset: str | None) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+    """The same configurations in process: with the scenario's file map, and with the
+    arbiter fed the map the cloud served (as ``traction fleet`` drives; the link always up).
+
+    Returns:
+        (file-map runs, arbiter runs): metrics and modes per configuration.
+    """
     setup = Setup.load(preset=preset)
-    out = {}
-    for configuration in configurations:
+    files, arbiters = {}, {}
+    for configuration, metrics in results.items():
         result = run(setup, load_scenario(scenario), configuration)
-        out[configuration] = {**compute_metrics(result.trace, result.solver_failures),
-                              **trace_summary(result.trace)}
-    return out
+        files[configuration] = {**compute_metrics(result.trace, result.solver_failures),
+                                **trace_summary(result.trace)}
+        if "v2x_map" not in metrics:
+            continue
+        arbiter = FrictionArbiter(DEFAULT_SETTINGS, file_map=None, v2x_expected=True)
+        arbiter.set_v2x_map(FrictionMap.from_dicts(metrics["v2x_map"]), now_s=0.0)
+        result = run(setup, load_scenario(scenario), configuration, arbiter=arbiter,
+                     on_step=lambda out, a=arbiter: a.heard_from_link(out.state.time_s))
+        arbiters[configuration] = {**compute_metrics(result.trace, result.solver_failures),
+                                   **trace_summary(result.trace)}
+    return files, arbiters
 
 
 def _f(value: Any, digits: int = 3) -> str:
@@ -173,8 +199,12 @@ def _f(value: Any, digits: int = 3) -> str:
     return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
 
 
-def report_section(results: dict[str, dict[str, Any]],
-                   reference: dict[str, dict[str, Any]]) -> Iterator[str]:
+def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    return all(math.isclose(a[k], b[k], rel_tol=5e-6, abs_tol=1e-12) for k in COMPARED)
+
+
+def report_section(results: dict[str, dict[str, Any]], reference: dict[str, dict[str, Any]],
+                   arbiter: dict[str, dict[str, Any]]) -> Iterator[str]:
     """The report's section on the cloud map (one row per configuration)."""
     yield "## Friction map from the cloud (`--v2x`)"
     yield ""
@@ -184,14 +214,16 @@ def report_section(results: dict[str, dict[str, Any]],
            "against the service's key. *File map* is the same configuration in process with "
            "the scenario's map.")
     yield ""
-    yield ("| configuration | cloud map segments | steps preview / map-fallback | torque first "
-           "reduced at [m] (file map) | peak slip FR on low mu (file map) | mean accel on low "
-           "mu [m/s^2] (file map) | maps refused | observations uploaded / accepted |")
-    yield "|---|---|---|---|---|---|---|---|"
+    yield ("| configuration | cloud map segments | controller steps preview / map-fallback | "
+           "steps the map was refused (contradictions) | torque first reduced at [m] (file "
+           "map) | peak slip FR on low mu (file map) | mean accel on low mu [m/s^2] (file map) "
+           "| maps refused | observations uploaded / accepted |")
+    yield "|---|---|---|---|---|---|---|---|---|"
     for name, m in results.items():
         ref = reference.get(name, {})
         yield (f"| {name} | {m.get('v2x_map_segments', '-')} | "
                f"{m.get('steps_preview', 0)} / {m.get('steps_map-fallback', 0)} | "
+               f"{m.get('v2x_steps_refused', '-')} ({m.get('v2x_contradictions', '-')}) | "
                f"{_f(m.get('first_reduction_m'), 2)} ({_f(ref.get('first_reduction_m'), 2)}) | "
                f"{_f(m.get('peak_slip_fr_low_mu'))} ({_f(ref.get('peak_slip_fr_low_mu'))}) | "
                f"{_f(m.get('mean_accel_low_mu_mps2'), 2)} "
@@ -199,9 +231,25 @@ def report_section(results: dict[str, dict[str, Any]],
                f"{m.get('v2x_maps_rejected', '-')} | {m.get('v2x_uploaded', '-')} / "
                f"{m.get('v2x_accepted', '-')} |")
     yield ""
-    same = [n for n, m in results.items() if n in reference and all(
-        math.isclose(m[k], reference[n][k], rel_tol=5e-6, abs_tol=1e-12) for k in COMPARED)]
+    same = [n for n, m in results.items() if n in reference and _same(m, reference[n])]
+    core = [n for n, m in results.items() if n in arbiter and _same(m, arbiter[n])]
     if same:
         yield (f"With the map from the cloud, {', '.join(same)} gave the file-map run's numbers "
                "to 6 significant digits (" + ", ".join(COMPARED) + ").")
-        yield ""
+    if core:
+        yield (f"{', '.join(core)} gave the numbers of the in-process loop with the core "
+               "`FrictionArbiter` fed the same cloud map (what `traction fleet` runs): the map "
+               "server runs that very logic.")
+    for name, m in results.items():
+        if m.get("v2x_contradictions") and name in arbiter:
+            yield (f"{name}: the on-board estimate contradicted the map "
+                   f"{m['v2x_contradictions']} times, so for {m['v2x_steps_refused']} steps mu "
+                   "now came from the wheels instead of the map (mean acceleration on low mu "
+                   f"{_f(m.get('mean_accel_low_mu_mps2'), 2)} m/s^2, file map "
+                   f"{_f(reference.get(name, {}).get('mean_accel_low_mu_mps2'), 2)}).")
+    after = {n: m["v2x_mu_fr_at_mid_after"] for n, m in results.items()
+             if "v2x_mu_fr_at_mid_after" in m}
+    if after:
+        yield ("After each run's upload, the service's mu (FR) halfway along the driven patch: "
+               + ", ".join(f"{n} {_f(v)}" for n, v in after.items()) + " (seeded 0.3).")
+    yield ""
