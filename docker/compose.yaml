@@ -5,6 +5,14 @@
 #   docker compose -f docker/compose.yaml --profile sim up      # stack + plant simulator (no car)
 #   docker compose -f docker/compose.yaml up                    # stack only, on the vehicle PC
 #   docker compose -f docker/compose.yaml --profile cloud up friction_cloud
+#   TRACTION_V2X=true docker compose -f docker/compose.yaml --profile sim --profile cloud \
+#       --profile v2x up                          # stack + plant + bridge + cloud on one host
+#
+# V2X: the v2x_bridge (profile v2x) connects as a Zenoh client to tls/localhost:7447
+# (config/zenoh/vehicle.json5) with /certs/credentials/<TRACTION_VEHICLE_ID>.json and trusts
+# only /certs/map_signing.pub; friction_cloud (profile cloud) listens there. Make the certs
+# once: traction cloud certs --hosts localhost,127.0.0.1 --services svc-1 --vehicles veh-1
+# (writes config/zenoh/certs). TRACTION_V2X=true tells friction_map_server to expect it.
 #
 # On the vehicle the stack subscribes to the car's /vehicle/wheel_speeds, /vehicle/imu,
 # /powertrain/state and /driver/torque_request and publishes /powertrain/torque_command.
@@ -41,7 +49,16 @@ services:
   friction_map_server:
     <<: *traction
     entrypoint: ["/entrypoint.sh", "ros2", "run", "traction_control", "friction_map_server"]
-    command: *ros-args
+    command:
+      - --ros-args
+      - --params-file
+      - "${TRACTION_PARAMS:-/ws/install/traction_control/share/traction_control/config/traction_control.yaml}"
+      - -p
+      - "scenario:=${TRACTION_SCENARIO:-step-mu}"
+      - -p
+      - "configuration:=${TRACTION_CONFIGURATION:-preview}"
+      - -p
+      - "friction_map_server:v2x_enabled:=${TRACTION_V2X:-false}"
   state_predictor:
     <<: *traction
     entrypoint: ["/entrypoint.sh", "ros2", "run", "traction_control", "state_predictor"]
@@ -56,6 +73,24 @@ services:
     restart: "no"
     entrypoint: ["/entrypoint.sh", "ros2", "run", "traction_control", "plant_simulator"]
     command: *ros-args
+  v2x_bridge:                      # the vehicle's Zenoh link to the friction cloud
+    <<: *traction
+    profiles: ["v2x"]
+    entrypoint: ["/entrypoint.sh", "ros2", "run", "traction_control", "v2x_bridge"]
+    command:
+      - --ros-args
+      - --params-file
+      - "${TRACTION_PARAMS:-/ws/install/traction_control/share/traction_control/config/traction_control.yaml}"
+      - -p
+      - "scenario:=${TRACTION_SCENARIO:-step-mu}"
+      - -p
+      - "configuration:=${TRACTION_CONFIGURATION:-preview}"
+      - -p
+      - "v2x_bridge:certs_dir:=/certs"
+      - -p
+      - "v2x_bridge:vehicle_id:=${TRACTION_VEHICLE_ID:-veh-1}"
+    volumes:
+      - ../config/zenoh/certs:/certs:ro
   friction_cloud:                  # the cloud friction service (certs: traction cloud certs)
     <<: *traction
     profiles: ["cloud"]

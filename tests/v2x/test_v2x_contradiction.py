@@ -28,7 +28,8 @@ CONTRADICTED = "map contradicted by the wheels"
 def nmpc_states() -> list:
     """The state estimates of an in-process NMPC run of step-mu, as messages."""
     states = []
-    run(Setup.load(), load_scenario("step-mu"), "nmpc", on_step=lambda out: states.append(out.state))
+    run(Setup.load(), load_scenario("step-mu"), "nmpc",
+        on_step=lambda out: states.append(out.state))
     return [convert.vehicle_state_msg(s, k + 1) for k, s in enumerate(states)]
 
 

@@ -227,9 +227,9 @@ class Probe:
         for array in reversed(self.messages(topics.DIAGNOSTICS)):
             for status in array.status:
                 if status.name == node:
-                    return (int.from_bytes(status.level, "little") if isinstance(status.level, bytes)
-                            else int(status.level), status.message,
-                            {kv.key: kv.value for kv in status.values})
+                    level = status.level
+                    level = level[0] if isinstance(level, bytes) else int(level)
+                    return level, status.message, {kv.key: kv.value for kv in status.values}
         return None
 
     def value(self, node: str, key: str, default: str = "") -> str:

@@ -103,7 +103,8 @@ def status_msg(*, sequence: int, now: Time, link_up: bool, road_id: str, map_hel
                maps_rejected: int, observations_accepted: int, detail: str) -> V2xStatus:
     """The bridge's heartbeat (``map_age_s`` NaN when no map is held) [s, m]."""
     return V2xStatus(header=Header(stamp=now), sequence=sequence, link_up=link_up,
-                     road_id=road_id, map_held=map_held, map_version=int(map_version), map_age=float(map_age_s),
+                     road_id=road_id, map_held=map_held, map_version=int(map_version),
+                     map_age=float(map_age_s),
                      map_start=float(map_range_m[0]), map_end=float(map_range_m[1]),
                      maps_rejected=int(min(maps_rejected, 2**32 - 1)),
                      observations_accepted=int(min(observations_accepted, 2**32 - 1)),
