@@ -30,3 +30,25 @@ def test_report_gives_the_run_metrics_and_trace_exactly(recorded_run, venv_bin: 
     assert (tmp_path / "fig3.png").stat().st_size > 10_000
     assert "(complete)" in (tmp_path / "report.md").read_text()
     assert report_s < 30.0
+
+
+def test_traction_demo_records_a_bag_per_configuration_next_to_its_report(
+        venv_bin: Path, tmp_path: Path) -> None:
+    done = subprocess.run([str(venv_bin / "traction"), "demo", "--configurations", "passive",
+                           "--preset", "experiment", "--out", str(tmp_path), "--quiet"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "report.md").is_file()
+    bag = tmp_path / "passive" / "bag"
+    assert (bag / "metadata.yaml").is_file() and (bag / "bag.mcap").is_file()
+    report = subprocess.run([str(venv_bin / "traction"), "report", str(bag), "--out",
+                             str(tmp_path / "from-bag"), "--quiet"], capture_output=True,
+                            text=True, timeout=120)
+    assert report.returncode == 0, report.stderr
+    metrics = json.loads((tmp_path / "from-bag" / "metrics.json").read_text())
+    expected = json.loads((tmp_path / "passive" / "metrics.json").read_text())
+    timing = {"realtime_factor", "wall_time_s"}  # the plant's wall clock: not in a bag
+    assert set(expected) - set(metrics) == timing
+    for key in set(expected) - timing - NOT_IN_BAG:
+        assert metrics[key] == expected[key], key
+    assert metrics["configuration"] == "passive" and metrics["preset"] == "experiment"
