@@ -45,7 +45,7 @@ def test_ctrl_c_ends_every_node_process(venv_bin: Path, tmp_path: Path) -> None:
     out = tmp_path / "demo"
     demo = _start_demo(venv_bin, out)
     try:
-        assert len(_wait_for_nodes(out, 5)) == 5
+        assert len(_wait_for_nodes(out, 6)) == 6  # the five nodes and the run's recorder
         time.sleep(2.0)  # into start-up or the run
         demo.send_signal(signal.SIGINT)
         _, err = demo.communicate(timeout=30)
