@@ -16,7 +16,8 @@ from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import FrictionPreview
 from traction_control.graph.topology import (ALL_NODES, NODES, V2X_BRIDGE, expected_matches,
                                              graph, run_nodes)
-from traction_control.graph.v2x import seed_observations
+from traction_control.analysis.trace import COLUMNS, Trace
+from traction_control.graph.v2x import seed_observations, trace_summary
 from traction_control.nodes import convert, topics, v2x_messages
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
@@ -80,3 +81,15 @@ def test_v2x_topology_adds_the_bridge_and_its_topics() -> None:
     assert V2X_BRIDGE not in expected_matches()
     names = [t.name for t in graph(v2x=True)]
     assert len(names) == len(set(names)) == len(graph()) + 2
+
+
+def test_trace_summary_counts_modes_and_skips_rows_without_a_command() -> None:
+    trace = Trace()
+    for mode, torque_mod, position in ((2, 100.0, 0.2), (math.nan, math.nan, 0.3),
+                                       (2, 80.0, 0.4), (6, 70.0, 0.5)):
+        row = dict.fromkeys(COLUMNS, 0.0)
+        row.update(mode=mode, torque_mod_nm=torque_mod, torque_driver_nm=100.0,
+                   position_m=position)
+        trace.append(**row)
+    assert trace_summary(trace) == {"steps_preview": 2, "steps_map-fallback": 1,
+                                    "first_reduction_m": 0.4}

@@ -120,10 +120,10 @@ def expected_matches(v2x: bool = False) -> dict[str, dict[str, int]]:
     return out
 
 
-def markdown_table() -> str:
-    """The topic table in Markdown (for the README)."""
+def markdown_table(v2x: bool = False) -> str:
+    """The topic table in Markdown (for the README); ``v2x``: with the bridge's topics."""
     lines = ["| topic | type | publisher | subscribers | QoS | rate |", "|---|---|---|---|---|---|"]
-    for t in GRAPH:
+    for t in graph(v2x):
         lines.append(f"| `{t.name}` | {t.type} | {', '.join(t.publishers) or '(V2X bridge)'} | "
                      f"{', '.join(t.subscribers) or '-'} | {t.qos} | {t.rate} |")
     return "\n".join(lines)

@@ -78,6 +78,10 @@ class DemoCloud:
 
     def __init__(self, work_dir: Path, road: str) -> None:
         self.road = road
+        # a fresh store also in a reused DIR; and no old log, where CloudProcess would find
+        # the previous service's "ready"
+        for stale in [*work_dir.glob("friction.sqlite*"), work_dir / "service.log"]:
+            stale.unlink(missing_ok=True)
         self.process = CloudProcess(work_dir, road)
         self.seeded = 0
         self.initial_map: FrictionMap | None = None  # served right after seeding
@@ -134,9 +138,11 @@ def demo_cloud(spec: GraphSpec, work_dir: Path) -> Iterator[tuple[GraphSpec, Dem
 
 
 def trace_summary(trace: Trace) -> dict[str, Any]:
-    """Steps per controller mode, and where the torque was first reduced [m]."""
-    modes = np.asarray(trace["mode"], dtype=int)
-    counts = {f"steps_{MODES[i]}": int(np.sum(modes == i)) for i in np.unique(modes)}
+    """Steps per controller mode, and where the torque was first reduced [m] (rows without
+    a command, realtime deadline misses, are left out)."""
+    modes = np.asarray(trace["mode"], dtype=float)
+    known = modes[np.isfinite(modes)].astype(int)
+    counts = {f"steps_{MODES[i]}": int(np.sum(known == i)) for i in np.unique(known)}
     reduced = np.nonzero(np.asarray(trace["torque_mod_nm"])
                          < np.asarray(trace["torque_driver_nm"]) - 1.0)[0]
     first = float(np.asarray(trace["position_m"])[reduced[0]]) if reduced.size else math.nan
