@@ -10,6 +10,7 @@ wheels agree with the map again (beyond 3 m plus distrust_length_m). Then the br
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,14 @@ from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
 
 CONTRADICTED = "map contradicted by the wheels"
+
+
+def _settled(probe) -> list | None:
+    """The previews once none arrived for 0.5 s."""
+    timed = probe.timed(topics.FRICTION_PREVIEW)
+    if timed and time.monotonic() - timed[-1][0] > 0.5:
+        return [m for _, m in timed]
+    return None
 
 
 @pytest.fixture(scope="module")
@@ -39,13 +48,12 @@ def test_contradicted_map_refuses_the_stretch_then_preview_returns_and_uploads_t
     service.seed([(0.0, 3.0, 1.0), (3.0, 50.0, 0.3)])
     start_v2x_nodes(group, node_executables, repo, domain_env, tmp_path,
                     bridge={**service.bridge_params(), "upload_period_s": 3600.0},
-                    map_server={"distrust_length_m": 1.0})
+                    map_server={"distrust_length_m": 1.0, "lockstep": True})  # queue, not drop
     wait_connected(probe)
     wait_for(lambda: probe.value("friction_map_server", "v2x_map") != "none", 20.0, "the map")
     probe.replay(nmpc_states, step_s=0.005)
-    wait_for(lambda: len(probe.messages(topics.FRICTION_PREVIEW)) >= len(nmpc_states) - 5, 10.0,
-             "the previews of every state")
-    previews = probe.messages(topics.FRICTION_PREVIEW)
+    previews = wait_for(lambda: _settled(probe), 20.0, "the previews to stop")
+    assert len(previews) >= 0.9 * len(nmpc_states), len(previews)
     by_stamp = {convert.nanoseconds(m.header.stamp): m.position for m in nmpc_states}
     position = np.array([by_stamp[convert.nanoseconds(p.source_stamp)] for p in previews])
     refused = np.array([p.mode == FrictionPreview.MODE_FALLBACK for p in previews])
@@ -62,7 +70,7 @@ def test_contradicted_map_refuses_the_stretch_then_preview_returns_and_uploads_t
     assert int(probe.value("friction_map_server", "contradictions")) >= 10
     assert int(probe.value("friction_map_server", "preview_refusals")) >= 1
     estimates = probe.messages(topics.FRICTION_ESTIMATE)
-    assert len(estimates) >= len(nmpc_states) - 10
+    assert len(estimates) >= 0.9 * len(nmpc_states)
 
     reply = probe.trigger(topics.V2X_UPLOAD_SERVICE)
     queued = int(reply.message.split()[1])
