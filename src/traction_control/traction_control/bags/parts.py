@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 
 from traction_control.errors import BagError
-from traction_control.graph.topology import GRAPH
+from traction_control.graph.topology import GRAPH, graph
 from traction_control.nodes import topics
 
 # The vehicle stack: every node but the plant simulator (which is the car).
@@ -27,8 +27,9 @@ NOT_COMPARED = (topics.DIAGNOSTICS,)
 
 
 def graph_topics() -> dict[str, str]:
-    """Every topic of the graph and its type (what ``traction record`` records by default)."""
-    return {t.name: t.type for t in GRAPH}
+    """Every topic of the graph, the V2X bridge's included, and its type (what ``traction
+    record`` records by default; a topic nobody publishes is simply not recorded)."""
+    return {t.name: t.type for t in graph(v2x=True)}
 
 
 @dataclasses.dataclass(frozen=True)
