@@ -24,6 +24,7 @@ solver:
   preparation: rollout          # fast: rollout (linearise at the warm start simulated from x_in) or shift (classic split)
   qp_iter_max: 50               # fast: HPIPM interior-point iterations at most
   qp_tol: 1.0e-6                # fast: HPIPM residual tolerance
+  qp_block_stages: 2            # fast: OCP stages condensed into one QP stage by HPIPM (1: none); 2 measured fastest, see README
   rti_iterations: 1             # rti: Gauss-Newton SQP iterations per control step
   rti_torque_damping_s: 0.25     # proximal weight on the torque step x T_s [s] (50 at 5 ms)
   hpipm_mode: robust            # HPIPM preset: speed_abs, speed, balance, robust

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from traction_control.control.fast_rti import FastRtiSolver
+from traction_control.control.fast_rti import FastRtiSolver, qp_blocks
 from traction_control.control.ipopt_solver import IpoptSolver
 from traction_control.control.nmpc import make_model
 from traction_control.control.ocp import TractionOcp
@@ -49,6 +49,30 @@ def test_fast_step_equals_the_casadi_step(ocp, case) -> None:
     ua, ub = ocp.split(a.w)[1], ocp.split(b.w)[1]
     assert np.max(np.abs(ua[:, U.torque_mod] - ub[:, U.torque_mod])) < 0.5  # N m, of 212
     assert a.prepare_s > 0 and a.feedback_s > 0
+
+
+@pytest.mark.parametrize("block_stages", [2, 5])
+def test_partial_condensing_solves_the_same_qp(ocp, block_stages) -> None:
+    """HPIPM's partial condensing (``block_stages`` OCP stages per QP stage) changes how
+    the QP is solved, not its solution: the same step, states and slacks included."""
+    x_in, mu = CASES["spinning on wet boards"]
+    params, lbw, ubw, w0 = _problem(ocp, x_in, mu)
+    plain = FastRtiSolver(ocp, hpipm_mode="robust", tol=1e-10)
+    condensed = FastRtiSolver(ocp, hpipm_mode="robust", tol=1e-10, block_stages=block_stages)
+    a, b = plain.solve(params, lbw, ubw, w0), condensed.solve(params, lbw, ubw, w0)
+    assert a.success and b.success
+    xa, ua = ocp.split(a.w)
+    xb, ub = ocp.split(b.w)
+    # N m of 212; the interior point stops within its tolerance of an active bound
+    assert np.max(np.abs(ua[:, U.torque_mod] - ub[:, U.torque_mod])) < 1e-3
+    assert np.allclose(xa, xb, rtol=1e-6, atol=1e-6)
+    assert np.allclose(ua, ub, rtol=1e-6, atol=1e-6)
+    assert not np.allclose(ua[:, U.torque_mod], ua[0, U.torque_mod])  # a real plan, not flat
+
+
+def test_block_counts() -> None:
+    assert qp_blocks(50, 1) == 0 and qp_blocks(50, 2) == 25 and qp_blocks(50, 3) == 17
+    assert qp_blocks(10, 10) == 1 and qp_blocks(10, 11) == 1 and qp_blocks(1, 2) == 0
 
 
 @pytest.mark.parametrize("case", CASES)

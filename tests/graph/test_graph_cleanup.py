@@ -25,8 +25,10 @@ def _node_pids(marker: str) -> list[int]:
 
 
 def _start_demo(venv_bin: Path, out: Path) -> subprocess.Popen:
+    # two configurations: the signal lands in a run or the next one's start-up, never
+    # after the end (a single nmpc run once ended before the signal below arrived)
     return subprocess.Popen([str(venv_bin / "traction"), "demo", "--out", str(out),
-                             "--configurations", "nmpc", "--quiet"],
+                             "--configurations", "nmpc", "preview", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -68,6 +68,13 @@ def _casadi_dir() -> Path:
     return Path(ca.__file__).parent
 
 
+def qp_blocks(n: int, block_stages: int) -> int:
+    """Stages of the partially condensed QP for a horizon of ``n`` stages and
+    ``block_stages`` per block (0: no condensing)."""
+    blocks = -(-n // max(1, block_stages))
+    return blocks if 1 <= blocks < n else 0
+
+
 class FastRtiSolver:
     """RTI step in compiled C on HPIPM.
 
@@ -78,6 +85,8 @@ class FastRtiSolver:
         iter_max: HPIPM interior-point iterations at most.
         tol: HPIPM residual tolerances.
         mu0: initial barrier parameter (0: HPIPM's default for the mode).
+        block_stages: stages of the OCP condensed into one stage of the QP that HPIPM
+            solves (its partial condensing; 1: not condensed).
 
     Raises:
         SolverError: without a C compiler (the fast solver exists only compiled) or if
@@ -87,7 +96,8 @@ class FastRtiSolver:
     name = "fast"
 
     def __init__(self, ocp: TractionOcp, *, hpipm_mode: str = "speed", torque_damping: float = 0.0,
-                 iter_max: int = 50, tol: float = 1e-6, mu0: float = 0.0) -> None:
+                 iter_max: int = 50, tol: float = 1e-6, mu0: float = 0.0,
+                 block_stages: int = 1) -> None:
         cc = compiler()
         if cc is None:
             raise SolverError("the fast RTI solver needs a C compiler ($CC, gcc or cc); "
@@ -104,7 +114,8 @@ class FastRtiSolver:
         lib = ctypes.CDLL(str(self.library_path), mode=os.RTLD_LOCAL)
         lib.rti_create.restype = ctypes.c_void_p
         lib.rti_create.argtypes = [ctypes.c_int, _DOUBLE_P, _DOUBLE_P, ctypes.c_double,
-                                   ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double]
+                                   ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                                   ctypes.c_int]
         lib.rti_free.argtypes = [ctypes.c_void_p]
         lib.rti_prepare.restype = ctypes.c_int
         lib.rti_prepare.argtypes = [ctypes.c_void_p, ctypes.c_double, _DOUBLE_P, _DOUBLE_P,
@@ -120,7 +131,7 @@ class FastRtiSolver:
                                   ocp.w_scale[ocp.u_index[0, U.eps_fl]]]])
         self._handle = lib.rti_create(d.n, _ptr(weights), _ptr(scales), float(torque_damping),
                                       HPIPM_MODES[hpipm_mode], int(iter_max), float(tol),
-                                      float(mu0))
+                                      float(mu0), qp_blocks(d.n, block_stages))
         if not self._handle:
             raise SolverError("rti_create failed (out of memory)")
         self._x = np.zeros((d.n + 1, X.size))

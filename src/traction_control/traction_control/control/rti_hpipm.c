@@ -14,6 +14,10 @@
  * `rollout` set, the preparation first simulates X from X[0] with U (a trajectory
  * without dynamics gaps).
  *
+ * With `blocks` = N2 in 1..N-1, the QP of N stages is partially condensed into N2 stages
+ * (HPIPM's part_cond: the matrices in the preparation, the right-hand sides again in the
+ * feedback once x_0 is known), solved, and its solution expanded to the N stages.
+ *
  * All arrays are column-major, physical units at the interface; the QP works in the
  * scaled variables x / x_scale, T / t_scale, eps / eps_scale.
  */
@@ -33,6 +37,7 @@
 #include "hpipm_d_ocp_qp_dim.h"
 #include "hpipm_d_ocp_qp_ipm.h"
 #include "hpipm_d_ocp_qp_sol.h"
+#include "hpipm_d_part_cond.h"
 
 #define NX 7
 #define UG_BIG 1e3
@@ -61,6 +66,14 @@ typedef struct {
     struct d_ocp_qp_ipm_arg arg;
     struct d_ocp_qp_ipm_ws ws;
     void *mem_dim, *mem_qp, *mem_sol, *mem_arg, *mem_ws;
+    /* partial condensing (n2 > 0): the condensed QP is what the interior point solves */
+    int n2, *block_size;
+    struct d_ocp_qp_dim dim2;
+    struct d_ocp_qp qp2;
+    struct d_ocp_qp_sol sol2;
+    struct d_part_cond_qp_arg pc_arg;
+    struct d_part_cond_qp_ws pc_ws;
+    void *mem_dim2, *mem_qp2, *mem_sol2, *mem_pc_arg, *mem_pc_ws;
     int *nx, *nu, *nbx, *nbu, *ng;
     /* work */
     double *xs, *us, *eps, *fs, *a, *b, *e, *c, *gap, *bfull;
@@ -80,6 +93,8 @@ static void *xmalloc(size_t size) {
 void rti_free(rti_t *r) {
     if (!r) return;
     free(r->mem_dim); free(r->mem_qp); free(r->mem_sol); free(r->mem_arg); free(r->mem_ws);
+    free(r->block_size); free(r->mem_dim2); free(r->mem_qp2); free(r->mem_sol2);
+    free(r->mem_pc_arg); free(r->mem_pc_ws);
     free(r->nx); free(r->nu); free(r->nbx); free(r->nbu); free(r->ng);
     free(r->xs); free(r->us); free(r->eps); free(r->bfull); free(r->fs); free(r->a); free(r->b); free(r->e); free(r->c);
     free(r->gap); free(r->cas_arg); free(r->cas_res); free(r->cas_iw); free(r->cas_w);
@@ -87,9 +102,10 @@ void rti_free(rti_t *r) {
 }
 
 /* weights: W_eps, W_T, W_int; scales: x_scale[7], t_scale, eps_scale; mode 0..3 =
- * speed_abs, speed, balance, robust. Returns NULL on allocation failure. */
+ * speed_abs, speed, balance, robust; blocks: N2 stages after partial condensing (0 or
+ * >= n: none). Returns NULL on allocation failure. */
 rti_t *rti_create(int n, const double *weights, const double *scales, double damping,
-                  int mode, int iter_max, double tol, double mu0) {
+                  int mode, int iter_max, double tol, double mu0, int blocks) {
     rti_t *r = xmalloc(sizeof(rti_t));
     if (!r) return NULL;
     r->n = n;
@@ -122,8 +138,29 @@ rti_t *rti_create(int n, const double *weights, const double *scales, double dam
     d_ocp_qp_create(&r->dim, &r->qp, r->mem_qp);
     r->mem_sol = xmalloc(d_ocp_qp_sol_memsize(&r->dim));
     d_ocp_qp_sol_create(&r->dim, &r->sol, r->mem_sol);
-    r->mem_arg = xmalloc(d_ocp_qp_ipm_arg_memsize(&r->dim));
-    d_ocp_qp_ipm_arg_create(&r->dim, &r->arg, r->mem_arg);
+    r->n2 = blocks > 0 && blocks < n ? blocks : 0;
+    struct d_ocp_qp_dim *ipm_dim = &r->dim;
+    if (r->n2) {
+        r->block_size = xmalloc((r->n2 + 1) * sizeof(int));
+        d_part_cond_qp_compute_block_size(n, r->n2, r->block_size);
+        r->mem_dim2 = xmalloc(d_ocp_qp_dim_memsize(r->n2));
+        d_ocp_qp_dim_create(r->n2, &r->dim2, r->mem_dim2);
+        d_part_cond_qp_compute_dim(&r->dim, r->block_size, &r->dim2);
+        r->mem_pc_arg = xmalloc(d_part_cond_qp_arg_memsize(r->n2));
+        d_part_cond_qp_arg_create(r->n2, &r->pc_arg, r->mem_pc_arg);
+        d_part_cond_qp_arg_set_default(&r->pc_arg);
+        r->mem_pc_ws = xmalloc(d_part_cond_qp_ws_memsize(&r->dim, r->block_size, &r->dim2,
+                                                         &r->pc_arg));
+        d_part_cond_qp_ws_create(&r->dim, r->block_size, &r->dim2, &r->pc_arg, &r->pc_ws,
+                                 r->mem_pc_ws);
+        r->mem_qp2 = xmalloc(d_ocp_qp_memsize(&r->dim2));
+        d_ocp_qp_create(&r->dim2, &r->qp2, r->mem_qp2);
+        r->mem_sol2 = xmalloc(d_ocp_qp_sol_memsize(&r->dim2));
+        d_ocp_qp_sol_create(&r->dim2, &r->sol2, r->mem_sol2);
+        ipm_dim = &r->dim2;
+    }
+    r->mem_arg = xmalloc(d_ocp_qp_ipm_arg_memsize(ipm_dim));
+    d_ocp_qp_ipm_arg_create(ipm_dim, &r->arg, r->mem_arg);
     enum hpipm_mode modes[4] = {SPEED_ABS, SPEED, BALANCE, ROBUST};
     d_ocp_qp_ipm_arg_set_default(modes[mode < 0 || mode > 3 ? 3 : mode], &r->arg);
     d_ocp_qp_ipm_arg_set_iter_max(&iter_max, &r->arg);
@@ -132,8 +169,8 @@ rti_t *rti_create(int n, const double *weights, const double *scales, double dam
     d_ocp_qp_ipm_arg_set_tol_eq(&tol, &r->arg);
     d_ocp_qp_ipm_arg_set_tol_ineq(&tol, &r->arg);
     d_ocp_qp_ipm_arg_set_tol_comp(&tol, &r->arg);
-    r->mem_ws = xmalloc(d_ocp_qp_ipm_ws_memsize(&r->dim, &r->arg));
-    d_ocp_qp_ipm_ws_create(&r->dim, &r->arg, &r->ws, r->mem_ws);
+    r->mem_ws = xmalloc(d_ocp_qp_ipm_ws_memsize(ipm_dim, &r->arg));
+    d_ocp_qp_ipm_ws_create(ipm_dim, &r->arg, &r->ws, r->mem_ws);
 
     r->xs = xmalloc(NX * (n + 1) * sizeof(double));
     r->us = xmalloc(n * sizeof(double));
@@ -259,6 +296,7 @@ int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const dou
         d_ocp_qp_set_lg(k, lg, &r->qp);
         d_ocp_qp_set_ug(k, ug, &r->qp);
     }
+    if (r->n2) d_part_cond_qp_cond(&r->qp, &r->qp2, &r->pc_arg, &r->pc_ws);
     r->prepared = 1;
     return 0;
 }
@@ -294,7 +332,13 @@ int rti_feedback(rti_t *r, const double *x_in, double t_driver, double *X, doubl
      * iteration about four times slower. Restored before returning to Python. */
     unsigned int csr = 0;
     TC_FTZ_ON(csr);
-    d_ocp_qp_ipm_solve(&r->qp, &r->sol, &r->arg, &r->ws);
+    if (r->n2) {
+        d_part_cond_qp_cond_rhs(&r->qp, &r->qp2, &r->pc_arg, &r->pc_ws);
+        d_ocp_qp_ipm_solve(&r->qp2, &r->sol2, &r->arg, &r->ws);
+        d_part_cond_qp_expand_sol(&r->qp, &r->sol2, &r->sol, &r->pc_arg, &r->pc_ws);
+    } else {
+        d_ocp_qp_ipm_solve(&r->qp, &r->sol, &r->arg, &r->ws);
+    }
     TC_FTZ_OFF(csr);
     int status = 0, iter = 0;
     double res_stat = 0.0;

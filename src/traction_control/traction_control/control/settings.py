@@ -80,6 +80,7 @@ class SolverSettings:
     rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
     qp_iter_max: int = bounded(1, 1000, "HPIPM interior-point iterations at most (fast)")
     qp_tol: float = bounded(1e-14, 1e-1, "HPIPM residual tolerance (fast)")
+    qp_block_stages: int = bounded(1, 1000, "OCP stages per QP stage, partial condensing (fast)")
     rti_torque_damping_s: float = bounded(0.0, 1e4, "proximal weight x T_s on the scaled torque step [s]")
     max_iter: int = bounded(1, 10000, "iterations of ipopt")
     tol: float = bounded(1e-14, 1.0, "KKT tolerance of ipopt")

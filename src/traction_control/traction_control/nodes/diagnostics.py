@@ -114,6 +114,17 @@ class Diagnostics:
         self.node.get_logger().warning(f"rejected a message on {topic}: {why}",
                                        throttle_duration_sec=1.0)
 
+    def accept(self, topic: str, finite: bool, watched: str) -> bool:
+        """One input message on ``topic``: counted; refused (and counted) when not
+        ``finite``, else the input ``watched`` is marked received. Returns whether to use it."""
+        self.tick(topic)
+        if not finite:
+            self.reject(topic, "non-finite value")
+            return False
+        if self.watch is not None:
+            self.watch.received(watched)
+        return True
+
     def set_status(self, level: int, message: str) -> None:
         """Set level and message; a level change is published at once."""
         changed = level != self.level

@@ -200,12 +200,9 @@ class FrictionMapServer(Node):
 
     def on_state(self, msg: VehicleState) -> None:
         """Arbitrate, sample the preview for one state estimate and publish it."""
-        self.diag.tick(topics.VEHICLE_STATE)
         state = convert.vehicle_state(msg)
-        if not state.is_finite():
-            self.diag.reject(topics.VEHICLE_STATE, "non-finite value")
+        if not self.diag.accept(topics.VEHICLE_STATE, state.is_finite(), "state"):
             return
-        self.watch.received("state")
         self.position_m = state.position_m
         estimates = self.estimator.update(state) if self.estimator is not None else None
         if estimates is not None:

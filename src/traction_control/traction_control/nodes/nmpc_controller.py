@@ -100,12 +100,9 @@ class NmpcController(Node):
 
     def on_state(self, msg: VehicleState) -> None:
         """A state estimate (joined with its prediction and preview)."""
-        self.diag.tick(topics.VEHICLE_STATE)
         state = convert.vehicle_state(msg)
-        if not state.is_finite():
-            self.diag.reject(topics.VEHICLE_STATE, "non-finite value")
+        if not self.diag.accept(topics.VEHICLE_STATE, state.is_finite(), "state"):
             return
-        self.watch.received("state")
         self.offer("state", msg.header.stamp, state)
 
     def on_preview(self, msg: FrictionPreview) -> None:
@@ -120,12 +117,9 @@ class NmpcController(Node):
 
     def on_predicted(self, msg: PredictedState) -> None:
         """A delay-compensated state (joined with its state)."""
-        self.diag.tick(topics.PREDICTED_STATE)
         predicted = convert.predicted_state(msg)
-        if not predicted.is_finite():
-            self.diag.reject(topics.PREDICTED_STATE, "non-finite value")
+        if not self.diag.accept(topics.PREDICTED_STATE, predicted.is_finite(), "predicted"):
             return
-        self.watch.received("predicted")
         self.offer("predicted", msg.source_stamp, predicted)
 
     def offer(self, name: str, stamp: Any, value: Any) -> None:

@@ -61,11 +61,8 @@ class StateEstimator(Node):
 
     def on_sensor(self, name: str, topic: str, msg: WheelSpeeds | Imu | PowertrainState) -> None:
         """Join the three sensor messages of one stamp; estimate when all are there."""
-        self.diag.tick(topic)
-        if not convert.finite_sensor(msg):
-            self.diag.reject(topic, "non-finite value")
+        if not self.diag.accept(topic, convert.finite_sensor(msg), name):
             return
-        self.watch.received(name)
         complete = self.matcher.put(name, convert.nanoseconds(msg.header.stamp), msg)
         if complete is None:
             return

@@ -70,12 +70,9 @@ class StatePredictor(Node):
 
     def on_state(self, msg: VehicleState) -> None:
         """Keep a state estimate until its preview is there."""
-        self.diag.tick(topics.VEHICLE_STATE)
         state = convert.vehicle_state(msg)
-        if not state.is_finite():
-            self.diag.reject(topics.VEHICLE_STATE, "non-finite value")
+        if not self.diag.accept(topics.VEHICLE_STATE, state.is_finite(), "state"):
             return
-        self.watch.received("state")
         self.offer("state", convert.nanoseconds(msg.header.stamp), (state, msg.header.stamp))
 
     def on_preview(self, msg: FrictionPreview) -> None:
