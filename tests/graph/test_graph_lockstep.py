@@ -2,7 +2,8 @@
 
 This is what proves the wiring: every block runs in its own process, every number crosses
 Fast DDS as float64, and the metrics equal those of ``traction_control.sim.experiment.run``
-to 6 significant digits (in practice to about 1e-13; stamps are integer nanoseconds).
+to 6 significant digits; in fact the traces are identical to the bit (the in-process
+plant's time is taken to the nanosecond, as a stamp carries it).
 """
 
 from __future__ import annotations
@@ -84,11 +85,11 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
                  if not _agree(expected[k], measured[k])}
     assert not different, f"lockstep metrics differ from the in-process run: {different}"
     assert expected["peak_slip_fr"] > 0.0 and expected["steps"] > 400
-    # and the whole trace, column by column (solver wall times aside)
+    # and the whole trace, column by column, to the bit (solver wall times aside)
     for column in reference.trace.arrays():
         if column != "solve_ms":
-            np.testing.assert_allclose(graph.trace[column], reference.trace[column],
-                                       rtol=1e-9, atol=1e-12, err_msg=column)
+            np.testing.assert_array_equal(graph.trace[column], reference.trace[column],
+                                          err_msg=column)
     if delayed:
         assert summary["sim_time_s"] == pytest.approx(scenario.duration_s)
     print(f"\n{configuration}{' delay 40 ms' if delayed else ''}: lockstep wall {wall_s:.2f} s "

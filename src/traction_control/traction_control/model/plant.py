@@ -252,8 +252,10 @@ class Plant:
 
     @property
     def time_s(self) -> float:
-        """Simulated time [s] (step count times dt, free of accumulated rounding)."""
-        return self.steps * self.dt
+        """Simulated time [s]: step count times dt (free of accumulated rounding), to the
+        nanosecond, the resolution of a ROS stamp, so that a sample carried by a message
+        has the very time it has in process."""
+        return round(self.steps * self.dt * 1e9) / 1e9
 
     def outputs(self) -> PlantOutputs:
         """Ground-truth quantities at the current state."""
