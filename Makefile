@@ -20,7 +20,7 @@ demo: setup
 test: setup
 	$(PY) -m pytest -q tests
 
-setup: $(VENV)/.stamp-project $(VENV)/.stamp-ament $(VENV)/.stamp-msgs
+setup: $(VENV)/.stamp-project $(VENV)/.stamp-ament $(VENV)/.stamp-msgs $(VENV)/.stamp-colcon
 
 # Stage venv: CPython 3.11, since the ROS 2 Jazzy wheels on PyPI are cp311 builds.
 $(VENV)/.stamp-venv:
@@ -61,6 +61,13 @@ $(VENV)/.stamp-project: $(VENV)/.stamp-deps $(PKG)/setup.py $(PKG)/setup.cfg $(P
 $(VENV)/.stamp-ament: $(VENV)/.stamp-project src/setup/install_ament_layout.py \
     $(PKG)/setup.py $(PKG)/package.xml $(PKG)/resource/traction_control $(wildcard $(PKG)/launch)
 	$(PY) src/setup/install_ament_layout.py --package $(PKG) --prefix $(VENV)
+	touch $@
+
+# Stage colcon: colcon with its ROS extensions beside the venv (not in it), for the test that
+# the sources build with `colcon build` as on a full ROS 2 install.
+$(VENV)/.stamp-colcon: $(VENV)/.stamp-ros config/requirements-colcon.txt
+	rm -rf $(VENV)/colcon
+	$(PY) -m pip install --quiet --no-deps --target $(VENV)/colcon -r config/requirements-colcon.txt
 	touch $@
 
 clean:

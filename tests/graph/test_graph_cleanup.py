@@ -24,12 +24,18 @@ def _node_pids(marker: str) -> list[int]:
     return pids
 
 
+def _default_sigint() -> None:
+    """Ctrl-C's default action in the demo, as in a terminal: a suite started in the
+    background of a non-interactive shell (``make test &``) inherits SIGINT ignored, and
+    Python then keeps it ignored (seen here: the demo ran to its end, exit status 0)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_demo(venv_bin: Path, out: Path) -> subprocess.Popen:
-    # two configurations: the signal lands in a run or the next one's start-up, never
-    # after the end (a single nmpc run once ended before the signal below arrived)
     return subprocess.Popen([str(venv_bin / "traction"), "demo", "--out", str(out),
-                             "--configurations", "nmpc", "preview", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--configurations", "nmpc", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
 
 
 def _wait_for_nodes(out: Path, count: int, timeout_s: float = 60.0) -> list[int]:
