@@ -37,7 +37,10 @@ class RecordedRun:
         out: the run's directory (metrics.json, trace.csv, run.json as traction demo writes).
         bag: the run's bag (out/bag).
         killed: the bag of the recorder killed with SIGKILL.
-        killed_at_step: plant steps done when it was killed.
+        killed_at_step: plant steps done when it was killed, as the plant's last status
+            before the kill said (its diagnostics period late, so at most the true count).
+        killed_by_step: plant steps done by the plant's first status after the kill (at
+            least the true count).
         steps: control steps of the run.
         metrics: the run's metrics.json.
         record_wall_s: wall time of the recorded run, start to finish [s].
@@ -47,6 +50,7 @@ class RecordedRun:
     bag: Path
     killed: Path
     killed_at_step: int
+    killed_by_step: int
     steps: int
     metrics: dict[str, Any]
     record_wall_s: float
@@ -97,6 +101,8 @@ def recorded_run(tmp_path_factory: pytest.TempPathFactory, venv_bin: Path) -> Re
                                120.0, "half of the run")
             killed_at = session.step()[0]
             os.killpg(recorder.pid, signal.SIGKILL)
+            session.spin_for(0.6)  # more than two diagnostics periods (0.25 s) after the kill
+            killed_by = session.step()[0]
             recorder.wait(timeout=10)
             session.wait_finished()
             wall_s = time.monotonic() - started
@@ -111,4 +117,5 @@ def recorded_run(tmp_path_factory: pytest.TempPathFactory, venv_bin: Path) -> Re
                                             "solver": setup.controller.solver.kind,
                                             "runner": "ros2 graph", "timing_mode": "lockstep"})
     return RecordedRun(out=out, bag=out / "bag", killed=killed, killed_at_step=killed_at,
+                       killed_by_step=killed_by,
                        steps=len(result.trace), metrics=metrics, record_wall_s=wall_s)

@@ -39,8 +39,10 @@ def test_the_killed_recorders_bag_reads_as_a_prefix_of_the_run(recorded_run) -> 
             sequences = [sequence_of(d) for d in data]
             assert sequences == list(range(1, len(data) + 1)), topic   # nothing missing inside
             assert data == [complete[topic][s] for s in sequences], topic  # byte for byte
-            # at most the last 0.5 s (chunk period) and one chunk are lost
-            assert recorded_run.killed_at_step // 2 <= len(data) <= recorded_run.killed_at_step + 1
+            # at most the last 0.5 s (chunk period) and one chunk are lost, and nothing is
+            # there from after the kill (the step at the kill lies between the plant's last
+            # status before it and its first after it)
+            assert recorded_run.killed_at_step // 2 <= len(data) <= recorded_run.killed_by_step + 1
         assert bag.topics[topics.GROUND_TRUTH].count < recorded_run.steps
 
 
