@@ -51,8 +51,8 @@ def _explanations(results: Mapping[str, Mapping[str, Any]]) -> list[str]:
             f"the low-friction boards but on dry tarmac at t = {_f(v['peak_slip_fr_time_s'], 2)} s, "
             "during the full-torque launch, where every configuration slips alike and the dry "
             "reference (about 0.11) is far away: this vehicle's 212 N m through 8.16:1 uses about "
-            "80 % of the front tyres' dry grip. The paper's prototype evidently launched with less "
-            "than 0.05. On low friction the Pre-NMPC stays at "
+            "80 % of the front tyres' dry grip. The paper gives its peak (< 0.05) but no slip "
+            "figure for its prototype's launch. On low friction the Pre-NMPC stays at "
             f"{_f(v['peak_slip_fr_low_mu'])}.")
     if p:
         lines.append(

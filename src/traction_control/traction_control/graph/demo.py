@@ -129,7 +129,7 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
               f"{scenario} through the ROS 2 graph ({mode}), preset {preset_name}")
     note = (f"Runs made through the ROS 2 node graph: every node its own process, Fast DDS on "
             f"loopback, timing mode `{mode}`"
-            + (" (deterministic; equal to `traction sim` to 6 significant digits)."
+            + (" (deterministic; tested to give the same trace as `traction sim`, to the bit)."
                if mode == "lockstep" else " (wall-clock rates)."))
     write_step_mu_report(out_dir / "report.md", {preset_name: results}, note=note)
     with open(out_dir / "report.md", "a", encoding="utf-8") as stream:
