@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-COMMANDS = [[], ["sim"], ["sweep"], ["demo"], ["cloud"]]
+COMMANDS = [[], ["sim"], ["sweep"], ["demo"], ["bench"], ["fleet"], ["cloud"], ["cloud", "serve"],
+            ["record"], ["replay"], ["report"]]
 
 
 def _traction(*args: str, **kw) -> subprocess.CompletedProcess:

@@ -150,6 +150,7 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
         graph_results = graph()
         bench["closed_loop"].update(graph_results.get("closed_loop", {}))
         bench["realtime"] = graph_results.get("realtime")
+        bench["realtime_experiment"] = graph_results.get("realtime_experiment")
     else:
         bench["closed_loop"]["lockstep_realtime_factor"] = None
         bench["realtime"] = None
@@ -182,11 +183,14 @@ def format_table(bench: dict[str, Any]) -> str:
     lines.append(f"in-process loop: {cl['inprocess_realtime_factor']:.2f}x real time")
     if cl.get("lockstep_realtime_factor") is not None:
         lines.append(f"lockstep ROS graph: {cl['lockstep_realtime_factor']:.2f}x real time")
-    rt = bench.get("realtime")
-    if rt:
-        lines.append(f"realtime graph: latency median {rt['latency_ms']['median']:.2f} ms, p99 "
-                     f"{rt['latency_ms']['p99']:.2f} ms, deadline misses "
-                     f"{rt['deadline_misses']} in {rt['duration_s']:.0f} s")
+    for key, preset in (("realtime", "simulation"), ("realtime_experiment", "experiment")):
+        rt = bench.get(key)
+        if rt:
+            lines.append(f"realtime graph, {preset} preset ({rt.get('rate_hz') or 0:.0f} Hz): "
+                         f"latency median {rt['latency_ms']['median']:.2f} ms, p99 "
+                         f"{rt['latency_ms']['p99']:.2f} ms, deadline misses "
+                         f"{rt['deadline_misses']} of {rt.get('deadline_ticks')} in "
+                         f"{rt['duration_s']:.0f} s")
     lines.append("goals:")
     for g in bench["goals"]:
         lines.append(f"  {g['goal']:40s} {g['target']:>10s}  measured {g['measured']}  "

@@ -1,0 +1,48 @@
+"""``traction bench``'s goal check and table: each goal met or missed, and by how much."""
+
+from __future__ import annotations
+
+from traction_control.analysis.bench import GOALS, check_goals, format_table
+
+
+def _entry(median: float, peak: float, rmse: float) -> dict:
+    step = {"median": median, "p99": 2 * median, "max": 3 * median, "steps": 1000}
+    return {"step_ms": step, "prepare_ms": step, "feedback_ms": step, "peak_slip_fr": peak,
+            "rmse_slip_fr": rmse, "solver_failures": 0}
+
+
+def _bench(fast_ms: float, realtime_misses: int | None) -> dict:
+    preset = {"fast": _entry(fast_ms, 0.050, 0.0365), "fast_split": _entry(fast_ms, 0.050, 0.0364),
+              "reference": _entry(36.0, 0.0507, 0.0368)}
+    preset.update(speedup_median=36.0 / fast_ms, speedup_feedback_median=36.0 / fast_ms,
+                  peak_slip_difference=0.0007, rmse_relative_difference=0.3 / 36.8)
+    realtime = None if realtime_misses is None else {
+        "latency_ms": {"median": 3.0, "p99": 4.0, "max": 5.0}, "deadline_misses": realtime_misses,
+        "deadline_ticks": 12000, "duration_s": 60.0, "rate_hz": 200.0}
+    return {"simulation": preset, "experiment": preset, "realtime": realtime,
+            "closed_loop": {"inprocess_realtime_factor": 25.0, "lockstep_realtime_factor": 0.5}}
+
+
+def test_goals_say_met_or_by_how_much_they_are_missed() -> None:
+    goals = {g["goal"]: g for g in check_goals(_bench(1.5, 12))}
+    assert set(goals) == set(GOALS)
+    median = goals["simulation.fast.step_ms.median"]
+    assert median["met"] is False and median["note"] == "missed: 5.00x the target"
+    assert goals["simulation.speedup_median"]["note"] == "missed: 12.50x short"  # 24x of 300x
+    assert goals["simulation.peak_slip_difference"]["met"] is True
+    assert goals["closed_loop.inprocess_realtime_factor"]["note"] == "met"
+    assert goals["closed_loop.lockstep_realtime_factor"]["note"] == "missed: 4.00x short"
+    assert goals["realtime.deadline_misses"]["note"] == "missed by 12"
+    fast = [g for g in check_goals(_bench(0.1, 0)) if g["goal"].startswith("simulation.fast")]
+    assert len(fast) == 2 and all(g["met"] and g["note"] == "met" for g in fast)
+
+
+def test_a_goal_not_measured_is_said_so_and_the_table_shows_every_goal() -> None:
+    bench = _bench(1.5, None)
+    bench["goals"] = check_goals(bench)
+    realtime = next(g for g in bench["goals"] if g["goal"] == "realtime.deadline_misses")
+    assert realtime["met"] is None and realtime["note"] == "not measured"
+    table = format_table(bench)
+    assert "speed-up (median step) 24.0x" in table
+    assert all(goal in table for goal in GOALS)
+    assert "realtime graph" not in table  # nothing measured, nothing shown
