@@ -11,6 +11,7 @@ and launch rely on there.
 
 from __future__ import annotations
 
+import json
 import os
 import stat
 import subprocess
@@ -52,6 +53,7 @@ def _in_install(install: Path, prefix: Path, command: str) -> subprocess.Complet
     env.update(AMENT_PREFIX_PATH=str(prefix), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_DOMAIN_ID="97", PATH=f"{prefix / 'bin'}{os.pathsep}{env.get('PATH', '')}")
     env.pop("PYTHONPATH", None)
+    env.pop("TRACTION_CONFIG_DIR", None)
     return subprocess.run(["sh", "-c", f". '{install / 'setup.sh'}' && {command}"], env=env,
                           capture_output=True, text=True, timeout=120, check=False)
 
@@ -95,6 +97,24 @@ def test_sourced_install_resolves_packages_and_messages_to_the_install_space(
     assert paths[1].is_relative_to(colcon_install / MSG_PACKAGE), paths[1]
     assert paths[2] == colcon_install / PACKAGE / "share" / PACKAGE
     assert paths[3] == colcon_install / MSG_PACKAGE / "share" / MSG_PACKAGE
+
+
+def test_installed_traction_finds_its_installed_configuration(colcon_install: Path,
+                                                             prefix: Path,
+                                                             tmp_path: Path) -> None:
+    """No TRACTION_CONFIG_DIR: the package imported from the install space reads the
+    configuration from that install's share directory, and a run writes its results."""
+    traction = colcon_install / PACKAGE / "lib" / PACKAGE / "traction"
+    code = ("from traction_control.paths import config_dir; print(config_dir())")
+    found = _in_install(colcon_install, prefix, f"python -c \"{code}\"")
+    assert found.returncode == 0, found.stderr
+    assert Path(found.stdout.strip()) == colcon_install / PACKAGE / "share" / PACKAGE / "config"
+    ran = _in_install(colcon_install, prefix,
+                      f"'{traction}' sim --scenario step-mu --controller passive "
+                      f"--preset experiment --quiet --out '{tmp_path}'")
+    assert ran.returncode == 0, ran.stderr
+    metrics = json.loads((tmp_path / "metrics.json").read_text(encoding="utf-8"))
+    assert metrics["peak_slip_fr"] > 0.7 and metrics["steps"] > 80
 
 
 def test_installed_node_runs_and_refuses_a_bad_parameter(colcon_install: Path,

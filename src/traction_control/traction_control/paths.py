@@ -1,9 +1,10 @@
 """Where the stack finds its configuration files.
 
 Order: the ``TRACTION_CONFIG_DIR`` environment variable; the repository's
-top-level ``config/`` (source checkout or editable install); the installed
-ament share directory ``<prefix>/share/traction_control/config`` (colcon or
-the venv install).
+top-level ``config/`` (source checkout or editable install); the ament share
+directory ``<prefix>/share/traction_control/config`` of the install the package
+was imported from (``<prefix>/lib/pythonX.Y/site-packages/traction_control``, as
+colcon installs it); the one of the running Python's prefix (the venv install).
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ def config_dir() -> Path:
     # src/traction_control/traction_control/paths.py -> repository root is parents[3]
     if len(here.parents) > 3:
         candidates.append(here.parents[3] / "config")
+    if len(here.parents) > 4 and here.parents[1].name in ("site-packages", "dist-packages"):
+        candidates.append(here.parents[4] / "share" / PACKAGE / "config")
     candidates.append(Path(sys.prefix) / "share" / PACKAGE / "config")
     for path in candidates:
         if (path / "vehicle.yaml").is_file():
