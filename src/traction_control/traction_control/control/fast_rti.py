@@ -94,6 +94,7 @@ class FastRtiSolver:
     """
 
     name = "fast"
+    rolls_out = True  # solve() simulates the guess's torques from x_in itself (in C)
 
     def __init__(self, ocp: TractionOcp, *, hpipm_mode: str = "speed", torque_damping: float = 0.0,
                  iter_max: int = 50, tol: float = 1e-6, mu0: float = 0.0,

@@ -207,17 +207,20 @@ class TractionController:
     def _initial_guess(self, x_in: np.ndarray, limit: float, stage_params: np.ndarray) -> np.ndarray:
         """Warm start: the previous plan's controls shifted by one step (the driver's
         torque when there is none), simulated from x_in (no gaps, see
-        :meth:`TractionOcp.consistent_guess`)."""
+        :meth:`TractionOcp.consistent_guess`). A solver that simulates the guess itself
+        (``rolls_out``: the fast RTI, in its C step) gets the shifted plan as it is."""
         assert self.ocp is not None
         if self._plan is not None:
             xs, us = self._plan
             for _ in range(self._plan_age + 1):
                 xs, us = shift_trajectory(xs, us, x_in)
         else:
+            xs = np.tile(x_in, (self.ocp.dims.n + 1, 1))
             us = np.zeros((self.ocp.dims.n, U.size))
             us[:, U.torque_mod] = limit
         us[:, U.torque_mod] = np.clip(us[:, U.torque_mod], 0.0, limit)
-        xs, us = self.ocp.consistent_guess(x_in, us, stage_params)
+        if not getattr(self.solver, "rolls_out", False):
+            xs, us = self.ocp.consistent_guess(x_in, us, stage_params)
         return self.ocp.join(xs, us)
 
     def _prepare_next(self, xs: np.ndarray, us: np.ndarray, stage_params: np.ndarray,
