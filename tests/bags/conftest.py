@@ -27,6 +27,7 @@ with warnings.catch_warnings():  # lark 0.12 (rosidl) imports the deprecated sre
 
 REPO = Path(__file__).resolve().parents[2]
 KILLED_CHUNK_BYTES = 16384  # [bytes] the killed recorder's chunks: many complete ones
+KILLED_INFO = ("configuration=preview", "note=killed on purpose")  # traction record --info
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +42,7 @@ class RecordedRun:
             before the kill said (its diagnostics period late, so at most the true count).
         killed_by_step: plant steps done by the plant's first status after the kill (at
             least the true count).
+        killed_info: the run information the killed recorder was given (--info).
         steps: control steps of the run.
         metrics: the run's metrics.json.
         record_wall_s: wall time of the recorded run, start to finish [s].
@@ -51,6 +53,7 @@ class RecordedRun:
     killed: Path
     killed_at_step: int
     killed_by_step: int
+    killed_info: dict[str, str]
     steps: int
     metrics: dict[str, Any]
     record_wall_s: float
@@ -90,7 +93,7 @@ def recorded_run(tmp_path_factory: pytest.TempPathFactory, venv_bin: Path) -> Re
         log = open(base / "killed_recorder.log", "wb")
         recorder = subprocess.Popen(
             [str(venv_bin / "traction"), "record", "--out", str(killed), "--use-sim-time",
-             "--chunk-bytes", str(KILLED_CHUNK_BYTES), "--quiet"],
+             "--chunk-bytes", str(KILLED_CHUNK_BYTES), "--info", *KILLED_INFO, "--quiet"],
             env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         try:
             session.wait_ready()
@@ -118,4 +121,5 @@ def recorded_run(tmp_path_factory: pytest.TempPathFactory, venv_bin: Path) -> Re
                                             "runner": "ros2 graph", "timing_mode": "lockstep"})
     return RecordedRun(out=out, bag=out / "bag", killed=killed, killed_at_step=killed_at,
                        killed_by_step=killed_by,
+                       killed_info=dict(item.split("=", 1) for item in KILLED_INFO),
                        steps=len(result.trace), metrics=metrics, record_wall_s=wall_s)

@@ -15,6 +15,7 @@ from rosbags.rosbag2 import Reader
 from traction_control.analysis.metrics import compute_metrics, json_ready
 from traction_control.analysis.trace import Trace
 from traction_control.bags.reader import open_bag
+from traction_control.bags.report import run_info
 from traction_control.bags.sequence import sequence_of
 from traction_control.graph.topology import GRAPH
 from traction_control.nodes import topics
@@ -44,6 +45,8 @@ def test_the_killed_recorders_bag_reads_as_a_prefix_of_the_run(recorded_run) -> 
             # status before it and its first after it)
             assert recorded_run.killed_at_step // 2 <= len(data) <= recorded_run.killed_by_step + 1
         assert bag.topics[topics.GROUND_TRUTH].count < recorded_run.steps
+        # the run information given at the start survives the kill
+        assert run_info(bag) == recorded_run.killed_info
 
 
 def _messages_per_chunk(path: Path) -> list[tuple[int, int]]:
@@ -93,7 +96,8 @@ def test_report_on_the_killed_bag_says_what_was_recovered(recorded_run, venv_bin
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     with open_bag(recorded_run.killed) as bag:
         assert metrics["steps"] == bag.topics[topics.GROUND_TRUTH].count
-    assert metrics["configuration"] == "unknown configuration"  # run info is written on close
+    # the run info given at the start is in the bag from its first bytes
+    assert metrics["configuration"] == recorded_run.killed_info["configuration"]
     assert "complete chunks" in metrics["bag_recovery"]
     # the metrics of the run's first steps, as many as were recovered (solve times aside: the
     # last step's command may have been lost with the chunk in memory while its truth was not)

@@ -31,6 +31,7 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.rosbag2.metadata import parse_qos
 
+from traction_control.bags.writer import EARLY_METADATA
 from traction_control.errors import BagError
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -281,6 +282,8 @@ class _RecoveredMcapBag(Bag):
                     channel = self._channels.get((file, record.channel_id))
                     if channel is not None:
                         counts[channel[0]] = counts.get(channel[0], 0) + 1
+                elif isinstance(record, Metadata) and record.name == EARLY_METADATA:
+                    self.custom_data.update(record.metadata)  # what was known at the start
                 elif isinstance(record, Metadata) and record.name == "rosbag2":
                     self.custom_data.update(_custom_data(record))
         self.topics = {t: TopicInfo(t, types[t], counts.get(t, 0), qos.get(t, ()))

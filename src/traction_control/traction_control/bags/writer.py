@@ -7,7 +7,9 @@ closes a chunk once it holds ``chunk_bytes`` (rosbags' own limit is 1 MiB) or wh
 :meth:`BagWriter.flush` is called, and hands every closed chunk to the operating system at
 once. A writer killed with SIGKILL therefore leaves a file whose every complete chunk reads
 (:mod:`.reader` recovers them); only the summary, the chunk index and ``metadata.yaml`` are
-missing, and those are written on a clean :meth:`BagWriter.close`.
+missing, and those are written on a clean :meth:`BagWriter.close`. The ``custom_data`` given
+at creation (the run information) is also written at once, as an MCAP Metadata record named
+:data:`EARLY_METADATA`, so that a killed recorder's bag still says what was run.
 """
 
 from __future__ import annotations
@@ -26,6 +28,13 @@ from traction_control.errors import BagError
 
 DEFAULT_CHUNK_BYTES = 64 * 1024  # [bytes] about 8 control steps of the whole stack
 BAG_VERSION = 9
+EARLY_METADATA = "traction.custom_data"  # MCAP Metadata record: custom_data at creation
+_MCAP_METADATA_OPCODE = 0x0C
+
+
+def _mcap_string(text: str) -> bytes:
+    data = text.encode("utf-8")
+    return len(data).to_bytes(4, "little") + data
 
 
 class ChunkedMcapStorage(McapWriter):
@@ -58,6 +67,14 @@ class ChunkedMcapStorage(McapWriter):
         """True when the pending chunk holds messages not yet written."""
         return bool(self.chunk.msgs)
 
+    def write_metadata(self, name: str, entries: Mapping[str, str]) -> None:
+        """Write an MCAP Metadata record (name, string map) now, between chunks, and flush."""
+        body = b"".join(_mcap_string(k) + _mcap_string(v) for k, v in entries.items())
+        record = _mcap_string(name) + len(body).to_bytes(4, "little") + body
+        self.bio.write(_MCAP_METADATA_OPCODE.to_bytes(1, "little")
+                       + len(record).to_bytes(8, "little") + record)
+        self.bio.flush()
+
 
 class BagWriter:
     """A new rosbag2 bag (MCAP, version 9) of serialized messages.
@@ -88,6 +105,8 @@ class BagWriter:
             raise BagError(f"cannot create bag {self.path}: {exc}") from None
         for key, value in (custom_data or {}).items():
             self._writer.set_custom_data(key, value)
+        if custom_data:
+            self.storage.write_metadata(EARLY_METADATA, dict(custom_data))
         self._connections: dict[str, Connection] = {}
         self.messages = 0
 
