@@ -22,6 +22,7 @@ NODES = [
     ("nmpc_controller", "traction_control.nodes.nmpc_controller"),
     ("v2x_bridge", "traction_control.nodes.v2x_bridge"),
     ("recorder", "traction_control.nodes.recorder"),
+    ("traction_stack", "traction_control.nodes.stack"),
 ]
 
 

@@ -19,6 +19,7 @@ import yaml
 from traction_control.analysis.metrics import compute_metrics
 from graph_probe import GraphProbe
 from traction_control.graph.session import GraphSession, GraphSpec
+from traction_control.graph.topology import NODES
 from traction_control.nodes import convert, topics
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup, run
@@ -43,13 +44,16 @@ def _delayed_step_mu(directory: Path) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("configuration,delayed", [("nmpc", False), ("preview", False),
-                                                   ("preview", True)],
-                         ids=["nmpc", "preview", "preview-delay40ms"])
+@pytest.mark.parametrize("configuration,delayed,composed",
+                         [("nmpc", False, False), ("preview", False, False),
+                          ("preview", True, False), ("preview", True, True)],
+                         ids=["nmpc", "preview", "preview-delay40ms",
+                              "preview-delay40ms-composed"])
 def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
-                                               tmp_path: Path) -> None:
+                                               composed: bool, tmp_path: Path) -> None:
+    """``composed``: the four stack nodes as one traction_stack process."""
     scenario_name = _delayed_step_mu(tmp_path) if delayed else "step-mu"
-    spec = GraphSpec(configuration, mode="lockstep", scenario=scenario_name)
+    spec = GraphSpec(configuration, mode="lockstep", scenario=scenario_name, composed=composed)
     with GraphSession(spec, tmp_path / "graph") as session:
         probe = GraphProbe(session.domain_id, topics=(topics.DIAGNOSTICS,))
         try:
@@ -66,6 +70,8 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
             probe.close()
         graph = session.result()
         summary = session.summary()
+        started = sorted(session.processes.processes)
+    assert started == (["plant_simulator", "traction_stack"] if composed else sorted(NODES))
     # use_sim_time: the stack's nodes run on the plant's /clock, the plant on the wall clock
     for node in ("state_estimator", "friction_map_server", "state_predictor", "nmpc_controller"):
         assert 0.0 < max(stamps[node]) <= 3.0, (node, max(stamps[node]))

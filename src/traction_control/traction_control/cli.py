@@ -71,7 +71,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     run_graph_demo(Path(args.out), mode=args.mode, configurations=tuple(args.configurations),
                    preset=args.preset, show_progress=not args.quiet, v2x=args.v2x,
-                   record=not args.no_record)
+                   record=not args.no_record, composed=args.composed)
     print(f"wrote {args.out}/report.md, fig3_compare.png and per configuration metrics.json, "
           "trace.csv, fig3.png")
     return 0
@@ -160,6 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "instead of the file; the report compares with the file-map runs")
     p.add_argument("--no-record", action="store_true",
                    help="do not record a bag of each run (default: DIR/<configuration>/bag)")
+    p.add_argument("--composed", action="store_true",
+                   help="run the estimator, map server, predictor and controller as one "
+                        "traction_stack process (one executor) instead of four")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
 

@@ -183,6 +183,9 @@ def format_table(bench: dict[str, Any]) -> str:
     lines.append(f"in-process loop: {cl['inprocess_realtime_factor']:.2f}x real time")
     if cl.get("lockstep_realtime_factor") is not None:
         lines.append(f"lockstep ROS graph: {cl['lockstep_realtime_factor']:.2f}x real time")
+    if cl.get("lockstep_composed_realtime_factor") is not None:
+        lines.append(f"lockstep ROS graph, stack composed in one process: "
+                     f"{cl['lockstep_composed_realtime_factor']:.2f}x real time")
     for key, preset in (("realtime", "simulation"), ("realtime_experiment", "experiment")):
         rt = bench.get(key)
         if rt:

@@ -1,7 +1,8 @@
 """The ROS graph's part of ``traction bench``: lockstep speed and realtime latency.
 
 * lockstep: the step-mu scenario with the preview controller through the graph;
-  simulated seconds per wall second from the plant's run summary;
+  simulated seconds per wall second from the plant's run summary; the same with the four
+  stack nodes composed in one ``traction_stack`` process;
 * realtime: the ``endurance-60s`` scenario (60 s, or ``realtime_s``) at the simulation
   preset (200 Hz) in wall-clock mode; sensor-to-command latency median and p99, jitter and deadline misses;
   the same at the experiment preset (40 Hz, the paper's ECU rate) as ``realtime_experiment``.
@@ -27,6 +28,9 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview") -> dic
     with tempfile.TemporaryDirectory(prefix="traction-bench-") as tmp:
         lockstep = run_configuration(GraphSpec(configuration, mode="lockstep",
                                                preset="simulation"), Path(tmp) / "lockstep")
+        composed = run_configuration(GraphSpec(configuration, mode="lockstep",
+                                               preset="simulation", composed=True),
+                                     Path(tmp) / "lockstep-composed")
         scenario = Path(tmp) / "endurance.yaml"  # endurance-60s, lasting realtime_s
         data = yaml.safe_load(scenario_file("endurance-60s").read_text(encoding="utf-8"))
         scenario.write_text(yaml.safe_dump({**data, "duration_s": float(realtime_s)}),
@@ -36,7 +40,8 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview") -> dic
                     for preset in ("simulation", "experiment")}
     return {
         "closed_loop": {"lockstep_realtime_factor": lockstep.get("realtime_factor"),
-                        "lockstep_wall_s": lockstep.get("wall_time_s")},
+                        "lockstep_wall_s": lockstep.get("wall_time_s"),
+                        "lockstep_composed_realtime_factor": composed.get("realtime_factor")},
         "realtime": realtime["simulation"],
         "realtime_experiment": realtime["experiment"],
     }

@@ -102,13 +102,14 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
                    configurations: tuple[str, ...] = DEMO_CONFIGURATIONS,
                    scenario: str = "step-mu", preset: str | None = None,
                    show_progress: bool = True, record: bool = True,
-                   v2x: bool = False) -> dict[str, dict[str, Any]]:
+                   v2x: bool = False, composed: bool = False) -> dict[str, dict[str, Any]]:
     """Run ``configurations`` through the graph; write per-run results, plot and report.
 
     Args:
         record: record a bag of each run (``DIR/<configuration>/bag``).
         v2x: the friction map from a real cloud service process through the v2x_bridge
             (:mod:`traction_control.graph.v2x`); the report compares with the file map.
+        composed: the four stack nodes in one ``traction_stack`` process.
 
     Returns:
         Metrics (with timing) per configuration.
@@ -119,7 +120,7 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
     with _TerminateAsInterrupt():
         for configuration in configurations:
             spec = GraphSpec(configuration, mode=mode, scenario=scenario, preset=preset,
-                             record=record)
+                             record=record, composed=composed)
             with tqdm(desc=f"{configuration} ({mode})", unit="step",
                       disable=not show_progress) as bar:
                 runner = run_v2x_configuration if v2x else run_configuration

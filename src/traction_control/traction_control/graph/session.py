@@ -29,7 +29,7 @@ from traction_control.graph import bag_recording
 from traction_control.graph.dds import PROFILE_VARIABLES, write_profile
 from traction_control.graph.monitor import GraphMonitor
 from traction_control.graph.processes import GraphError, ProcessGroup, node_command
-from traction_control.graph.topology import V2X_BRIDGE, run_nodes
+from traction_control.graph.topology import STACK_EXECUTABLE, STACK_NODES, V2X_BRIDGE, run_nodes
 from traction_control.nodes import topics
 from traction_control.paths import config_file
 from traction_control.sim.loop import RunResult
@@ -55,6 +55,8 @@ class GraphSpec:
         ready_timeout_s: wall time allowed for start-up (a cold solver cache compiles C) [s].
         stall_timeout_s: wall time without progress before the run is declared stalled [s].
         record: also run the recorder: a bag of every topic in ``out_dir/bag``.
+        composed: run the four stack nodes as one ``traction_stack`` process (the plant,
+            the bridge and the recorder stay separate).
     """
 
     configuration: str
@@ -67,6 +69,7 @@ class GraphSpec:
     ready_timeout_s: float = 600.0
     stall_timeout_s: float = 60.0
     record: bool = False
+    composed: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in TIMING_MODES:
@@ -146,8 +149,12 @@ class GraphSession:
                                          sort_keys=False), encoding="utf-8")
         env = isolated_environment(self.domain_id, write_profile(self.out_dir))
         base = config_file(PARAMS_FILE)
-        for name in run_nodes(self.spec.v2x):
-            command = node_command(name, f"traction_control.nodes.{name}") + [
+        names = list(run_nodes(self.spec.v2x))
+        if self.spec.composed:
+            names = [n for n in names if n not in STACK_NODES] + [STACK_EXECUTABLE]
+        for name in names:
+            module = "stack" if name == STACK_EXECUTABLE else name
+            command = node_command(name, f"traction_control.nodes.{module}") + [
                 "--ros-args", "--params-file", str(base), "--params-file", str(params)]
             self.processes.start(name, command, env, self.out_dir / "logs" / f"{name}.log")
         if self.spec.record:

@@ -16,8 +16,12 @@ NODES = ("plant_simulator", "state_estimator", "friction_map_server", "state_pre
 V2X_BRIDGE = "v2x_bridge"
 ALL_NODES = NODES + (V2X_BRIDGE,)
 """Every node executable (setup.py's NODES): the bridge runs in V2X set-ups only."""
-TOOLS = ("recorder",)
-"""Node executables that are tools, not part of a run's graph (``traction record``)."""
+STACK_EXECUTABLE = "traction_stack"
+STACK_NODES = NODES[1:]
+"""The nodes ``traction_stack`` runs in one process (all but the plant)."""
+TOOLS = ("recorder", STACK_EXECUTABLE)
+"""Executables that are not themselves a node of the graph: the recorder (``traction
+record``) and ``traction_stack``, the four stack nodes composed in one process."""
 
 
 @dataclasses.dataclass(frozen=True)

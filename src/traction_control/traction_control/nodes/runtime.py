@@ -36,29 +36,44 @@ def make_executor() -> Executor:
     return SingleThreadedExecutor()
 
 
-def help_text(node_class: type[Node], executable: str) -> str:
-    """Usage, the class docstring and the parameter table of a node."""
+def help_text(node_class: type[Node], executable: str, node_name: str | None = None) -> str:
+    """Usage, the class docstring and the parameter table of a node (named ``node_name``,
+    by default as its executable)."""
+    name = node_name or executable
     doc = (node_class.__doc__ or "").strip()
     specs = getattr(node_class, "PARAMETERS", ())
     return (f"usage: ros2 run traction_control {executable} [--ros-args --params-file "
-            f"config/traction_control.yaml -p {executable}:NAME:=VALUE ...]\n\n{doc}\n\n"
-            f"Parameters (-p {executable}:NAME:=VALUE overrides the file's {executable} "
+            f"config/traction_control.yaml -p {name}:NAME:=VALUE ...]\n\n{doc}\n\n"
+            f"Parameters of {name} (-p {name}:NAME:=VALUE overrides the file's {name} "
             f"section; plain -p NAME:=VALUE only its /** section):\n{describe(specs)}\n")
 
 
 def run_node(node_class: type[Node], executable: str,
              args: Sequence[str] | None = None) -> int:
     """Run one node until Ctrl-C or shutdown; returns the exit status."""
+    return run_nodes((node_class,), executable, args)
+
+
+def run_nodes(node_classes: Sequence[type[Node]], executable: str,
+              args: Sequence[str] | None = None, *, summary: str = "",
+              names: Sequence[str] = ()) -> int:
+    """Run ``node_classes`` in this one process, spun by one executor, until Ctrl-C or
+    shutdown; returns the exit status. ``summary`` heads the help of several nodes,
+    ``names`` are their node names there (default: the executable's)."""
     argv = list(sys.argv if args is None else args)
     if {"-h", "--help"} & set(remove_ros_args(argv)[1:]):
-        print(help_text(node_class, executable))
+        if summary:
+            print(f"{summary}\n")
+        for i, node_class in enumerate(node_classes):
+            print(help_text(node_class, executable, names[i] if i < len(names) else None))
         return 0
     rclpy.init(args=argv)
-    node = None
+    nodes: list[Node] = []
     try:
-        node = node_class()
         executor = make_executor()
-        executor.add_node(node)
+        for node_class in node_classes:
+            nodes.append(node_class())
+            executor.add_node(nodes[-1])
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -67,7 +82,7 @@ def run_node(node_class: type[Node], executable: str,
         print(f"{executable}: error: {exc}", file=sys.stderr, flush=True)
         return EXIT_CONFIG_ERROR
     finally:
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
