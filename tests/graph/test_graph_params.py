@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from traction_control.graph.processes import ProcessGroup
-from traction_control.graph.topology import NODES
+from traction_control.graph.topology import NODES, STACK_EXECUTABLE, STACK_NODES
 from traction_control.nodes.runtime import EXIT_CONFIG_ERROR
 
 
@@ -29,11 +29,13 @@ def test_every_executable_has_help_and_exits_without_spinning(node_executables: 
     started = time.monotonic()
     runs = {name: subprocess.Popen([str(node_executables / name), "--help"], env=isolated_env,
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-            for name in NODES}
+            for name in (*NODES, STACK_EXECUTABLE)}
     for name, process in runs.items():
         out, err = process.communicate(timeout=60)
         assert process.returncode == 0, err
-        assert f"ros2 run traction_control {name}" in out and "Parameters (" in out
+        assert f"ros2 run traction_control {name}" in out
+        for node in STACK_NODES if name == STACK_EXECUTABLE else (name,):
+            assert f"Parameters of {node} (-p {node}:NAME:=VALUE" in out, (name, node)
         assert "configuration = 'preview'" in out and "[0.05, 10.0]" in out, out
     assert time.monotonic() - started < 60
 
