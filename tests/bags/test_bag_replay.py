@@ -124,6 +124,7 @@ def test_replay_publishes_every_message_and_clock_with_the_recorded_timing(
         recorded_run, venv_bin: Path) -> None:
     with open_bag(recorded_run.bag) as bag:
         bag_topics = {t: i.msgtype for t, i in bag.topics.items() if t != topics.DIAGNOSTICS}
+        in_bag = sum(bag.topics[t].count for t in bag_topics)
         recorded = [m.data for m in bag.messages([topics.TORQUE_COMMAND])]
         clock_span_s = (max(m.timestamp_ns for m in bag.messages([topics.CLOCK]))
                         - min(m.timestamp_ns for m in bag.messages([topics.CLOCK]))) / 1e9
@@ -137,11 +138,14 @@ def test_replay_publishes_every_message_and_clock_with_the_recorded_timing(
     finally:
         listener.close()
     assert done.returncode == 0, done.stderr
-    assert f"replayed {sum(c for c in (len(listener.received[t]) for t in bag_topics))} " \
-        "messages" in done.stdout
+    assert f"replayed {in_bag} messages" in done.stdout  # every message of the bag went out
     for topic in bag_topics:
         expected = recorded_run.steps if topic != topics.FRICTION_MAP else 1
-        assert len(listener.received[topic]) == expected, topic
+        if topic == topics.CLOCK:  # best effort, as the plant publishes it: DDS may drop one
+            # under load (seen once in a fresh clone: 4840 of 4841 messages arrived)
+            assert 0.98 * expected <= len(listener.received[topic]) <= expected, topic
+        else:  # reliable: every one
+            assert len(listener.received[topic]) == expected, topic
     assert [data for _, data in listener.received[topics.TORQUE_COMMAND]] == recorded
     arrivals = [t for t, _ in listener.received[topics.CLOCK]]
     assert 2.1 < clock_span_s < 2.3  # [s] the bag is stamped in sim time: the 2.2 s drive
