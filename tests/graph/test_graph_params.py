@@ -63,14 +63,23 @@ def _value(value: float) -> ParameterValue:
     return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
 
 
-def _call(node: Node, executor: SingleThreadedExecutor, client, request, timeout_s: float = 20):
+def _call(node: Node, executor: SingleThreadedExecutor, client, request, timeout_s: float = 20,
+          resend_s: float = 3.0):
+    """Call a parameter service; the (idempotent) request is sent again every ``resend_s``
+    without an answer: Fast DDS can drop the first response to a new client ("failed to send
+    response (timeout)" in the node's log, seen once in a fresh clone)."""
     assert client.wait_for_service(timeout_sec=timeout_s), client.srv_name
-    future = client.call_async(request)
-    deadline = time.monotonic() + timeout_s
-    while not future.done() and time.monotonic() < deadline:
+    futures = [client.call_async(request)]
+    deadline = sent_at = time.monotonic()
+    deadline += timeout_s
+    while not any(f.done() for f in futures) and time.monotonic() < deadline:
+        if time.monotonic() - sent_at > resend_s:
+            futures.append(client.call_async(request))
+            sent_at = time.monotonic()
         executor.spin_once(timeout_sec=0.05)
-    assert future.done(), f"no answer from {client.srv_name}"
-    return future.result()
+    done = [f for f in futures if f.done()]
+    assert done, f"no answer from {client.srv_name}"
+    return done[0].result()
 
 
 def test_a_live_parameter_change_is_validated_and_the_node_keeps_running(

@@ -22,6 +22,8 @@ from traction_control.graph.topology import NODES, expected_matches
 from traction_control.nodes import qos, topics
 from traction_control.nodes.diagnostics import status_values
 
+RESEND_S = 2.0  # [s] a start request without an answer is sent again after this long
+
 
 class GraphMonitor:
     """Latest diagnostics of every node, readiness, and the plant's start service.
@@ -94,45 +96,57 @@ class GraphMonitor:
         self.spin_for(settle_s)
 
     def start_plant(self, timeout_s: float = 10.0) -> None:
-        """Call ``/plant_simulator/start``.
+        """Call ``/plant_simulator/start``; the request is sent again every
+        :data:`RESEND_S` without an answer (Fast DDS can drop a service's first response
+        when the reply path to a new client is not matched yet: "failed to send response
+        (timeout)" in the server's log). A plant that answers a repeated request with
+        ``already ...`` was started by an earlier one.
 
         Raises:
-            GraphError: the service is not there or refuses.
+            GraphError: the service is not there, does not answer or refuses.
         """
-        if not self.start_client.wait_for_service(timeout_sec=timeout_s):
-            raise GraphError(f"service {topics.START_SERVICE} not available")
-        future = self.start_client.call_async(Trigger.Request())
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise GraphError(f"service {topics.START_SERVICE} did not answer")
-            self.executor.spin_once(timeout_sec=0.05)
-        result = future.result()
-        if result is None or not result.success:
-            raise GraphError(f"plant refused to start: {result.message if result else 'no reply'}")
+        result, sends = self._request(self.start_client, topics.START_SERVICE, timeout_s,
+                                      resend_s=RESEND_S)
+        if result.success or (sends > 1 and result.message.startswith("already")):
+            return
+        raise GraphError(f"plant refused to start: {result.message}")
 
     def trigger(self, service: str, timeout_s: float = 10.0) -> str:
-        """Call a std_srvs/Trigger service; returns its message.
+        """Call a std_srvs/Trigger service once (it need not be idempotent); returns its
+        message.
 
         Raises:
             GraphError: the service is not there, does not answer or refuses.
         """
         client = self.node.create_client(Trigger, service)
         try:
-            if not client.wait_for_service(timeout_sec=timeout_s):
-                raise GraphError(f"service {service} not available")
-            future = client.call_async(Trigger.Request())
-            deadline = time.monotonic() + timeout_s
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise GraphError(f"service {service} did not answer")
-                self.executor.spin_once(timeout_sec=0.05)
+            result, _ = self._request(client, service, timeout_s)
         finally:
             self.node.destroy_client(client)
-        result = future.result()
-        if result is None or not result.success:
-            raise GraphError(f"{service} refused: {result.message if result else 'no reply'}")
+        if not result.success:
+            raise GraphError(f"{service} refused: {result.message}")
         return str(result.message)
+
+    def _request(self, client, service: str, timeout_s: float,
+                 resend_s: float | None = None) -> tuple[Trigger.Response, int]:
+        """Send a Trigger request (again every ``resend_s`` without an answer); returns the
+        first answer and how many requests were sent."""
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise GraphError(f"service {service} not available")
+        deadline = time.monotonic() + timeout_s
+        futures = [client.call_async(Trigger.Request())]
+        sent_at = time.monotonic()
+        while True:
+            answered = next((f for f in futures if f.done() and f.result() is not None), None)
+            if answered is not None:
+                return answered.result(), len(futures)
+            now = time.monotonic()
+            if now > deadline:
+                raise GraphError(f"service {service} did not answer")
+            if resend_s is not None and now - sent_at > resend_s:
+                futures.append(client.call_async(Trigger.Request()))
+                sent_at = now
+            self.executor.spin_once(timeout_sec=0.05)
 
     def plant(self) -> dict[str, str]:
         """The plant simulator's latest values."""
