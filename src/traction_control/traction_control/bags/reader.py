@@ -17,6 +17,7 @@ what was found.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import io
 import struct
@@ -74,7 +75,7 @@ class BagMessage:
     data: bytes
 
 
-class Bag:
+class Bag(abc.ABC):
     """A bag opened for reading (see :func:`open_bag`); use as a context manager.
 
     Attributes:
@@ -91,9 +92,9 @@ class Bag:
     custom_data: dict[str, str]
     recovery: str | None = None
 
+    @abc.abstractmethod
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
         """The messages of ``topics`` (None: all), in the order they were received."""
-        raise NotImplementedError
 
     def close(self) -> None:
         """Release the files."""

@@ -29,6 +29,7 @@ from traction_control.bags.qos import replay_qos
 from traction_control.bags.reader import Bag, BagMessage, open_bag
 from traction_control.errors import BagError
 from traction_control.nodes import qos, topics
+from traction_control.nodes.runtime import spin_for
 
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 _SLEEP_SLICE_S = 0.02  # [s] longest sleep between checks (Ctrl-C stays responsive)
@@ -81,12 +82,7 @@ class ReplayNode:
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds`` of wall time."""
-        deadline = time.monotonic() + seconds
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return
-            self.executor.spin_once(timeout_sec=min(remaining, _SLEEP_SLICE_S))
+        spin_for(self.executor, seconds, _SLEEP_SLICE_S)
 
     def close(self) -> None:
         """Leave the domain."""

@@ -15,13 +15,14 @@ at creation (the run information) is also written at once, as an MCAP Metadata r
 from __future__ import annotations
 
 import functools
+from io import BytesIO
 from pathlib import Path
 from typing import Mapping, Sequence
 
 from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionMode
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import McapWriter, write_record, write_string, write_uint32
 
 from traction_control.bags.typestore import definition
 from traction_control.errors import BagError
@@ -30,11 +31,6 @@ DEFAULT_CHUNK_BYTES = 64 * 1024  # [bytes] about 8 control steps of the whole st
 BAG_VERSION = 9
 EARLY_METADATA = "traction.custom_data"  # MCAP Metadata record: custom_data at creation
 _MCAP_METADATA_OPCODE = 0x0C
-
-
-def _mcap_string(text: str) -> bytes:
-    data = text.encode("utf-8")
-    return len(data).to_bytes(4, "little") + data
 
 
 class ChunkedMcapStorage(McapWriter):
@@ -69,10 +65,14 @@ class ChunkedMcapStorage(McapWriter):
 
     def write_metadata(self, name: str, entries: Mapping[str, str]) -> None:
         """Write an MCAP Metadata record (name, string map) now, between chunks, and flush."""
-        body = b"".join(_mcap_string(k) + _mcap_string(v) for k, v in entries.items())
-        record = _mcap_string(name) + len(body).to_bytes(4, "little") + body
-        self.bio.write(_MCAP_METADATA_OPCODE.to_bytes(1, "little")
-                       + len(record).to_bytes(8, "little") + record)
+        body, record = BytesIO(), BytesIO()
+        for key, value in entries.items():
+            write_string(body, key)
+            write_string(body, value)
+        write_string(record, name)
+        write_uint32(record, body.tell())
+        record.write(body.getbuffer())
+        write_record(self.bio, _MCAP_METADATA_OPCODE, record)
         self.bio.flush()
 
 

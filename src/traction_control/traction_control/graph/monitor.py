@@ -21,6 +21,7 @@ from traction_control.graph.processes import GraphError
 from traction_control.graph.topology import NODES, expected_matches
 from traction_control.nodes import qos, topics
 from traction_control.nodes.diagnostics import status_values
+from traction_control.nodes.runtime import spin_for
 
 RESEND_S = 2.0  # [s] a start request without an answer is sent again after this long
 
@@ -54,12 +55,7 @@ class GraphMonitor:
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds`` of wall time."""
-        deadline = time.monotonic() + seconds
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return
-            self.executor.spin_once(timeout_sec=min(remaining, 0.05))
+        spin_for(self.executor, seconds)
 
     def unready(self) -> list[str]:
         """What is not ready yet: nodes not reporting ready, endpoints not matched."""

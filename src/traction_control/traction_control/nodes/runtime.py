@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from typing import Sequence
 
 import rclpy
@@ -34,6 +35,14 @@ def make_executor() -> Executor:
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
     return SingleThreadedExecutor()
+
+
+def spin_for(executor: Executor, seconds: float, slice_s: float = 0.05) -> None:
+    """Process ``executor``'s callbacks for ``seconds`` of wall time, waiting at most
+    ``slice_s`` at a time (so that Ctrl-C stays responsive)."""
+    deadline = time.monotonic() + seconds
+    while (remaining := deadline - time.monotonic()) > 0:
+        executor.spin_once(timeout_sec=min(remaining, slice_s))
 
 
 def help_text(node_class: type[Node], executable: str, node_name: str | None = None) -> str:
