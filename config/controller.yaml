@@ -20,11 +20,12 @@ weights:
 integral:
   limit_s: 0.05                 # anti-windup clamp of the carried e_int [s]
 solver:
-  kind: fast                    # fast (compiled RTI on HPIPM, default), rti (same through CasADi), ipopt (reference)
+  kind: fast                    # fast (compiled RTI, default), rti (same on HPIPM through CasADi), ipopt (reference)
+  qp_solver: condensed          # fast: condensed (projected Newton on the torque QP, default) or hpipm; see README
   preparation: rollout          # fast: rollout (linearise at the warm start simulated from x_in) or shift (classic split)
-  qp_iter_max: 50               # fast: HPIPM interior-point iterations at most
-  qp_tol: 1.0e-6                # fast: HPIPM residual tolerance
-  qp_block_stages: 2            # fast: OCP stages condensed into one QP stage by HPIPM (1: none); 2 measured fastest, see README
+  qp_iter_max: 50               # fast: QP iterations at most (Newton steps, or HPIPM interior-point iterations)
+  qp_tol: 1.0e-6                # fast: QP tolerance (condensed: relative projected gradient; HPIPM: residuals)
+  qp_block_stages: 2            # fast, hpipm: OCP stages condensed into one QP stage by HPIPM (1: none); 2 measured fastest, see README
   rti_iterations: 1             # rti: Gauss-Newton SQP iterations per control step
   rti_torque_damping_s: 0.25     # proximal weight on the torque step x T_s [s] (50 at 5 ms)
   hpipm_mode: robust            # HPIPM preset: speed_abs, speed, balance, robust

@@ -1,4 +1,5 @@
-"""The fast RTI (C on HPIPM) against the CasADi RTI and the converged reference."""
+"""The fast RTI (compiled C; condensed QP or HPIPM) against the CasADi RTI and the
+converged reference."""
 
 from __future__ import annotations
 
@@ -25,6 +26,11 @@ def ocp(setup_experiment):
                        setup_experiment.controller)
 
 
+@pytest.fixture(scope="module")
+def ocp_sim(setup):
+    return TractionOcp(make_model(setup.vehicle, setup.controller), setup.controller)
+
+
 def _problem(ocp, x_in, mu, torque=212.0):
     n = ocp.dims.n
     sref = 0.037 * mu / 0.3
@@ -42,7 +48,7 @@ def test_fast_step_equals_the_casadi_step(ocp, case) -> None:
     """Same QP (one Gauss-Newton step from the same rolled-out guess), two interfaces."""
     x_in, mu = CASES[case]
     params, lbw, ubw, w0 = _problem(ocp, x_in, mu)
-    fast = FastRtiSolver(ocp, hpipm_mode="robust")
+    fast = FastRtiSolver(ocp, qp_solver="hpipm", hpipm_mode="robust")
     slow = RtiSolver(ocp, hpipm_mode="robust")
     a, b = fast.solve(params, lbw, ubw, w0), slow.solve(params, lbw, ubw, w0)
     assert a.success and b.success
@@ -57,8 +63,9 @@ def test_partial_condensing_solves_the_same_qp(ocp, block_stages) -> None:
     the QP is solved, not its solution: the same step, states and slacks included."""
     x_in, mu = CASES["spinning on wet boards"]
     params, lbw, ubw, w0 = _problem(ocp, x_in, mu)
-    plain = FastRtiSolver(ocp, hpipm_mode="robust", tol=1e-10)
-    condensed = FastRtiSolver(ocp, hpipm_mode="robust", tol=1e-10, block_stages=block_stages)
+    plain = FastRtiSolver(ocp, qp_solver="hpipm", hpipm_mode="robust", tol=1e-10)
+    condensed = FastRtiSolver(ocp, qp_solver="hpipm", hpipm_mode="robust", tol=1e-10,
+                              block_stages=block_stages)
     a, b = plain.solve(params, lbw, ubw, w0), condensed.solve(params, lbw, ubw, w0)
     assert a.success and b.success
     xa, ua = ocp.split(a.w)
@@ -68,6 +75,65 @@ def test_partial_condensing_solves_the_same_qp(ocp, block_stages) -> None:
     assert np.allclose(xa, xb, rtol=1e-6, atol=1e-6)
     assert np.allclose(ua, ub, rtol=1e-6, atol=1e-6)
     assert not np.allclose(ua[:, U.torque_mod], ua[0, U.torque_mod])  # a real plan, not flat
+
+
+def _assert_same_step(ocp, a, b) -> None:
+    """``a`` from HPIPM at tolerance 1e-10, which on the N = 50 problems stops at its
+    iteration limit at its accuracy floor (status 1) with the plan already within 1e-6
+    N m of the exact solution; ``b`` from the condensed solver, converged."""
+    assert a.status in ("ok", "hpipm_status:1") and np.all(np.isfinite(a.w)) and b.success
+    xa, ua = ocp.split(a.w)
+    xb, ub = ocp.split(b.w)
+    assert np.max(np.abs(ua[:, U.torque_mod] - ub[:, U.torque_mod])) < 1e-3  # N m
+    x_scale = ocp.w_scale[ocp.x_index[0]]  # torque, wheel speeds, slip speeds, integrals
+    assert np.max(np.abs(xa - xb) / x_scale) < 2e-6
+    assert np.max(np.abs(ua[:, 1:] - ub[:, 1:])) < 1e-7  # slacks [-]
+
+
+@pytest.mark.parametrize("preset", ["experiment", "simulation"])
+@pytest.mark.parametrize("case", CASES)
+def test_condensed_qp_solves_the_same_qp_as_hpipm(request, preset, case) -> None:
+    """One RTI step, two QP solvers: the condensed projected Newton (slacks eliminated,
+    states condensed out) and HPIPM's interior point on the full OCP QP, both to tight
+    tolerances, give the same torques, states and slacks."""
+    ocp = request.getfixturevalue("ocp" if preset == "experiment" else "ocp_sim")
+    x_in, mu = CASES[case]
+    params, lbw, ubw, w0 = _problem(ocp, x_in, mu)
+    hpipm = FastRtiSolver(ocp, qp_solver="hpipm", hpipm_mode="robust", tol=1e-10, iter_max=200)
+    condensed = FastRtiSolver(ocp, qp_solver="condensed", tol=1e-12)
+    a, b = hpipm.solve(params, lbw, ubw, w0), condensed.solve(params, lbw, ubw, w0)
+    _assert_same_step(ocp, a, b)
+
+
+def test_condensed_split_step_with_a_new_state_and_request(ocp_sim) -> None:
+    """The classic split: linearised at a plan that is not consistent with the state
+    (a gap at every stage), then solved for another x_in and another driver's request.
+    The condensed QP carries x_0, the gaps and the request exactly as HPIPM does."""
+    x_in, mu = CASES["near the wet-board peak"]
+    params, _, _, w0 = _problem(ocp_sim, x_in, mu)
+    xs, us = ocp_sim.split(w0)
+    xs = xs * (1.0 + 0.02 * np.sin(np.arange(xs.size)).reshape(xs.shape))  # gaps
+    stage = params[ocp_sim.dims.nx + 1:].reshape(ocp_sim.dims.n, -1)
+    x_new = np.array(x_in) + np.array([5.0, 0.2, 0.1, 0.03, 0.02, 0.001, 0.0])
+    results = []
+    for solver in (FastRtiSolver(ocp_sim, qp_solver="hpipm", hpipm_mode="robust", tol=1e-10,
+                                 iter_max=200),
+                   FastRtiSolver(ocp_sim, qp_solver="condensed", tol=1e-12)):
+        solver.prepare_next(212.0, stage, xs, us[:, U.torque_mod])
+        assert solver.prepared
+        results.append(solver.solve_prepared(x_new, 180.0))
+    _assert_same_step(ocp_sim, *results)
+    torques = ocp_sim.split(results[1].w)[1][:, U.torque_mod]
+    assert np.all(torques <= 180.0 + 1e-9) and np.all(torques >= -1e-9)
+
+
+def test_condensed_iteration_limit_is_a_failure(ocp_sim) -> None:
+    """A QP stopped before it converged is reported, not passed on as a solution."""
+    x_in, mu = CASES["spinning on wet boards"]
+    params, lbw, ubw, w0 = _problem(ocp_sim, x_in, mu)
+    result = FastRtiSolver(ocp_sim, qp_solver="condensed", iter_max=1).solve(params, lbw,
+                                                                          ubw, w0)
+    assert not result.success and result.status == "condensed_status:1"
 
 
 def test_block_counts() -> None:

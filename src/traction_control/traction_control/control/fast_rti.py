@@ -1,15 +1,21 @@
-"""The fast real-time iteration: one compiled C step over HPIPM's own OCP-QP interface.
+"""The fast real-time iteration: one compiled C step, with one of two QP solvers.
 
 The same Gauss-Newton RTI as :mod:`traction_control.control.rti_solver`, with what
-costs time there moved into C (:file:`rti_hpipm.c`): the stage linearisation and the
-rollout are CasADi-generated functions called directly, the QP is HPIPM's OCP QP held
-in persistent memory, the slip slacks are HPIPM's native soft constraints (one control
-per stage instead of three), and there are no artificial boxes on the states. Python
-makes two calls per control step: :meth:`FastRtiSolver.prepare` (linearise; does not
-need the new state when the warm start is shifted) and :meth:`FastRtiSolver.feedback`
-(set x_0 and solve).
+costs time there moved into C (:file:`rti_step.c`): the stage linearisation (which
+also gives the rollout) is a CasADi-generated function called stage by stage, and the
+QP is held in persistent memory. Its solver (``qp_solver``) is either
 
-The shared library is built from the generated source, the C file and the wheel's
+* ``condensed`` (:file:`qp_condensed.c`): the slip slacks eliminated (their optimum is
+  max(0, -(e + C dx))), the states condensed out in the preparation, and the QP in the
+  N torque steps solved by a projected Newton method in the feedback; or
+* ``hpipm``: HPIPM's OCP QP (torque and the two slacks per stage, the slip rows as
+  general constraints), interior point, optionally partially condensed.
+
+Python makes two calls per control step: :meth:`FastRtiSolver.prepare` (linearise and
+condense; does not need the new state when the warm start is shifted) and
+:meth:`FastRtiSolver.feedback` (set x_0 and solve).
+
+The shared library is built from the generated source, the C files and the wheel's
 HPIPM/BLASFEO headers, and cached by a hash like every generated function.
 """
 
@@ -30,13 +36,14 @@ from traction_control.errors import SolverError
 from traction_control.model.internal import P, U, X
 
 HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
-_C_SOURCE = Path(__file__).with_name("rti_hpipm.c")
+QP_SOLVERS = {"hpipm": 0, "condensed": 1}
+_C_SOURCES = ("rti_step.c", "qp_condensed.c")
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
 def _functions(ocp: TractionOcp) -> list[ca.Function]:
-    """tc_lin (scaled stage values and Jacobians, mapped over N) and tc_roll (rollout)."""
-    d = ocp.dims
+    """tc_stage: one stage's scaled map, slip errors and their Jacobians, (xs, ts, p) ->
+    (f, df/dxs, df/dts, e, de/dxs); the C step calls it stage by stage."""
     x_scale = ocp.w_scale[ocp.x_index[0]]
     t_scale = float(ocp.w_scale[ocp.u_index[0, U.torque_mod]])
     eps_scale = float(ocp.w_scale[ocp.u_index[0, U.eps_fl]])
@@ -51,17 +58,7 @@ def _functions(ocp: TractionOcp) -> list[ca.Function]:
     stage = ca.Function("tc_stage", [xs, ts, p],
                         [ca.densify(v) for v in (f_s, ca.jacobian(f_s, xs), ca.jacobian(f_s, ts),
                                                  e_s, ca.jacobian(e_s, xs))])
-    xs_all = ca.MX.sym("X", X.size, d.n)  # MX: the generated code loops over one stage
-    ts_all = ca.MX.sym("T", 1, d.n)
-    p_all = ca.MX.sym("P", P.size, d.n)
-    lin = ca.Function("tc_lin", [xs_all, ts_all, p_all],
-                      stage.map(d.n)(xs_all, ts_all, p_all))
-    step = ca.Function("tc_step", [xs, ts, p], [f_s])
-    x0 = ca.MX.sym("x0", X.size)
-    t_mx = ca.MX.sym("T", 1, d.n)
-    p_mx = ca.MX.sym("P", P.size, d.n)
-    roll = ca.Function("tc_roll", [x0, t_mx, p_mx], [step.mapaccum(d.n)(x0, t_mx, p_mx)])
-    return [lin, roll]
+    return [stage]
 
 
 def _casadi_dir() -> Path:
@@ -80,10 +77,12 @@ class FastRtiSolver:
 
     Args:
         ocp: the problem (weights, horizon, scaling, stage function).
+        qp_solver: ``condensed`` or ``hpipm`` (see the module's description).
         hpipm_mode: HPIPM preset.
         torque_damping: proximal weight on the scaled torque step (see RtiSolver).
-        iter_max: HPIPM interior-point iterations at most.
-        tol: HPIPM residual tolerances.
+        iter_max: the QP solver's iterations at most (Newton or interior-point).
+        tol: the QP solver's tolerance (condensed: projected gradient relative to
+            1 + |gradient at zero|; HPIPM: its residuals).
         mu0: initial barrier parameter (0: HPIPM's default for the mode).
         block_stages: stages of the OCP condensed into one stage of the QP that HPIPM
             solves (its partial condensing; 1: not condensed).
@@ -96,7 +95,8 @@ class FastRtiSolver:
     name = "fast"
     rolls_out = True  # solve() simulates the guess's torques from x_in itself (in C)
 
-    def __init__(self, ocp: TractionOcp, *, hpipm_mode: str = "speed", torque_damping: float = 0.0,
+    def __init__(self, ocp: TractionOcp, *, qp_solver: str = "condensed",
+                 hpipm_mode: str = "speed", torque_damping: float = 0.0,
                  iter_max: int = 50, tol: float = 1e-6, mu0: float = 0.0,
                  block_stages: int = 1) -> None:
         cc = compiler()
@@ -107,16 +107,17 @@ class FastRtiSolver:
         d = ocp.dims
         casadi_dir = _casadi_dir()
         name = f"traction_fast_rti_n{d.n}"
-        sources = {f"{name}_casadi.c": generate_source(_functions(ocp), f"{name}_casadi"),
-                   "rti_hpipm.c": _C_SOURCE.read_text(encoding="utf-8")}
+        sources = {f"{name}_casadi.c": generate_source(_functions(ocp), f"{name}_casadi")}
+        for file_name in _C_SOURCES:
+            sources[file_name] = Path(__file__).with_name(file_name).read_text(encoding="utf-8")
         flags = [f"-I{casadi_dir / 'include'}", f"-L{casadi_dir}", "-lhpipm", "-lblasfeo",
                  f"-Wl,-rpath,{casadi_dir}", "-lm", "-O2"]
         self.library_path, self.origin = compiled_library(sources, name, cc, flags)
         lib = ctypes.CDLL(str(self.library_path), mode=os.RTLD_LOCAL)
         lib.rti_create.restype = ctypes.c_void_p
         lib.rti_create.argtypes = [ctypes.c_int, _DOUBLE_P, _DOUBLE_P, ctypes.c_double,
-                                   ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double,
-                                   ctypes.c_int]
+                                   ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
+                                   ctypes.c_double, ctypes.c_int]
         lib.rti_free.argtypes = [ctypes.c_void_p]
         lib.rti_prepare.restype = ctypes.c_int
         lib.rti_prepare.argtypes = [ctypes.c_void_p, ctypes.c_double, _DOUBLE_P, _DOUBLE_P,
@@ -130,8 +131,10 @@ class FastRtiSolver:
         scales = np.concatenate([ocp.w_scale[ocp.x_index[0]],
                                  [ocp.w_scale[ocp.u_index[0, U.torque_mod]],
                                   ocp.w_scale[ocp.u_index[0, U.eps_fl]]]])
+        self.qp_solver = qp_solver
         self._handle = lib.rti_create(d.n, _ptr(weights), _ptr(scales), float(torque_damping),
-                                      HPIPM_MODES[hpipm_mode], int(iter_max), float(tol),
+                                      QP_SOLVERS[qp_solver], HPIPM_MODES[hpipm_mode],
+                                      int(iter_max), float(tol),
                                       float(mu0), qp_blocks(d.n, block_stages))
         if not self._handle:
             raise SolverError("rti_create failed (out of memory)")
@@ -167,7 +170,7 @@ class FastRtiSolver:
         return ok
 
     def feedback(self, x_in: np.ndarray, torque_driver: float) -> tuple[int, int]:
-        """Solve with x_0 = x_in; returns (HPIPM status, iterations); the plan is updated."""
+        """Solve with x_0 = x_in; returns (QP status, iterations); the plan is updated."""
         start = time.perf_counter()
         x_in = np.ascontiguousarray(x_in, dtype=float)
         status = self._lib.rti_feedback(self._handle, _ptr(x_in), float(torque_driver),
@@ -195,7 +198,7 @@ class FastRtiSolver:
         self._prepared = False
         status, iterations = self.feedback(x_in, torque_driver)
         ok = status == 0
-        return self._result(ok, "ok" if ok else f"hpipm_status:{status}", iterations)
+        return self._result(ok, "ok" if ok else f"{self.qp_solver}_status:{status}", iterations)
 
     # --------------------------------------------------------------- the classic split
     def prepare_next(self, torque_driver: float, stage_params: np.ndarray, xs: np.ndarray,
@@ -219,7 +222,7 @@ class FastRtiSolver:
             return self._result(False, "non_finite_input", 0)
         status, iterations = self.feedback(x_in, torque_driver)
         ok = status == 0
-        result = self._result(ok, "ok" if ok else f"hpipm_status:{status}", iterations)
+        result = self._result(ok, "ok" if ok else f"{self.qp_solver}_status:{status}", iterations)
         result.prepare_s = prepare_s
         result.solve_time_s = prepare_s + self.last_feedback_s
         return result

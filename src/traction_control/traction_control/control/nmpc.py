@@ -56,7 +56,8 @@ def make_solver(ocp: TractionOcp, settings: ControllerSettings):  # type: ignore
         from traction_control.control.codegen import compiler
         from traction_control.control.fast_rti import FastRtiSolver
         if compiler() is not None:
-            return FastRtiSolver(ocp, hpipm_mode=cfg.hpipm_mode, torque_damping=damping,
+            return FastRtiSolver(ocp, qp_solver=cfg.qp_solver, hpipm_mode=cfg.hpipm_mode,
+                                 torque_damping=damping,
                                  iter_max=cfg.qp_iter_max, tol=cfg.qp_tol,
                                  block_stages=cfg.qp_block_stages)
         print("traction_control: solver 'fast' needs a C compiler; using 'rti' (CasADi's "

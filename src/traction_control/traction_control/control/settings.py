@@ -71,20 +71,22 @@ class IntegralSettings:
 class SolverSettings:
     """Which solver and its termination.
 
-    ``fast``: the real-time iteration as one compiled C step on HPIPM's own interface
-    (default); ``rti``: the same iteration through CasADi's ``conic`` interface,
+    ``fast``: the real-time iteration as one compiled C step (default), its QP solved by
+    ``qp_solver`` (``condensed``: projected Newton on the condensed torque QP, default;
+    ``hpipm``: HPIPM's interior point on the OCP QP); ``rti``: the same iteration through CasADi's ``conic`` interface,
     ``rti_iterations`` per step (runs without a compiler); ``ipopt``: IPOPT with the
     exact Hessian on the same OCP to ``tol`` (the converged reference).
     """
 
     rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
-    qp_iter_max: int = bounded(1, 1000, "HPIPM interior-point iterations at most (fast)")
-    qp_tol: float = bounded(1e-14, 1e-1, "HPIPM residual tolerance (fast)")
+    qp_iter_max: int = bounded(1, 1000, "QP solver iterations at most (fast)")
+    qp_tol: float = bounded(1e-14, 1e-1, "QP solver tolerance (fast)")
     qp_block_stages: int = bounded(1, 1000, "OCP stages per QP stage, partial condensing (fast)")
     rti_torque_damping_s: float = bounded(0.0, 1e4, "proximal weight x T_s on the scaled torque step [s]")
     max_iter: int = bounded(1, 10000, "iterations of ipopt")
     tol: float = bounded(1e-14, 1.0, "KKT tolerance of ipopt")
     hpipm_mode: str = "robust"
+    qp_solver: str = "condensed"
     preparation: str = "rollout"
     kind: str = "fast"
 
@@ -144,6 +146,9 @@ def load_controller_settings(path: Path | None = None, *, preset: str | None = N
     if solver_cfg.hpipm_mode not in ("speed_abs", "speed", "balance", "robust"):
         raise ConfigError(f"{where}: solver.hpipm_mode={solver_cfg.hpipm_mode!r}: expected "
                           "speed_abs, speed, balance or robust")
+    if solver_cfg.qp_solver not in ("condensed", "hpipm"):
+        raise ConfigError(f"{where}: solver.qp_solver={solver_cfg.qp_solver!r}: expected "
+                          "condensed or hpipm")
     solver_cfg = dataclasses.replace(solver_cfg, kind=kind)
     return ControllerSettings(
         preset=name, horizon=horizon, integrator=integrator,
