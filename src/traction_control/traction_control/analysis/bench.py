@@ -3,8 +3,9 @@
 Every figure in ``bench.json`` is measured in the same invocation on the same machine:
 
 * per preset (``experiment`` N=10, ``simulation`` N=50): the step time of the fast RTI
-  (preparation, feedback, their sum), of the classic split variant and of the converged
-  reference (IPOPT), median / p99 / max over at least ``min_steps`` control steps of the
+  (preparation, feedback, their sum; condensed QP), of its classic split variant, of the
+  same RTI with HPIPM as the QP solver and of the converged reference (IPOPT),
+  median / p99 / max over at least ``min_steps`` control steps of the
   step-mu scenario (repeated with further noise seeds until there are enough), their
   ratio, and the control quality (peak and RMSE of the front-right slip, seed 1);
 * the in-process closed loop's speed (simulated seconds per wall second);
@@ -30,6 +31,12 @@ from traction_control.control.nmpc import TractionController
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
 
+ENTRIES = (  # name in bench.json: solver kind, preparation, QP solver of the fast RTI
+    ("fast", "fast", "rollout", "condensed"),
+    ("fast_split", "fast", "shift", "condensed"),
+    ("fast_hpipm", "fast", "rollout", "hpipm"),
+    ("reference", "ipopt", "rollout", "condensed"),
+)
 GOALS = {
     "simulation.fast.step_ms.median": ("<=", 0.3),
     "simulation.fast.step_ms.p99": ("<=", 1.0),
@@ -48,11 +55,12 @@ def _stats(values_s: list[float]) -> dict[str, float]:
             "max": float(np.max(ms)), "steps": int(ms.size)}
 
 
-def _solver_entry(preset: str, solver: str, preparation: str, min_steps: int,
+def _solver_entry(preset: str, solver: str, preparation: str, qp_solver: str, min_steps: int,
                   configuration: str, bar: tqdm) -> dict[str, Any]:
     setup = Setup.load(preset=preset, solver=solver)
     setup = dataclasses.replace(setup, controller=setup.controller.replace(
-        solver=dataclasses.replace(setup.controller.solver, preparation=preparation)))
+        solver=dataclasses.replace(setup.controller.solver, preparation=preparation,
+                                   qp_solver=qp_solver)))
     scenario = load_scenario("step-mu")
     controller = TractionController(setup.vehicle, setup.controller, configuration)
     log: list = []
@@ -126,16 +134,14 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
     """Measure everything and write ``out_dir/bench.json``; returns the dictionary."""
     out_dir.mkdir(parents=True, exist_ok=True)
     bench: dict[str, Any] = {"configuration": configuration, "scenario": "step-mu"}
-    plan = [(p, s, prep) for p in ("experiment", "simulation")
-            for s, prep in (("fast", "rollout"), ("fast", "shift"), ("ipopt", "rollout"))]
+    plan = [(p, name, s, prep, qp) for p in ("experiment", "simulation")
+            for name, s, prep, qp in ENTRIES]
     with tqdm(total=len(plan) * min_steps, desc="bench", unit="step",
               disable=not show_progress) as bar:
-        for preset, solver, preparation in plan:
-            bar.set_postfix_str(f"{preset} {solver} {preparation}")
-            entry = _solver_entry(preset, solver, preparation, min_steps, configuration, bar)
-            name = {"ipopt": "reference", "fast": "fast" if preparation == "rollout"
-                    else "fast_split"}[solver]
-            bench.setdefault(preset, {})[name] = entry
+        for preset, name, solver, preparation, qp_solver in plan:
+            bar.set_postfix_str(f"{preset} {name}")
+            bench.setdefault(preset, {})[name] = _solver_entry(
+                preset, solver, preparation, qp_solver, min_steps, configuration, bar)
     for preset in ("experiment", "simulation"):
         b = bench[preset]
         b["speedup_median"] = b["reference"]["step_ms"]["median"] / b["fast"]["step_ms"]["median"]
@@ -165,8 +171,10 @@ def format_table(bench: dict[str, Any]) -> str:
     lines = [f"{'preset':11s} {'solver':11s} {'step median':>11s} {'p99':>8s} {'max':>8s} "
              f"{'prep med':>9s} {'fb med':>8s} {'peak':>7s} {'rmse':>8s} {'fail':>5s}"]
     for preset in ("experiment", "simulation"):
-        for name in ("fast", "fast_split", "reference"):
-            e = bench[preset][name]
+        for name in (entry[0] for entry in ENTRIES):
+            e = bench[preset].get(name)
+            if e is None:
+                continue
             prep = e.get("prepare_ms", {}).get("median")
             fb = e.get("feedback_ms", {}).get("median")
             lines.append(

@@ -1,6 +1,6 @@
 """``nmpc_controller``: the traction controller in one of the four configurations.
 
-Wraps :class:`~traction_control.control.nmpc.TractionController` (OCP eq. 22-24, RTI on HPIPM),
+Wraps :class:`~traction_control.control.nmpc.TractionController` (OCP eq. 22-24, compiled RTI),
 which guarantees 0 <= T_mod <= max(T_driver, 0) for every input. Around it this node keeps
 the same guarantee for missing inputs: when its inputs go stale it passes the driver's torque
 through (never more), and an invalid driver request counts as a request for no torque.
