@@ -19,7 +19,8 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", choices=PRESETS, default=None,
                         help="Table 1 settings (default: controller.yaml's choice)")
     parser.add_argument("--solver", choices=SOLVERS, default=None,
-                        help="rti (default) or ipopt (converged reference)")
+                        help="fast (default: compiled RTI), rti (the same through CasADi) "
+                             "or ipopt (converged reference)")
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
