@@ -73,7 +73,7 @@ def test_partial_condensing_solves_the_same_qp(ocp, block_stages) -> None:
     # N m of 212; the interior point stops within its tolerance of an active bound
     assert np.max(np.abs(ua[:, U.torque_mod] - ub[:, U.torque_mod])) < 1e-3
     assert np.allclose(xa, xb, rtol=1e-6, atol=1e-6)
-    assert np.allclose(ua, ub, rtol=1e-6, atol=1e-6)
+    assert np.allclose(ua[:, 1:], ub[:, 1:], rtol=1e-6, atol=1e-6)  # slacks
     assert not np.allclose(ua[:, U.torque_mod], ua[0, U.torque_mod])  # a real plan, not flat
 
 

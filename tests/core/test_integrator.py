@@ -103,3 +103,28 @@ def test_known_limit_collapse_beyond_the_peak_at_rest(model) -> None:
     ros2 = _simulate(substep_function(model, H, "ros2"), x0, u, p_of_t, t_end)
     assert np.all(np.isfinite(ros2))
     assert np.max(np.abs(ros2[:, 3] - exact[:, 3])) < 0.2
+
+
+@pytest.mark.parametrize("method", ["ros2", "rk4"])
+def test_chain_rule_sensitivities_equal_the_stage_jacobians(model, method) -> None:
+    """The fast RTI's linearisation composes the substeps' Jacobians; it must give the
+    Jacobians of the whole interval (and the same interval), here at states on both sides
+    of the tyre peak, wheels at rest and spinning, both frictions."""
+    from traction_control.model.integrators import stage_function, stage_sensitivities
+    ts = 5e-3
+    stage = stage_function(model, ts, H, method)
+    x, u, p = ca.SX.sym("x", 7), ca.SX.sym("u", 3), ca.SX.sym("p", 6)
+    xn = stage(x, u, p)
+    exact = ca.Function("exact", [x, u, p], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)])
+    chain = stage_sensitivities(model, ts, H, method)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        xv = np.array([rng.uniform(0, 212), *rng.uniform(0, 30, 2), *rng.uniform(0, 2, 2),
+                       *rng.uniform(-0.05, 0.05, 2)])
+        mu = rng.choice([0.3, 1.0])
+        pv = np.array([mu, mu, 0.1, 0.1, 3300.0, 3300.0])
+        uv = np.array([rng.uniform(0, 212), 0.0, 0.0])
+        for a, b in zip(exact(xv, uv, pv), chain(xv, uv, pv)):
+            a, b = np.asarray(a), np.asarray(b)
+            assert np.all(np.isfinite(b))
+            assert np.allclose(a, b, rtol=1e-10, atol=1e-12 * max(1.0, np.max(np.abs(a))))

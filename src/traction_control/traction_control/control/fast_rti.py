@@ -33,6 +33,7 @@ from traction_control.control.codegen import compiled_library, compiler, generat
 from traction_control.control.ocp import TractionOcp
 from traction_control.control.solution import SolveResult
 from traction_control.errors import SolverError
+from traction_control.model.integrators import stage_sensitivities
 from traction_control.model.internal import P, U, X
 
 HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
@@ -52,12 +53,17 @@ def _functions(ocp: TractionOcp) -> list[ca.Function]:
     p = ca.SX.sym("p", P.size)
     x = xs * x_scale
     u = ca.vertcat(ts * t_scale, 0.0, 0.0)
-    f_s = ocp.stage(x, u, p) / x_scale
+    hz = ocp.settings.horizon
+    f, dfdx, dfdu = stage_sensitivities(ocp.model, hz.step_s, hz.integration_step_s,
+                                        ocp.settings.integrator)(x, u, p)
+    inv_x = 1.0 / x_scale  # scaled: f_s = f / x_scale of x = xs * x_scale, T = ts * t_scale
+    f_s = f * inv_x
+    a_s = dfdx * np.outer(inv_x, x_scale)
+    b_s = dfdu[:, U.torque_mod] * (inv_x * t_scale)
     e_s = ocp.slip_error(x, p) / eps_scale
     # dense outputs: the C side reads full column-major blocks, not CasADi's nonzeros
     stage = ca.Function("tc_stage", [xs, ts, p],
-                        [ca.densify(v) for v in (f_s, ca.jacobian(f_s, xs), ca.jacobian(f_s, ts),
-                                                 e_s, ca.jacobian(e_s, xs))])
+                        [ca.densify(v) for v in (f_s, a_s, b_s, e_s, ca.jacobian(e_s, xs))])
     return [stage]
 
 
