@@ -117,7 +117,7 @@ class FastRtiSolver:
         for file_name in _C_SOURCES:
             sources[file_name] = Path(__file__).with_name(file_name).read_text(encoding="utf-8")
         flags = [f"-I{casadi_dir / 'include'}", f"-L{casadi_dir}", "-lhpipm", "-lblasfeo",
-                 f"-Wl,-rpath,{casadi_dir}", "-lm", "-O2"]
+                 f"-Wl,-rpath,{casadi_dir}", "-lm", "-O3"]
         self.library_path, self.origin = compiled_library(sources, name, cc, flags)
         lib = ctypes.CDLL(str(self.library_path), mode=os.RTLD_LOCAL)
         lib.rti_create.restype = ctypes.c_void_p

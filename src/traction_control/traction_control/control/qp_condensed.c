@@ -31,12 +31,12 @@
 typedef struct cqp {
     int n, nx, ng, nrow;     /* nrow = n * ng soft rows, row i = k * ng + j */
     double *qd, *w;          /* state weights (nx), row weights (ng) */
-    double *phi, *gam, *h, *phi2, *gam2, *h2;   /* propagation work */
+    double *phi, *gam, *h, *phi2, *gam2, *h2;   /* propagation work; gam: nx rows of n */
     double *H, *g0, *M;      /* condensed cost: H (n x n), g0 (n), M (n x nx) */
     double *c, *p, *a0;      /* soft rows: c (n per row, nonzero below its stage), P (nx per row) */
     double *rdiag, *s;       /* r_k and s_k kept apart: the feedback may change s_k */
     /* solve work */
-    double *a, *g, *du, *grad, *dir, *trial, *hs, *row_val, *trial_rows;
+    double *a, *g, *du, *grad, *dir, *trial, *hs, *row_val, *trial_rows, *inv_diag, *cf;
     int *free_idx;
 } cqp_t;
 
@@ -44,7 +44,8 @@ void cqp_free(cqp_t *q) {
     if (!q) return;
     double *arrays[] = {q->qd, q->w, q->phi, q->gam, q->h, q->phi2, q->gam2, q->h2, q->H,
                         q->g0, q->M, q->c, q->p, q->a0, q->rdiag, q->s, q->a, q->g, q->du,
-                        q->grad, q->dir, q->trial, q->hs, q->row_val, q->trial_rows};
+                        q->grad, q->dir, q->trial, q->hs, q->row_val, q->trial_rows,
+                        q->inv_diag, q->cf};
     for (size_t i = 0; i < sizeof(arrays) / sizeof(arrays[0]); ++i) free(arrays[i]);
     free(q->free_idx);
     free(q);
@@ -73,7 +74,7 @@ cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w) {
     q->a = zeros(sr, &ok); q->g = zeros(sn, &ok); q->du = zeros(sn, &ok);
     q->grad = zeros(sn, &ok); q->dir = zeros(sn, &ok); q->trial = zeros(sn, &ok);
     q->hs = zeros(sn * sn, &ok); q->row_val = zeros(sr, &ok);
-    q->trial_rows = zeros(sr, &ok);
+    q->trial_rows = zeros(sr, &ok); q->inv_diag = zeros(sn, &ok); q->cf = zeros(sn, &ok);
     q->free_idx = calloc(sn > 0 ? sn : 1, sizeof(int));
     if (!ok || !q->free_idx) { cqp_free(q); return NULL; }
     memcpy(q->qd, qd, sx * sizeof(double));
@@ -81,32 +82,46 @@ cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w) {
     return q;
 }
 
+/* y[0..len) += a x[0..len) */
+static void axpy(int len, double a, const double *x, double *y) {
+    for (int j = 0; j < len; ++j) y[j] += a * x[j];
+}
+
+static double dot(int len, const double *x, const double *y) {
+    double v = 0.0;
+    for (int j = 0; j < len; ++j) v += x[j] * y[j];
+    return v;
+}
+
 /* Condense. A: n blocks nx x nx; b, f, qv: n blocks of nx; r, s: n; e: n blocks of ng;
- * C: n blocks ng x nx. */
+ * C: n blocks ng x nx. Gam is kept as nx rows of n (row i: state i's response to each
+ * du_j, nonzero for j < k at stage k), so every update is a contiguous axpy, and the
+ * structural zeros of A_k and C_k are skipped. */
 void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
                   const double *qv, const double *r, const double *s, const double *e,
                   const double *C) {
     int n = q->n, nx = q->nx, ng = q->ng;
-    memset(q->H, 0, (size_t)n * n * sizeof(double));
+    double *H = q->H, *M = q->M;
+    memset(H, 0, (size_t)n * n * sizeof(double));
     memset(q->g0, 0, (size_t)n * sizeof(double));
-    memset(q->M, 0, (size_t)n * nx * sizeof(double));
+    memset(M, 0, (size_t)n * nx * sizeof(double));
     memset(q->c, 0, (size_t)q->nrow * n * sizeof(double));
-    memset(q->gam, 0, (size_t)nx * n * sizeof(double));
     memset(q->phi, 0, (size_t)nx * nx * sizeof(double));
     memset(q->h, 0, (size_t)nx * sizeof(double));
     for (int i = 0; i < nx; ++i) q->phi[i * nx + i] = 1.0;
     for (int k = 0; k < n; ++k) {
-        /* gam is nx x n column-major; only its first k columns are nonzero at stage k */
-        for (int i = 0; i < nx; ++i) {
+        const double *gam = q->gam;  /* rows i * n, first k entries valid */
+        for (int i = 0; i < nx && k > 0; ++i) {  /* stage 0's cost does not depend on du */
             double wq = q->qd[i], lin = wq * q->h[i] + qv[k * nx + i];
-            for (int j = 0; j < k; ++j) {
-                double gij = q->gam[j * nx + i];
-                if (gij == 0.0) continue;
-                q->g0[j] += gij * lin;
-                if (wq == 0.0) continue;
-                double wg = wq * gij;
-                for (int l = 0; l <= j; ++l) q->H[l * n + j] += wg * q->gam[l * nx + i];
-                for (int m = 0; m < nx; ++m) q->M[m * n + j] += wg * q->phi[m * nx + i];
+            const double *gi = gam + (size_t)i * n;
+            if (lin != 0.0) axpy(k, lin, gi, q->g0);
+            if (wq == 0.0) continue;
+            /* H += wq gi gi' (upper triangle, column j holds rows 0..j) */
+            for (int j = 0; j < k; ++j)
+                if (gi[j] != 0.0) axpy(j + 1, wq * gi[j], gi, H + (size_t)j * n);
+            for (int m = 0; m < nx; ++m) {
+                double coef = wq * q->phi[m * nx + i];
+                if (coef != 0.0) axpy(k, coef, gi, M + (size_t)m * n);
             }
         }
         const double *Ck = C + (size_t)k * ng * nx;
@@ -114,13 +129,13 @@ void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
             int row = k * ng + i;
             double *crow = q->c + (size_t)row * n, *prow = q->p + (size_t)row * nx;
             double a0 = e[k * ng + i];
-            for (int m = 0; m < nx; ++m) a0 += Ck[m * ng + i] * q->h[m];
-            q->a0[row] = a0;
-            for (int j = 0; j < k; ++j) {
-                double v = 0.0;
-                for (int m = 0; m < nx; ++m) v += Ck[m * ng + i] * q->gam[j * nx + m];
-                crow[j] = v;
+            for (int m = 0; m < nx; ++m) {
+                double cm = Ck[m * ng + i];
+                if (cm == 0.0) continue;
+                a0 += cm * q->h[m];
+                axpy(k, cm, gam + (size_t)m * n, crow);
             }
+            q->a0[row] = a0;
             for (int l = 0; l < nx; ++l) {
                 double v = 0.0;
                 for (int m = 0; m < nx; ++m) v += Ck[m * ng + i] * q->phi[l * nx + m];
@@ -129,13 +144,16 @@ void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
         }
         /* propagate: Gam <- A Gam + b e_k', Phi <- A Phi, h <- A h + f */
         const double *Ak = A + (size_t)k * nx * nx;
-        for (int j = 0; j < k; ++j)
-            for (int i = 0; i < nx; ++i) {
-                double v = 0.0;
-                for (int m = 0; m < nx; ++m) v += Ak[m * nx + i] * q->gam[j * nx + m];
-                q->gam2[j * nx + i] = v;
+        double *gam2 = q->gam2;
+        for (int i = 0; i < nx; ++i) {
+            double *g2 = gam2 + (size_t)i * n;
+            memset(g2, 0, (size_t)k * sizeof(double));
+            for (int m = 0; m < nx; ++m) {
+                double aim = Ak[m * nx + i];
+                if (aim != 0.0) axpy(k, aim, gam + (size_t)m * n, g2);
             }
-        for (int i = 0; i < nx; ++i) q->gam2[k * nx + i] = b[k * nx + i];
+            g2[k] = b[k * nx + i];
+        }
         for (int l = 0; l < nx; ++l)
             for (int i = 0; i < nx; ++i) {
                 double v = 0.0;
@@ -153,8 +171,8 @@ void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
         t = q->h; q->h = q->h2; q->h2 = t;
     }
     for (int j = 0; j < n; ++j) {
-        q->H[j * n + j] += r[j];
-        for (int l = j + 1; l < n; ++l) q->H[l * n + j] = q->H[j * n + l];  /* upper from lower */
+        H[j * n + j] += r[j];
+        for (int l = j + 1; l < n; ++l) H[j * n + l] = H[l * n + j];  /* lower from upper */
         q->rdiag[j] = r[j];
         q->s[j] = s[j];
     }
@@ -168,54 +186,42 @@ static void row_values(const cqp_t *q, const double *du, double *out) {
     int n = q->n, ng = q->ng;
     for (int row = 0; row < q->nrow; ++row) {
         int k = row / ng;
-        const double *crow = q->c + (size_t)row * n;
-        double v = q->a[row];
-        for (int j = 0; j < k; ++j) v += crow[j] * du[j];
-        out[row] = v;
+        out[row] = q->a[row] + dot(k, q->c + (size_t)row * n, du);
     }
 }
 
 static double objective(const cqp_t *q, const double *du, double *vals) {
     int n = q->n;
     double f = 0.0;
-    for (int j = 0; j < n; ++j) {
-        double hv = 0.0;
-        for (int l = 0; l < n; ++l) hv += q->H[l * n + j] * du[l];
-        f += du[j] * (0.5 * hv + q->g[j]);
-    }
+    for (int j = 0; j < n; ++j)  /* H is symmetric: its column j is its row j */
+        f += du[j] * (0.5 * dot(n, q->H + (size_t)j * n, du) + q->g[j]);
     row_values(q, du, vals);
     for (int row = 0; row < q->nrow; ++row)
         if (vals[row] < 0.0) f += 0.5 * q->w[row % q->ng] * vals[row] * vals[row];
     return f;
 }
 
-/* in-place Cholesky of the m x m matrix (column-major, lower used); 0 if not positive */
-static int cholesky(double *L, int m) {
-    for (int j = 0; j < m; ++j) {
-        double d = L[j * m + j];
-        for (int k = 0; k < j; ++k) d -= L[k * m + j] * L[k * m + j];
+/* In-place Cholesky of the m x m matrix held row by row (lower triangle: row i, columns
+ * 0..i); inv_diag receives 1 / L_ii. Returns 0 if the matrix is not positive definite. */
+static int cholesky(double *L, int m, double *inv_diag) {
+    for (int i = 0; i < m; ++i) {
+        double *li = L + (size_t)i * m;
+        for (int j = 0; j < i; ++j)
+            li[j] = (li[j] - dot(j, li, L + (size_t)j * m)) * inv_diag[j];
+        double d = li[i] - dot(i, li, li);
         if (!(d > 0.0) || !isfinite(d)) return 0;
-        d = sqrt(d);
-        L[j * m + j] = d;
-        for (int i = j + 1; i < m; ++i) {
-            double v = L[j * m + i];
-            for (int k = 0; k < j; ++k) v -= L[k * m + i] * L[k * m + j];
-            L[j * m + i] = v / d;
-        }
+        li[i] = sqrt(d);
+        inv_diag[i] = 1.0 / li[i];
     }
     return 1;
 }
 
-static void cholesky_solve(const double *L, int m, double *x) {
-    for (int i = 0; i < m; ++i) {
-        double v = x[i];
-        for (int k = 0; k < i; ++k) v -= L[k * m + i] * x[k];
-        x[i] = v / L[i * m + i];
-    }
+static void cholesky_solve(const double *L, int m, const double *inv_diag, double *x) {
+    for (int i = 0; i < m; ++i)
+        x[i] = (x[i] - dot(i, L + (size_t)i * m, x)) * inv_diag[i];
     for (int i = m - 1; i >= 0; --i) {
-        double v = x[i];
-        for (int k = i + 1; k < m; ++k) v -= L[i * m + k] * x[k];
-        x[i] = v / L[i * m + i];
+        x[i] *= inv_diag[i];
+        axpy(i, -x[i], L + (size_t)i * m, x);
     }
 }
 
@@ -248,18 +254,13 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
     double res = INFINITY;
     for (iter = 0; iter <= iter_max; ++iter) {
         /* gradient at du (row_val holds the rows' values at du) */
-        for (int j = 0; j < n; ++j) {
-            double v = q->g[j];
-            for (int l = 0; l < n; ++l) v += q->H[l * n + j] * q->du[l];
-            q->grad[j] = v;
-        }
+        for (int j = 0; j < n; ++j) q->grad[j] = q->g[j] + dot(n, q->H + (size_t)j * n, q->du);
         for (int row = 0; row < q->nrow; ++row) {
             double v = q->row_val[row];
             if (v >= 0.0) continue;
             int k = row / ng;
             double wv = q->w[row % ng] * v;
-            const double *crow = q->c + (size_t)row * n;
-            for (int j = 0; j < k; ++j) q->grad[j] += wv * crow[j];
+            axpy(k, wv, q->c + (size_t)row * n, q->grad);
         }
         /* projected gradient, and the bounds held (Bertsekas' epsilon-active set) */
         res = 0.0;
@@ -278,24 +279,23 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
             q->dir[j] = 0.0;
             if (!at_lb && !at_ub) q->free_idx[nf++] = j;
         }
-        /* generalised Hessian on the free variables */
-        for (int a = 0; a < nf; ++a)
-            for (int b2 = a; b2 < nf; ++b2)
-                q->hs[a * nf + b2] = q->H[q->free_idx[a] * n + q->free_idx[b2]];
+        /* generalised Hessian on the free variables, row by row (lower triangle) */
+        for (int a = 0; a < nf; ++a) {
+            const double *hcol = q->H + (size_t)q->free_idx[a] * n;
+            for (int b2 = 0; b2 <= a; ++b2) q->hs[a * nf + b2] = hcol[q->free_idx[b2]];
+        }
         for (int row = 0; row < q->nrow; ++row) {
             if (q->row_val[row] >= 0.0) continue;
-            int k = row / ng;
-            double wr = q->w[row % ng];
+            int k = row / ng, na = 0;
             const double *crow = q->c + (size_t)row * n;
-            for (int a = 0; a < nf && q->free_idx[a] < k; ++a) {
-                double ca = wr * crow[q->free_idx[a]];
-                for (int b2 = a; b2 < nf && q->free_idx[b2] < k; ++b2)
-                    q->hs[a * nf + b2] += ca * crow[q->free_idx[b2]];
-            }
+            while (na < nf && q->free_idx[na] < k) { q->cf[na] = crow[q->free_idx[na]]; ++na; }
+            double wr = q->w[row % ng];
+            for (int a = 0; a < na; ++a)
+                if (q->cf[a] != 0.0) axpy(a + 1, wr * q->cf[a], q->cf, q->hs + (size_t)a * nf);
         }
-        if (!cholesky(q->hs, nf)) { status = 2; break; }
+        if (!cholesky(q->hs, nf, q->inv_diag)) { status = 2; break; }
         for (int a = 0; a < nf; ++a) q->trial[a] = -q->grad[q->free_idx[a]];
-        cholesky_solve(q->hs, nf, q->trial);
+        cholesky_solve(q->hs, nf, q->inv_diag, q->trial);
         for (int a = 0; a < nf; ++a) q->dir[q->free_idx[a]] = q->trial[a];
         /* Armijo along the projected path */
         double t = 1.0, f_new = f;
