@@ -136,6 +136,21 @@ def test_condensed_iteration_limit_is_a_failure(ocp_sim) -> None:
     assert not result.success and result.status == "condensed_status:1"
 
 
+def test_condensed_rollout_feedback_refuses_another_state(ocp_sim) -> None:
+    """After a rollout preparation the condensed QP has no x_0 terms (the linearisation
+    starts at the state): a feedback for another state is refused, not mis-solved."""
+    x_in, mu = CASES["near the wet-board peak"]
+    params, _, _, w0 = _problem(ocp_sim, x_in, mu)
+    xs, us = ocp_sim.split(w0)
+    stage = params[ocp_sim.dims.nx + 1:].reshape(ocp_sim.dims.n, -1)
+    solver = FastRtiSolver(ocp_sim, qp_solver="condensed")
+    assert solver.prepare(212.0, stage, xs, us[:, U.torque_mod], rollout=True)
+    status, _ = solver.feedback(np.array(x_in) + np.array([1.0, 0, 0, 0, 0, 0, 0]), 212.0)
+    assert status == 5
+    assert solver.prepare(212.0, stage, xs, us[:, U.torque_mod], rollout=True)
+    assert solver.feedback(np.array(x_in, float), 212.0)[0] == 0
+
+
 def test_block_counts() -> None:
     assert qp_blocks(50, 1) == 0 and qp_blocks(50, 2) == 25 and qp_blocks(50, 3) == 17
     assert qp_blocks(10, 10) == 1 and qp_blocks(10, 11) == 1 and qp_blocks(1, 2) == 0

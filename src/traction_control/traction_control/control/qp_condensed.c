@@ -30,6 +30,7 @@
 
 typedef struct cqp {
     int n, nx, ng, nrow;     /* nrow = n * ng soft rows, row i = k * ng + j */
+    int with_x0;             /* condensed with the dx_0 terms (M, P) */
     double *qd, *w;          /* state weights (nx), row weights (ng) */
     double *phi, *gam, *h, *phi2, *gam2, *h2;   /* propagation work; gam: nx rows of n */
     double *H, *g0, *M;      /* condensed cost: H (n x n), g0 (n), M (n x nx) */
@@ -96,11 +97,14 @@ static double dot(int len, const double *x, const double *y) {
 /* Condense. A: n blocks nx x nx; b, f, qv: n blocks of nx; r, s: n; e: n blocks of ng;
  * C: n blocks ng x nx. Gam is kept as nx rows of n (row i: state i's response to each
  * du_j, nonzero for j < k at stage k), so every update is a contiguous axpy, and the
- * structural zeros of A_k and C_k are skipped. */
+ * structural zeros of A_k and C_k are skipped. with_x0 = 0 leaves out the terms in dx_0
+ * (Phi, M, P: about 40 % of the work) for a feedback that will have dx_0 = 0, as when
+ * the linearisation starts at the state itself; cqp_solve then refuses any other dx_0. */
 void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
                   const double *qv, const double *r, const double *s, const double *e,
-                  const double *C) {
+                  const double *C, int with_x0) {
     int n = q->n, nx = q->nx, ng = q->ng;
+    q->with_x0 = with_x0;
     double *H = q->H, *M = q->M;
     memset(H, 0, (size_t)n * n * sizeof(double));
     memset(q->g0, 0, (size_t)n * sizeof(double));
@@ -119,7 +123,7 @@ void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
             /* H += wq gi gi' (upper triangle, column j holds rows 0..j) */
             for (int j = 0; j < k; ++j)
                 if (gi[j] != 0.0) axpy(j + 1, wq * gi[j], gi, H + (size_t)j * n);
-            for (int m = 0; m < nx; ++m) {
+            for (int m = 0; m < nx && with_x0; ++m) {
                 double coef = wq * q->phi[m * nx + i];
                 if (coef != 0.0) axpy(k, coef, gi, M + (size_t)m * n);
             }
@@ -136,7 +140,7 @@ void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
                 axpy(k, cm, gam + (size_t)m * n, crow);
             }
             q->a0[row] = a0;
-            for (int l = 0; l < nx; ++l) {
+            for (int l = 0; l < nx && with_x0; ++l) {
                 double v = 0.0;
                 for (int m = 0; m < nx; ++m) v += Ck[m * ng + i] * q->phi[l * nx + m];
                 prow[l] = v;
@@ -154,7 +158,7 @@ void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
             }
             g2[k] = b[k * nx + i];
         }
-        for (int l = 0; l < nx; ++l)
+        for (int l = 0; l < nx && with_x0; ++l)
             for (int i = 0; i < nx; ++i) {
                 double v = 0.0;
                 for (int m = 0; m < nx; ++m) v += Ak[m * nx + i] * q->phi[l * nx + m];
@@ -230,20 +234,25 @@ static double clamp(double v, double lo, double hi) { return v < lo ? lo : (v > 
 /* Solve for dx0 (nx) within lb <= du <= ub (n each), starting from du = 0 projected.
  * du (n) receives the solution. info: [status, iterations, projected-gradient norm].
  * Status 0 converged, 1 iteration limit, 2 Hessian not positive definite, 3 line search
- * failed, 4 not finite. */
+ * failed, 4 not finite, 5 dx0 != 0 after a condensing without the dx_0 terms. */
 int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
               int iter_max, double tol, double *du_out, double *info) {
     int n = q->n, nx = q->nx, ng = q->ng;
+    if (!q->with_x0) {
+        for (int m = 0; m < nx; ++m)
+            if (dx0[m] != 0.0) { info[0] = 5; info[1] = 0; info[2] = NAN; return 5; }
+    }
+    int nx0 = q->with_x0 ? nx : 0;  /* dx_0 terms to add */
     for (int row = 0; row < q->nrow; ++row) {
         double v = q->a0[row];
         const double *prow = q->p + (size_t)row * nx;
-        for (int m = 0; m < nx; ++m) v += prow[m] * dx0[m];
+        for (int m = 0; m < nx0; ++m) v += prow[m] * dx0[m];
         q->a[row] = v;
     }
     double gmax = 0.0;
     for (int j = 0; j < n; ++j) {
         double v = q->g0[j] + q->s[j];
-        for (int m = 0; m < nx; ++m) v += q->M[m * n + j] * dx0[m];
+        for (int m = 0; m < nx0; ++m) v += q->M[m * n + j] * dx0[m];
         q->g[j] = v;
         if (fabs(v) > gmax) gmax = fabs(v);
         q->du[j] = clamp(0.0, lb[j], ub[j]);

@@ -52,7 +52,7 @@ cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w);
 void cqp_free(cqp_t *q);
 void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
                   const double *qv, const double *r, const double *s, const double *e,
-                  const double *C);
+                  const double *C, int with_x0);
 void cqp_set_s(cqp_t *q, int k, double value);
 int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
               int iter_max, double tol, double *du_out, double *info);
@@ -341,7 +341,9 @@ int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const dou
         d_ocp_qp_set_ug(k, ug, &r->qp);
     }
     if (r->qp_kind == 1)
-        cqp_condense(r->cqp, r->a, r->b, r->gaps, r->qv, r->rdiag, r->svec, r->e, r->c);
+        /* after a rollout from X[0] = x_in the feedback has dx_0 = 0: no dx_0 terms */
+        cqp_condense(r->cqp, r->a, r->b, r->gaps, r->qv, r->rdiag, r->svec, r->e, r->c,
+                     !rollout);
     else if (r->n2)
         d_part_cond_qp_cond(&r->qp, &r->qp2, &r->pc_arg, &r->pc_ws);
     r->prepared = 1;
@@ -354,6 +356,7 @@ static int condensed_feedback(rti_t *r, const double *dx0, double *X, double *U,
                               double *eps, double *info) {
     int n = r->n;
     int status = cqp_solve(r->cqp, dx0, r->lb, r->ub, r->iter_max, r->tol, r->du, info);
+    if (status == 5) return status;  /* x_in is not the rollout's start: nothing solved */
     double dx[NX], next[NX];
     memcpy(dx, dx0, sizeof(dx));
     for (int k = 0; k <= n; ++k) {
