@@ -149,6 +149,10 @@ class FastRtiSolver:
         self._eps = np.zeros((d.n, 2))
         self._info = np.zeros(3)
         self._p = np.zeros((d.n, P.size))
+        self._x_in = np.zeros(X.size)
+        # the buffers are filled in place, so their C pointers are taken once (2 us each)
+        self._ptrs = {name: _ptr(getattr(self, name))
+                      for name in ("_x", "_t", "_eps", "_info", "_p", "_x_in")}
         self.last_prepare_s = 0.0
         self.last_feedback_s = 0.0
         self._prepared = False
@@ -170,18 +174,19 @@ class FastRtiSolver:
         self._x[:] = xs
         self._t[:] = torques
         self._p[:] = stage_params
-        ok = self._lib.rti_prepare(self._handle, float(torque_driver), _ptr(self._p),
-                                   _ptr(self._x), _ptr(self._t), int(rollout)) == 0
+        ptrs = self._ptrs
+        ok = self._lib.rti_prepare(self._handle, float(torque_driver), ptrs["_p"],
+                                   ptrs["_x"], ptrs["_t"], int(rollout)) == 0
         self.last_prepare_s = time.perf_counter() - start
         return ok
 
     def feedback(self, x_in: np.ndarray, torque_driver: float) -> tuple[int, int]:
         """Solve with x_0 = x_in; returns (QP status, iterations); the plan is updated."""
         start = time.perf_counter()
-        x_in = np.ascontiguousarray(x_in, dtype=float)
-        status = self._lib.rti_feedback(self._handle, _ptr(x_in), float(torque_driver),
-                                        _ptr(self._x), _ptr(self._t), _ptr(self._eps),
-                                        _ptr(self._info))
+        self._x_in[:] = x_in
+        ptrs = self._ptrs
+        status = self._lib.rti_feedback(self._handle, ptrs["_x_in"], float(torque_driver),
+                                        ptrs["_x"], ptrs["_t"], ptrs["_eps"], ptrs["_info"])
         self.last_feedback_s = time.perf_counter() - start
         return int(status), int(self._info[1])
 

@@ -88,10 +88,18 @@ static void axpy(int len, double a, const double *x, double *y) {
     for (int j = 0; j < len; ++j) y[j] += a * x[j];
 }
 
+/* four partial sums: a sum in one accumulator waits on each addition's latency */
 static double dot(int len, const double *x, const double *y) {
-    double v = 0.0;
-    for (int j = 0; j < len; ++j) v += x[j] * y[j];
-    return v;
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    int j = 0;
+    for (; j + 4 <= len; j += 4) {
+        s0 += x[j] * y[j];
+        s1 += x[j + 1] * y[j + 1];
+        s2 += x[j + 2] * y[j + 2];
+        s3 += x[j + 3] * y[j + 3];
+    }
+    for (; j < len; ++j) s0 += x[j] * y[j];
+    return (s0 + s1) + (s2 + s3);
 }
 
 /* Condense. A: n blocks nx x nx; b, f, qv: n blocks of nx; r, s: n; e: n blocks of ng;
