@@ -116,8 +116,9 @@ class FastRtiSolver:
         sources = {f"{name}_casadi.c": generate_source(_functions(ocp), f"{name}_casadi")}
         for file_name in _C_SOURCES:
             sources[file_name] = Path(__file__).with_name(file_name).read_text(encoding="utf-8")
+        # -O3 and direct calls inside the library; no flag that changes IEEE arithmetic
         flags = [f"-I{casadi_dir / 'include'}", f"-L{casadi_dir}", "-lhpipm", "-lblasfeo",
-                 f"-Wl,-rpath,{casadi_dir}", "-lm", "-O3"]
+                 f"-Wl,-rpath,{casadi_dir}", "-lm", "-O3", "-fno-semantic-interposition"]
         self.library_path, self.origin = compiled_library(sources, name, cc, flags)
         lib = ctypes.CDLL(str(self.library_path), mode=os.RTLD_LOCAL)
         lib.rti_create.restype = ctypes.c_void_p
