@@ -186,3 +186,45 @@ def test_non_finite_input_is_a_failure_not_a_crash(ocp) -> None:
     assert not result.success and result.status == "non_finite_input"
     params[0] = 150.0
     assert fast.solve(params, lbw, ubw, w0).success  # and it recovers
+
+
+class _Twin:
+    """The condensed solver drives the loop; HPIPM solves every same QP beside it."""
+
+    name = "fast"
+    rolls_out = True
+
+    def __init__(self, ocp) -> None:
+        self.ocp = ocp
+        self.condensed = FastRtiSolver(ocp, qp_solver="condensed", tol=1e-12)
+        self.hpipm = FastRtiSolver(ocp, qp_solver="hpipm", hpipm_mode="robust", tol=1e-10,
+                                   iter_max=200)
+        self.pairs = []
+
+    def solve(self, params, lbw, ubw, w0):
+        a = self.hpipm.solve(params, lbw, ubw, w0)
+        b = self.condensed.solve(params, lbw, ubw, w0)
+        self.pairs.append((a, b))
+        return b
+
+
+@pytest.mark.parametrize("preset", ["experiment", "simulation"])
+def test_condensed_and_hpipm_agree_along_the_step_mu_run(request, preset) -> None:
+    """Every QP of a closed-loop step-mu run (launch, friction drop, recovery), solved by
+    both: the same step each time, not only on hand-picked states."""
+    from traction_control.control.nmpc import TractionController
+    from traction_control.sim.experiment import run
+    from traction_control.sim.scenario import load_scenario
+
+    setup = request.getfixturevalue("setup_experiment" if preset == "experiment" else "setup")
+    ocp = request.getfixturevalue("ocp" if preset == "experiment" else "ocp_sim")
+    twin = _Twin(ocp)
+    controller = TractionController(setup.vehicle, setup.controller, "preview", ocp=ocp,
+                                    solver=twin)
+    run(setup, load_scenario("step-mu"), "preview", controller=controller)
+    assert len(twin.pairs) >= 80
+    active = 0
+    for a, b in twin.pairs:
+        _assert_same_step(ocp, a, b)
+        active += bool(np.any(ocp.split(b.w)[1][:, 1:] > 1e-6))
+    assert active >= 10  # the slip rows were active on many of these QPs

@@ -237,6 +237,8 @@ static void cholesky_solve(const double *L, int m, const double *inv_diag, doubl
     }
 }
 
+#define EPS_ACTIVE 1e-6  /* Bertsekas' epsilon of the active set (scaled du); 1e-3 measured worse */
+
 static double clamp(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
 /* Solve for dx0 (nx) within lb <= du <= ub (n each), starting from du = 0 projected.
@@ -288,12 +290,14 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
         if (!isfinite(res)) { status = 4; break; }
         if (res <= tol * scale) { status = 0; break; }
         if (iter == iter_max) break;
-        double eps_act = res < 1e-6 ? res : 1e-6;
+        /* held: within eps_act of a bound, the gradient pushing outward; they step onto
+         * their bound (a variable held short of it would stall the method) */
+        double eps_act = res < EPS_ACTIVE ? res : EPS_ACTIVE;
         int nf = 0;
         for (int j = 0; j < n; ++j) {
             int at_lb = q->du[j] <= lb[j] + eps_act && q->grad[j] > 0.0;
             int at_ub = q->du[j] >= ub[j] - eps_act && q->grad[j] < 0.0;
-            q->dir[j] = 0.0;
+            q->dir[j] = at_lb ? lb[j] - q->du[j] : (at_ub ? ub[j] - q->du[j] : 0.0);
             if (!at_lb && !at_ub) q->free_idx[nf++] = j;
         }
         /* generalised Hessian on the free variables, row by row (lower triangle) */
