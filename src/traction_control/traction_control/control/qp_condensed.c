@@ -22,7 +22,8 @@
  * the Newton step is exact, so it ends after a few iterations at the QP's solution to
  * round-off, warm or cold.
  *
- * All matrices are column-major, dimensions at run time.
+ * The inputs are column-major; inside, Gam and the Cholesky factor are kept row by row
+ * (contiguous inner loops). Dimensions are set at run time.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -35,7 +36,7 @@ typedef struct cqp {
     double *phi, *gam, *h, *phi2, *gam2, *h2;   /* propagation work; gam: nx rows of n */
     double *H, *g0, *M;      /* condensed cost: H (n x n), g0 (n), M (n x nx) */
     double *c, *p, *a0;      /* soft rows: c (n per row, nonzero below its stage), P (nx per row) */
-    double *rdiag, *s;       /* r_k and s_k kept apart: the feedback may change s_k */
+    double *s;               /* s_k kept apart from g0: the feedback may change it */
     /* solve work */
     double *a, *g, *du, *grad, *dir, *trial, *hs, *row_val, *trial_rows, *inv_diag, *cf;
     int *free_idx;
@@ -44,7 +45,7 @@ typedef struct cqp {
 void cqp_free(cqp_t *q) {
     if (!q) return;
     double *arrays[] = {q->qd, q->w, q->phi, q->gam, q->h, q->phi2, q->gam2, q->h2, q->H,
-                        q->g0, q->M, q->c, q->p, q->a0, q->rdiag, q->s, q->a, q->g, q->du,
+                        q->g0, q->M, q->c, q->p, q->a0, q->s, q->a, q->g, q->du,
                         q->grad, q->dir, q->trial, q->hs, q->row_val, q->trial_rows,
                         q->inv_diag, q->cf};
     for (size_t i = 0; i < sizeof(arrays) / sizeof(arrays[0]); ++i) free(arrays[i]);
@@ -71,7 +72,7 @@ cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w) {
     q->h = zeros(sx, &ok); q->h2 = zeros(sx, &ok);
     q->H = zeros(sn * sn, &ok); q->g0 = zeros(sn, &ok); q->M = zeros(sn * sx, &ok);
     q->c = zeros(sr * sn, &ok); q->p = zeros(sr * sx, &ok); q->a0 = zeros(sr, &ok);
-    q->rdiag = zeros(sn, &ok); q->s = zeros(sn, &ok);
+    q->s = zeros(sn, &ok);
     q->a = zeros(sr, &ok); q->g = zeros(sn, &ok); q->du = zeros(sn, &ok);
     q->grad = zeros(sn, &ok); q->dir = zeros(sn, &ok); q->trial = zeros(sn, &ok);
     q->hs = zeros(sn * sn, &ok); q->row_val = zeros(sr, &ok);
@@ -185,7 +186,6 @@ void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
     for (int j = 0; j < n; ++j) {
         H[j * n + j] += r[j];
         for (int l = j + 1; l < n; ++l) H[j * n + l] = H[l * n + j];  /* lower from upper */
-        q->rdiag[j] = r[j];
         q->s[j] = s[j];
     }
 }
