@@ -44,26 +44,31 @@ _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 def _functions(ocp: TractionOcp) -> list[ca.Function]:
     """tc_stage: one stage's scaled map, slip errors and their Jacobians, (xs, ts, p) ->
-    (f, df/dxs, df/dts, e, de/dxs); the C step calls it stage by stage."""
+    (f, df/dxs, df/dts, e, de/dxs); the C step calls it stage by stage. MX around the
+    substep and slip-error functions, so the generated code calls them (see
+    :func:`~traction_control.model.integrators.stage_sensitivities`)."""
     x_scale = ocp.w_scale[ocp.x_index[0]]
     t_scale = float(ocp.w_scale[ocp.u_index[0, U.torque_mod]])
     eps_scale = float(ocp.w_scale[ocp.u_index[0, U.eps_fl]])
-    xs = ca.SX.sym("xs", X.size)
-    ts = ca.SX.sym("ts")
-    p = ca.SX.sym("p", P.size)
-    x = xs * x_scale
-    u = ca.vertcat(ts * t_scale, 0.0, 0.0)
+    xe = ca.SX.sym("xs", X.size)
+    pe = ca.SX.sym("p", P.size)
+    e_sx = ocp.slip_error(xe * x_scale, pe) / eps_scale
+    slip = ca.Function("tc_slip", [xe, pe], [ca.densify(e_sx), ca.densify(ca.jacobian(e_sx, xe))])
+    xs = ca.MX.sym("xs", X.size)
+    ts = ca.MX.sym("ts")
+    p = ca.MX.sym("p", P.size)
     hz = ocp.settings.horizon
     f, dfdx, dfdu = stage_sensitivities(ocp.model, hz.step_s, hz.integration_step_s,
-                                        ocp.settings.integrator)(x, u, p)
+                                        ocp.settings.integrator)(
+        xs * x_scale, ca.vertcat(ts * t_scale, 0.0, 0.0), p)
     inv_x = 1.0 / x_scale  # scaled: f_s = f / x_scale of x = xs * x_scale, T = ts * t_scale
     f_s = f * inv_x
-    a_s = dfdx * np.outer(inv_x, x_scale)
-    b_s = dfdu[:, U.torque_mod] * (inv_x * t_scale)
-    e_s = ocp.slip_error(x, p) / eps_scale
+    a_s = dfdx * ca.DM(np.outer(inv_x, x_scale))
+    b_s = dfdu[:, U.torque_mod] * ca.DM(inv_x * t_scale)
+    e_s, de_s = slip(xs, p)
     # dense outputs: the C side reads full column-major blocks, not CasADi's nonzeros
     stage = ca.Function("tc_stage", [xs, ts, p],
-                        [ca.densify(v) for v in (f_s, a_s, b_s, e_s, ca.jacobian(e_s, xs))])
+                        [ca.densify(v) for v in (f_s, a_s, b_s, e_s, de_s)])
     return [stage]
 
 
