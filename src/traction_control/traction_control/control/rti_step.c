@@ -74,6 +74,7 @@ int tc_stage_work(cint *sz_arg, cint *sz_res, cint *sz_iw, cint *sz_w);
 typedef struct {
     int n;
     double w_eps, w_t, w_int, damping;
+    double w_e;  /* Hessian of the slack cost in scaled slacks: 2 W_eps eps_scale^2 */
     double x_scale[NX], t_scale, eps_scale;
     /* HPIPM */
     struct d_ocp_qp_dim dim;
@@ -92,7 +93,7 @@ typedef struct {
     void *mem_dim2, *mem_qp2, *mem_sol2, *mem_pc_arg, *mem_pc_ws;
     int *nx, *nu, *nbx, *nbu, *ng;
     /* work */
-    double *xs, *us, *eps, *fs, *a, *b, *e, *c, *gap, *bfull;
+    double *xs, *us, *eps, *fs, *a, *b, *e, *c, *bfull;
     const double **cas_arg;
     double **cas_res;
     cint *cas_iw;
@@ -118,7 +119,7 @@ void rti_free(rti_t *r) {
     free(r->mem_pc_arg); free(r->mem_pc_ws);
     free(r->nx); free(r->nu); free(r->nbx); free(r->nbu); free(r->ng);
     free(r->xs); free(r->us); free(r->eps); free(r->bfull); free(r->fs); free(r->a); free(r->b); free(r->e); free(r->c);
-    free(r->gap); free(r->cas_arg); free(r->cas_res); free(r->cas_iw); free(r->cas_w);
+    free(r->cas_arg); free(r->cas_res); free(r->cas_iw); free(r->cas_w);
     cqp_free(r->cqp);
     free(r->gaps); free(r->qv); free(r->rdiag); free(r->svec); free(r->lb); free(r->ub);
     free(r->du);
@@ -207,7 +208,6 @@ rti_t *rti_create(int n, const double *weights, const double *scales, double dam
     r->b = xmalloc(NX * n * sizeof(double));
     r->e = xmalloc(NG * n * sizeof(double));
     r->c = xmalloc(NG * NX * n * sizeof(double));
-    r->gap = xmalloc(NX * sizeof(double));
     cint sz_arg, sz_res, sz_iw, sz_w;
     tc_stage_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     r->cas_arg = xmalloc(sz_arg * sizeof(double *));
@@ -227,7 +227,7 @@ rti_t *rti_create(int n, const double *weights, const double *scales, double dam
                                              * r->x_scale[IDX_EINT_FL];
     q_diag[IDX_EINT_FR * NX + IDX_EINT_FR] = 2.0 * r->w_int * r->x_scale[IDX_EINT_FR]
                                              * r->x_scale[IDX_EINT_FR];
-    double w_e = 2.0 * r->w_eps * r->eps_scale * r->eps_scale;
+    double w_e = r->w_e = 2.0 * r->w_eps * r->eps_scale * r->eps_scale;
     double rr[NU * NU] = {2.0 * r->w_t * r->t_scale * r->t_scale + r->damping + 1e-9, 0, 0,
                           0, w_e, 0,
                           0, 0, w_e};
@@ -276,6 +276,13 @@ static void to_scaled(const rti_t *r, const double *X, const double *U) {
     for (int k = 0; k < r->n; ++k) r->us[k] = U[k] / r->t_scale;
 }
 
+/* The terms of stage k that follow the driver's request: the torque cost's gradient
+ * s_k = -2 W_T t_scale^2 (T_driver - T_k) and the upper bound T_driver - T_k (scaled). */
+static void torque_terms(rti_t *r, int k) {
+    r->svec[k] = -2.0 * r->w_t * r->t_scale * r->t_scale * (r->t_driver_s - r->us[k]);
+    r->ub[k] = r->t_driver_s - r->us[k];
+}
+
 /* Linearise at (X, U) (physical; X[0] is the current guess of x_0) and fill the QP.
  * With rollout != 0, X is replaced stage by stage by the simulation from X[0] under U
  * (and written back): each stage is linearised where the previous one ended, in the
@@ -314,10 +321,9 @@ int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const dou
         double eps_r = r->e[k * NG + 1] < 0.0 ? -r->e[k * NG + 1] : 0.0;
         r->eps[k * NG] = eps_l;
         r->eps[k * NG + 1] = eps_r;
-        double w_e = 2.0 * r->w_eps * r->eps_scale * r->eps_scale;
-        r->svec[k] = -2.0 * r->w_t * r->t_scale * r->t_scale * (r->t_driver_s - r->us[k]);
+        double w_e = r->w_e;
         r->lb[k] = -r->us[k];
-        r->ub[k] = r->t_driver_s - r->us[k];
+        torque_terms(r, k);
         /* slip rows: e + eps + C dx + d_eps >= 0  ->  lg = -(e + eps) */
         double lg[NG] = {-(r->e[k * NG] + eps_l), -(r->e[k * NG + 1] + eps_r)};
         if (!isfinite(lg[0]) || !isfinite(lg[1])) return 1;
@@ -397,10 +403,9 @@ int rti_feedback(rti_t *r, const double *x_in, double t_driver, double *X, doubl
     if (t_driver != r->t_driver_s * r->t_scale) {
         /* the driver's request changed since the preparation: bound and cost follow it */
         r->t_driver_s = t_driver / r->t_scale;
-        double w_e = 2.0 * r->w_eps * r->eps_scale * r->eps_scale;
+        double w_e = r->w_e;
         for (int k = 0; k < n; ++k) {
-            r->svec[k] = -2.0 * r->w_t * r->t_scale * r->t_scale * (r->t_driver_s - r->us[k]);
-            r->ub[k] = r->t_driver_s - r->us[k];
+            torque_terms(r, k);
             if (r->qp_kind == 1) {
                 cqp_set_s(r->cqp, k, r->svec[k]);
                 continue;

@@ -73,9 +73,10 @@ class SolverSettings:
 
     ``fast``: the real-time iteration as one compiled C step (default), its QP solved by
     ``qp_solver`` (``condensed``: projected Newton on the condensed torque QP, default;
-    ``hpipm``: HPIPM's interior point on the OCP QP); ``rti``: the same iteration through CasADi's ``conic`` interface,
-    ``rti_iterations`` per step (runs without a compiler); ``ipopt``: IPOPT with the
-    exact Hessian on the same OCP to ``tol`` (the converged reference).
+    ``hpipm``: HPIPM's interior point on the OCP QP); ``rti``: the same iteration
+    through CasADi's ``conic`` interface, ``rti_iterations`` per step (runs without a
+    compiler); ``ipopt``: IPOPT with the exact Hessian on the same OCP to ``tol`` (the
+    converged reference).
     """
 
     rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
