@@ -157,11 +157,15 @@ def start_v2x_nodes(group: ProcessGroup, executables: Path, repo: Path, env: dic
 
 
 def wait_connected(probe: "Probe", bridge: bool = True, timeout_s: float = 30.0) -> None:
-    """Wait until the probe hears the map server (and the bridge's heartbeat)."""
+    """Wait until the probe hears the map server (and, with ``bridge``, the bridge's status
+    and the map server reports the link up: it has heard a heartbeat with link_up itself, so
+    the first preview is not refused for "V2X link down")."""
     wait_for(lambda: probe.status("friction_map_server"), timeout_s, "the map server's status")
     if bridge:
         wait_for(lambda: probe.messages(topics.V2X_STATUS), timeout_s, "the bridge's heartbeat")
         wait_for(lambda: probe.status("v2x_bridge"), timeout_s, "the bridge's status")
+        wait_for(lambda: probe.value("friction_map_server", "link") == "up", timeout_s,
+                 "the map server to hear the link up")
 
 
 def vehicle_state(time_s: float, position_m: float, speed_mps: float) -> VehicleState:
