@@ -186,6 +186,7 @@ class Plant:
         self.y[Y.omega] = initial_speed_mps / self._r
         self._torque_input = 0.0
         self._mu_cache: tuple[float, float, np.ndarray] | None = None  # (lo, hi, mu) of S
+        self._outputs: PlantOutputs | None = None  # of the current state, once asked for
         bounds = sorted({b for seg in road.segments for b in (seg.start_m, seg.end_m)})
         self._bounds = np.array(bounds, dtype=float)
 
@@ -226,6 +227,7 @@ class Plant:
         mu = self._wheel_mu(self.y[Y.position])
         self.y = np.asarray(self._fn["plant_substep"](self.y, delayed, mu)).ravel()
         self.steps += 1
+        self._outputs = None
 
     def advance(self, torque_command_nm: float, substeps: int) -> None:
         """``substeps`` calls of :meth:`step` with the same command, in one compiled call
@@ -249,6 +251,7 @@ class Plant:
         self.y = states[:, -1].copy()
         self._torque_input = float(inputs[substeps - 1])
         self.steps += substeps
+        self._outputs = None
 
     @property
     def time_s(self) -> float:
@@ -258,13 +261,17 @@ class Plant:
         return round(self.steps * self.dt * 1e9) / 1e9
 
     def outputs(self) -> PlantOutputs:
-        """Ground-truth quantities at the current state."""
-        mu = self._wheel_mu(self.y[Y.position])
-        torque, motor_speed, accel, fz, force = self._fn["plant_outputs"](
-            self.y, self._torque_input, mu)
-        return PlantOutputs(motor_torque_nm=float(torque), motor_speed_radps=float(motor_speed),
-                            accel_mps2=float(accel), fz_n=np.asarray(fz).ravel(),
-                            force_n=np.asarray(force).ravel(), mu=mu)
+        """Ground-truth quantities at the current state (computed once per state: the
+        sensors and the trace both ask)."""
+        if self._outputs is None:
+            mu = self._wheel_mu(self.y[Y.position])
+            torque, motor_speed, accel, fz, force = self._fn["plant_outputs"](
+                self.y, self._torque_input, mu)
+            self._outputs = PlantOutputs(
+                motor_torque_nm=float(torque), motor_speed_radps=float(motor_speed),
+                accel_mps2=float(accel), fz_n=np.asarray(fz).ravel(),
+                force_n=np.asarray(force).ravel(), mu=mu)
+        return self._outputs
 
     @property
     def speed_mps(self) -> float:
