@@ -50,6 +50,7 @@ nmpc_controller:
   ros__parameters:
     input_timeout_s: 0.05        # [s] no step for this long: pass the driver's torque through
     publish_debug: true          # the plan over the horizon on /traction/controller_debug
+    cpu_wakeup_latency_us: -1    # [us] CPU wake-up latency limit held while running (PM QoS, /dev/cpu_dma_latency); 0 = idle CPUs poll; -1 = system's setting
 
 v2x_bridge:                      # the vehicle's Zenoh link to the friction cloud (config/zenoh/)
   ros__parameters:

@@ -46,3 +46,25 @@ def test_a_goal_not_measured_is_said_so_and_the_table_shows_every_goal() -> None
     assert "speed-up (median step) 24.0x" in table
     assert all(goal in table for goal in GOALS)
     assert "realtime graph" not in table  # nothing measured, nothing shown
+
+
+def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured() -> None:
+    bench = _bench(0.25, 100)
+    bench["realtime_low_latency"] = dict(bench["realtime"], deadline_misses=7)
+    bench["realtime_composed_low_latency"] = {"refused": "refused: no permission"}
+    bench["cpu_wakeup_latency_system_us"] = 2000000000
+    bench["closed_loop"].update(lockstep_low_latency_realtime_factor=1.4,
+                                lockstep_composed_low_latency_realtime_factor=None,
+                                lockstep_composed_low_latency_refused="refused: no device")
+    bench["goals"] = check_goals(bench)
+    table = format_table(bench).splitlines()
+    low = "controller holding a 0 us CPU wake-up latency limit (system's: 2000000000 us)"
+    assert f"lockstep ROS graph, {low}: 1.40x real time" in table
+    assert f"lockstep, composed, {low}: not measured (refused: no device)" in table
+    assert any(line.startswith(f"realtime graph, simulation preset, {low} (200 Hz)")
+               and line.endswith("deadline misses 7 of 12000 in 60 s") for line in table)
+    assert (f"realtime graph, simulation preset, composed, {low}: not measured "
+            "(refused: no permission)") in table
+    # the goal is checked on the graph as the machine comes, not on the low-latency runs
+    misses = next(g for g in bench["goals"] if g["goal"] == "realtime.deadline_misses")
+    assert misses["measured"] == 100

@@ -30,3 +30,13 @@ def test_demo_refuses_an_unknown_mode(venv_bin: Path, tmp_path: Path) -> None:
     process = subprocess.run([str(venv_bin / "traction"), "demo", "--out", str(tmp_path),
                               "--mode", "fastest"], capture_output=True, text=True, timeout=60)
     assert process.returncode == 2 and "--mode" in process.stderr
+
+
+def test_demo_refuses_a_cpu_wakeup_latency_out_of_range(venv_bin: Path, tmp_path: Path) -> None:
+    for args in (["--cpu-wakeup-latency-us", "-2"],
+                 ["--cpu-wakeup-latency-us", "0", "--inprocess"]):
+        process = subprocess.run([str(venv_bin / "traction"), "demo", "--out", str(tmp_path),
+                                  *args], capture_output=True, text=True, timeout=60)
+        assert process.returncode == 2, process.stderr
+        assert "--cpu-wakeup-latency-us" in process.stderr and "1000000 us" in process.stderr
+        assert not any(tmp_path.iterdir())  # refused before anything ran

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import time
 from pathlib import Path
@@ -15,8 +16,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from graph_probe import GraphProbe
+
+from traction_control.cpu_latency import DEVICE, system_limit_us
 from traction_control.graph.processes import ProcessGroup
 from traction_control.graph.topology import NODES, STACK_EXECUTABLE, STACK_NODES
+from traction_control.nodes import topics
 from traction_control.nodes.runtime import EXIT_CONFIG_ERROR
 
 
@@ -47,6 +52,8 @@ def test_every_executable_has_help_and_exits_without_spinning(node_executables: 
     ("friction_map_server", "friction_map_server:map_max_age_s:=1", "'map_max_age_s'", True),
     ("state_estimator", "input_timeout_s:=fast", "'input_timeout_s' to 'fast'", False),
     ("state_predictor", "scenario:=no-such-scenario", "scenario 'no-such-scenario' not found",
+     True),
+    ("nmpc_controller", "nmpc_controller:cpu_wakeup_latency_us:=-2", "cpu_wakeup_latency_us",
      True),
 ])
 def test_an_invalid_parameter_is_refused_naming_it(node: str, override: str, named: str,
@@ -113,3 +120,36 @@ def test_a_live_parameter_change_is_validated_and_the_node_keeps_running(
             assert process.running()
         finally:
             context.try_shutdown()
+
+
+def _wait(condition, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+@pytest.mark.skipif(not os.access(DEVICE, os.W_OK), reason=f"{DEVICE} not writable (needs root)")
+def test_the_controller_holds_the_cpu_wakeup_latency_while_it_runs(
+        node_executables: Path, repo: Path, domain_env: dict, tmp_path: Path) -> None:
+    before = system_limit_us()
+    assert before > 0  # nobody else holds 0 us now (else this test proves nothing)
+    probe = GraphProbe(int(domain_env["ROS_DOMAIN_ID"]), topics=(topics.DIAGNOSTICS,))
+    try:
+        with ProcessGroup() as group:
+            group.start("nmpc_controller", [str(node_executables / "nmpc_controller"),
+                                            *_params_file(repo), "-p",
+                                            "nmpc_controller:cpu_wakeup_latency_us:=0"],
+                        domain_env, tmp_path / "nmpc_controller.log")
+
+            def reported() -> str:
+                return next((kv.value for array in probe.messages(topics.DIAGNOSTICS)
+                             for status in array.status if status.name == "nmpc_controller"
+                             for kv in status.values if kv.key == "cpu_wakeup_latency"), "")
+
+            _wait(lambda: reported() != "", 120.0, "the controller's diagnostics")
+            assert reported() == "held at 0 us"
+            assert system_limit_us() == 0
+        _wait(lambda: system_limit_us() == before, 10.0, "the request to be withdrawn")
+    finally:
+        probe.close()

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Sequence
 
 from traction_control.control.settings import CONFIGURATIONS, PRESETS, SOLVERS
+from traction_control.cpu_latency import MAX_US
 from traction_control.errors import TractionError
 
 
@@ -63,6 +64,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.v2x and args.inprocess:
         raise TractionError("demo: --v2x runs the v2x_bridge node: it needs the node graph, "
                             "not --inprocess")
+    latency = args.cpu_wakeup_latency_us
+    if latency is not None and (args.inprocess or not -1 <= latency <= MAX_US):
+        raise TractionError(f"demo: --cpu-wakeup-latency-us {latency}: expected -1 (the "
+                            f"system's setting) or 0 to {MAX_US} us, for the node graph "
+                            "(not --inprocess)")
     if args.inprocess:
         from traction_control.sim.demo import run_demo
 
@@ -72,7 +78,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     run_graph_demo(Path(args.out), mode=args.mode, configurations=tuple(args.configurations),
                    preset=args.preset, show_progress=not args.quiet, v2x=args.v2x,
-                   record=not args.no_record, composed=args.composed)
+                   record=not args.no_record, composed=args.composed,
+                   cpu_wakeup_latency_us=args.cpu_wakeup_latency_us)
     print(f"wrote {args.out}/report.md, fig3_compare.png and per configuration metrics.json, "
           "trace.csv, fig3.png")
     return 0
@@ -164,6 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--composed", action="store_true",
                    help="run the estimator, map server, predictor and controller as one "
                         "traction_stack process (one executor) instead of four")
+    p.add_argument("--cpu-wakeup-latency-us", type=int, default=None, metavar="US",
+                   help="nmpc_controller holds this CPU wake-up latency limit while it runs "
+                        "(Linux PM QoS, needs write access to /dev/cpu_dma_latency); 0 keeps "
+                        "idle CPUs polling, which speeds up every node's wake-up")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
 

@@ -155,8 +155,8 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
     if graph is not None:
         graph_results = graph()
         bench["closed_loop"].update(graph_results.get("closed_loop", {}))
-        bench["realtime"] = graph_results.get("realtime")
-        bench["realtime_experiment"] = graph_results.get("realtime_experiment")
+        bench["realtime"] = None
+        bench.update({k: v for k, v in graph_results.items() if k != "closed_loop"})
     else:
         bench["closed_loop"]["lockstep_realtime_factor"] = None
         bench["realtime"] = None
@@ -189,15 +189,25 @@ def format_table(bench: dict[str, Any]) -> str:
                      f"{100 * b['rmse_relative_difference']:.1f} %")
     cl = bench["closed_loop"]
     lines.append(f"in-process loop: {cl['inprocess_realtime_factor']:.2f}x real time")
-    if cl.get("lockstep_realtime_factor") is not None:
-        lines.append(f"lockstep ROS graph: {cl['lockstep_realtime_factor']:.2f}x real time")
-    if cl.get("lockstep_composed_realtime_factor") is not None:
-        lines.append(f"lockstep ROS graph, stack composed in one process: "
-                     f"{cl['lockstep_composed_realtime_factor']:.2f}x real time")
-    for key, preset in (("realtime", "simulation"), ("realtime_experiment", "experiment")):
+    latency = bench.get("cpu_wakeup_latency_system_us")
+    low = f"controller holding a 0 us CPU wake-up latency limit (system's: {latency} us)"
+    for key, what in (("lockstep", "lockstep ROS graph"),
+                      ("lockstep_composed", "lockstep ROS graph, stack composed in one process"),
+                      ("lockstep_low_latency", f"lockstep ROS graph, {low}"),
+                      ("lockstep_composed_low_latency", f"lockstep, composed, {low}")):
+        if cl.get(f"{key}_refused"):
+            lines.append(f"{what}: not measured ({cl[f'{key}_refused']})")
+        elif cl.get(f"{key}_realtime_factor") is not None:
+            lines.append(f"{what}: {cl[f'{key}_realtime_factor']:.2f}x real time")
+    for key, what in (("realtime", "simulation preset"), ("realtime_experiment",
+                                                            "experiment preset"),
+                      ("realtime_low_latency", f"simulation preset, {low}"),
+                      ("realtime_composed_low_latency", f"simulation preset, composed, {low}")):
         rt = bench.get(key)
-        if rt:
-            lines.append(f"realtime graph, {preset} preset ({rt.get('rate_hz') or 0:.0f} Hz): "
+        if rt and "refused" in rt:
+            lines.append(f"realtime graph, {what}: not measured ({rt['refused']})")
+        elif rt:
+            lines.append(f"realtime graph, {what} ({rt.get('rate_hz') or 0:.0f} Hz): "
                          f"latency median {rt['latency_ms']['median']:.2f} ms, p99 "
                          f"{rt['latency_ms']['p99']:.2f} ms, deadline misses "
                          f"{rt['deadline_misses']} of {rt.get('deadline_ticks')} in "

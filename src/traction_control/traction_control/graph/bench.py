@@ -5,54 +5,97 @@
   stack nodes composed in one ``traction_stack`` process;
 * realtime: the ``endurance-60s`` scenario (60 s, or ``realtime_s``) at the simulation
   preset (200 Hz) in wall-clock mode; sensor-to-command latency median and p99, jitter and deadline misses;
-  the same at the experiment preset (40 Hz, the paper's ECU rate) as ``realtime_experiment``.
+  the same at the experiment preset (40 Hz, the paper's ECU rate) as ``realtime_experiment``;
+* low latency: the lockstep runs and the 200 Hz realtime run (five processes and composed)
+  again with nmpc_controller holding a CPU wake-up latency limit of 0 us
+  (``cpu_wakeup_latency_us``, :mod:`traction_control.cpu_latency`), as ``*_low_latency``;
+  where the request was refused, the entry says why instead of giving figures.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import tempfile
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from traction_control.cpu_latency import CpuLatencyError, system_limit_us
 from traction_control.graph.demo import run_configuration
 from traction_control.graph.session import GraphSpec
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup
 
 
+LOW_LATENCY_US = 0  # [us] the CPU wake-up latency limit of the low-latency runs
+RUNS = (  # key in the result: timing mode, preset, composed stack, wake-up latency limit [us]
+    ("lockstep", "lockstep", "simulation", False, None),
+    ("lockstep_composed", "lockstep", "simulation", True, None),
+    ("realtime", "realtime", "simulation", False, None),
+    ("realtime_experiment", "realtime", "experiment", False, None),
+    ("lockstep_low_latency", "lockstep", "simulation", False, LOW_LATENCY_US),
+    ("lockstep_composed_low_latency", "lockstep", "simulation", True, LOW_LATENCY_US),
+    ("realtime_low_latency", "realtime", "simulation", False, LOW_LATENCY_US),
+    ("realtime_composed_low_latency", "realtime", "simulation", True, LOW_LATENCY_US),
+)
+
+
 def graph_bench(realtime_s: float = 60.0, configuration: str = "preview") -> dict[str, Any]:
     """Run the graph measurements; returns ``{"closed_loop": {...}, "realtime": {...},
-    "realtime_experiment": {...}}``."""
+    "realtime_experiment": {...}, "realtime_low_latency": {...},
+    "realtime_composed_low_latency": {...}}``."""
+    runs: dict[str, dict[str, Any]] = {}
+    try:  # the setting the runs without a request of their own get
+        system_latency: int | None = system_limit_us()
+    except CpuLatencyError:
+        system_latency = None
     with tempfile.TemporaryDirectory(prefix="traction-bench-") as tmp:
-        lockstep = run_configuration(GraphSpec(configuration, mode="lockstep",
-                                               preset="simulation"), Path(tmp) / "lockstep")
-        composed = run_configuration(GraphSpec(configuration, mode="lockstep",
-                                               preset="simulation", composed=True),
-                                     Path(tmp) / "lockstep-composed")
         scenario = Path(tmp) / "endurance.yaml"  # endurance-60s, lasting realtime_s
         data = yaml.safe_load(scenario_file("endurance-60s").read_text(encoding="utf-8"))
         scenario.write_text(yaml.safe_dump({**data, "duration_s": float(realtime_s)}),
                             encoding="utf-8")
-        realtime = {preset: _realtime(configuration, preset, str(scenario), realtime_s,
-                                      Path(tmp) / preset)
-                    for preset in ("simulation", "experiment")}
-    return {
-        "closed_loop": {"lockstep_realtime_factor": lockstep.get("realtime_factor"),
-                        "lockstep_wall_s": lockstep.get("wall_time_s"),
-                        "lockstep_composed_realtime_factor": composed.get("realtime_factor")},
-        "realtime": realtime["simulation"],
-        "realtime_experiment": realtime["experiment"],
-    }
+        for key, mode, preset, composed, latency in RUNS:
+            spec = GraphSpec(configuration, mode=mode, preset=preset, composed=composed)
+            if mode == "realtime":
+                spec = dataclasses.replace(spec, scenario=str(scenario),
+                                           stall_timeout_s=max(30.0, realtime_s))
+            runs[key] = _run(spec, Path(tmp) / key, latency)
+    closed_loop: dict[str, Any] = {"lockstep_wall_s": runs["lockstep"].get("wall_time_s")}
+    out: dict[str, Any] = {"closed_loop": closed_loop,
+                           "cpu_wakeup_latency_system_us": system_latency}
+    for key, mode, preset, _, _ in RUNS:
+        if mode == "lockstep":
+            closed_loop[f"{key}_realtime_factor"] = runs[key].get("realtime_factor")
+            if "refused" in runs[key]:
+                closed_loop[f"{key}_refused"] = runs[key]["refused"]
+        else:
+            out[key] = _realtime(runs[key], preset)
+    return out
 
 
-def _realtime(configuration: str, preset: str, scenario: str, realtime_s: float,
-              out: Path) -> dict[str, Any]:
-    """One wall-clock run of ``scenario`` at ``preset``: latency, jitter, misses."""
-    run = run_configuration(GraphSpec(configuration, mode="realtime", scenario=scenario,
-                                      preset=preset, stall_timeout_s=max(30.0, realtime_s)),
-                            out)
+def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
+    """One graph run; with ``latency_us``, nmpc_controller holds that wake-up latency limit
+    (the summary gets ``refused`` with the reason when the request failed)."""
+    if latency_us is not None:
+        spec = dataclasses.replace(spec, overrides={
+            **spec.overrides, "nmpc_controller": {
+                **spec.overrides.get("nmpc_controller", {}),
+                "cpu_wakeup_latency_us": latency_us}})
+    run = dict(run_configuration(spec, out))
+    if latency_us is not None:
+        with open(out / "diagnostics.json", encoding="utf-8") as stream:
+            held = json.load(stream).get("nmpc_controller", {}).get("cpu_wakeup_latency", "")
+        if held != f"held at {latency_us} us":
+            run = {"refused": held or "no report from nmpc_controller"}
+    return run
+
+
+def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:
+    """Latency, jitter and misses of one wall-clock run at ``preset``."""
+    if "refused" in run:
+        return {"refused": run["refused"]}
     return {"latency_ms": {"median": run.get("latency_ms_p50"), "p99": run.get("latency_ms_p99"),
                            "max": run.get("latency_ms_max")},
             "jitter_ms_std": run.get("jitter_ms_std"),

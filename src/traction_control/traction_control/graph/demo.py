@@ -102,7 +102,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
                    configurations: tuple[str, ...] = DEMO_CONFIGURATIONS,
                    scenario: str = "step-mu", preset: str | None = None,
                    show_progress: bool = True, record: bool = True,
-                   v2x: bool = False, composed: bool = False) -> dict[str, dict[str, Any]]:
+                   v2x: bool = False, composed: bool = False,
+                   cpu_wakeup_latency_us: int | None = None) -> dict[str, dict[str, Any]]:
     """Run ``configurations`` through the graph; write per-run results, plot and report.
 
     Args:
@@ -110,6 +111,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
         v2x: the friction map from a real cloud service process through the v2x_bridge
             (:mod:`traction_control.graph.v2x`); the report compares with the file map.
         composed: the four stack nodes in one ``traction_stack`` process.
+        cpu_wakeup_latency_us: nmpc_controller's ``cpu_wakeup_latency_us`` (None: the
+            parameter file's).
 
     Returns:
         Metrics (with timing) per configuration.
@@ -119,8 +122,10 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
     traces = {}
     with _TerminateAsInterrupt():
         for configuration in configurations:
+            overrides = ({} if cpu_wakeup_latency_us is None else
+                         {"nmpc_controller": {"cpu_wakeup_latency_us": cpu_wakeup_latency_us}})
             spec = GraphSpec(configuration, mode=mode, scenario=scenario, preset=preset,
-                             record=record, composed=composed)
+                             record=record, composed=composed, overrides=overrides)
             with tqdm(desc=f"{configuration} ({mode})", unit="step",
                       disable=not show_progress) as bar:
                 runner = run_v2x_configuration if v2x else run_configuration

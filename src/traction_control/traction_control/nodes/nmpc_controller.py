@@ -20,6 +20,7 @@ from traction_msgs.msg import (ControllerDebug, DriverRequest, FrictionPreview, 
 from traction_control.control.command import TorqueCommand as CoreCommand
 from traction_control.control.command import admissible_driver_torque
 from traction_control.control.nmpc import TractionController
+from traction_control.cpu_latency import MAX_US, CpuLatencyError, CpuLatencyRequest
 from traction_control.model.internal import X, slip_ratio
 from traction_control.nodes import convert, qos, topics
 from traction_control.nodes.context import load_context
@@ -28,6 +29,11 @@ from traction_control.nodes.matching import StampMatcher
 from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable, ParamSpec
 
 PUBLISH_DEBUG = ParamSpec("publish_debug", True, "publish the plan on /traction/controller_debug")
+CPU_WAKEUP_LATENCY = ParamSpec(
+    "cpu_wakeup_latency_us", -1, "hold this CPU wake-up latency limit [us] while the node runs "
+    "(Linux PM QoS, /dev/cpu_dma_latency, needs write access; system-wide, so it speeds up "
+    "every node's wake-ups); 0 keeps idle CPUs polling; -1 leaves the system's setting",
+    limits=(-1, MAX_US))
 
 
 class NmpcController(Node):
@@ -41,7 +47,7 @@ class NmpcController(Node):
     through (MODE_PASSTHROUGH).
     """
 
-    PARAMETERS = COMMON + (INPUT_TIMEOUT, PUBLISH_DEBUG)
+    PARAMETERS = COMMON + (INPUT_TIMEOUT, PUBLISH_DEBUG, CPU_WAKEUP_LATENCY)
 
     def __init__(self) -> None:
         super().__init__("nmpc_controller")
@@ -51,6 +57,7 @@ class NmpcController(Node):
         self.lockstep = bool(self.params["lockstep"])
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=self.timings)
         self.diag.values["state"] = "building the solver"
+        self.cpu_latency, self.cpu_latency_problem = self.request_cpu_latency()
         self.controller = TractionController(context.vehicle, self.settings, context.configuration)
         self.controller.reset()
         self.points = self.settings.horizon.horizon_steps + 1
@@ -187,8 +194,32 @@ class NmpcController(Node):
         if self.inputs_stale():
             stale = ",".join(self.watch.stale()) or "no complete input set"
             self.diag.set_status(WARN, f"passthrough: stale inputs: {stale}")
+        elif self.cpu_latency_problem:
+            self.diag.set_status(WARN, f"running; {self.cpu_latency_problem}")
         else:
             self.diag.set_status(OK, "running")
+
+    def request_cpu_latency(self) -> tuple[CpuLatencyRequest | None, str]:
+        """Hold ``cpu_wakeup_latency_us`` if set; returns the request and why it was refused
+        ('' when held or not asked for). A refusal is logged and reported, not fatal."""
+        limit = int(self.params["cpu_wakeup_latency_us"])
+        if limit < 0:
+            self.diag.values["cpu_wakeup_latency"] = "not requested"
+            return None, ""
+        try:
+            request = CpuLatencyRequest(limit)
+        except CpuLatencyError as exc:
+            self.get_logger().warning(str(exc))
+            self.diag.values["cpu_wakeup_latency"] = f"refused: {exc}"
+            return None, str(exc)
+        self.diag.values["cpu_wakeup_latency"] = f"held at {limit} us"
+        return request, ""
+
+    def destroy_node(self) -> None:
+        """Withdraw the CPU wake-up latency request with the node."""
+        if self.cpu_latency is not None:
+            self.cpu_latency.close()
+        super().destroy_node()
 
     def timings(self) -> dict[str, str]:
         """Solve times [ms] and mode counts for the diagnostics."""
