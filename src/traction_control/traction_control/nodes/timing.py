@@ -54,7 +54,8 @@ class TimingStats:
 
     def applied(self, sample_ns: int | None, on_time: bool) -> None:
         """At a tick: was the command for the previous sample ``sample_ns`` there?"""
-        self.ticks.append((self._last_tick or math.nan, sample_ns, on_time))
+        self.ticks.append((math.nan if self._last_tick is None else self._last_tick,
+                           sample_ns, on_time))
         if on_time:
             self.on_time += 1
         else:
@@ -81,7 +82,8 @@ class TimingStats:
         with open(path, "w", newline="", encoding="utf-8") as stream:
             writer = csv.writer(stream)
             writer.writerow(("tick_s", "interval_ms", "sample_time_s", "on_time", "latency_ms"))
-            start = self.ticks[0][0] if self.ticks else 0.0
+            # the first sample's command can come before the first tick (no tick time)
+            start = next((t for t, _, _ in self.ticks if math.isfinite(t)), 0.0)
             previous = math.nan
             for tick, sample_ns, on_time in self.ticks:
                 latency = self.latency_by_stamp.get(sample_ns, math.nan) if sample_ns else math.nan
