@@ -58,13 +58,14 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
                                 lockstep_composed_low_latency_refused="refused: no device")
     bench["goals"] = check_goals(bench)
     table = format_table(bench).splitlines()
-    low = "controller holding a 0 us CPU wake-up latency limit (system's: 2000000000 us)"
-    assert f"lockstep ROS graph, {low}: 1.40x real time" in table
+    low = "with a 0 us CPU wake-up latency limit held by nmpc_controller"
+    assert f"lockstep ROS graph {low}: 1.40x real time" in table
     assert f"lockstep, composed, {low}: not measured (refused: no device)" in table
-    assert any(line.startswith(f"realtime graph, simulation preset, {low} (200 Hz)")
+    assert any(line.startswith(f"realtime graph, simulation preset {low} (200 Hz)")
                and line.endswith("deadline misses 7 of 12000 in 60 s") for line in table)
     assert (f"realtime graph, simulation preset, composed, {low}: not measured "
             "(refused: no permission)") in table
+    assert "the system's CPU wake-up latency limit in the other runs: 2000000000 us" in table
     # the goal is checked on the graph as the machine comes, not on the low-latency runs
     misses = next(g for g in bench["goals"] if g["goal"] == "realtime.deadline_misses")
     assert misses["measured"] == 100

@@ -25,6 +25,7 @@ from traction_control.errors import TractionError
 
 DEVICE = Path("/dev/cpu_dma_latency")
 MAX_US = 1_000_000  # [us] limits beyond a second ask for nothing a controller needs
+LOW_LATENCY_US = 0  # [us] the limit ``traction bench`` measures the graph with, too
 _FORMAT = "=i"      # the kernel reads a native 32-bit signed integer
 
 

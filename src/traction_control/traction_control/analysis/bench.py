@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from traction_control.analysis.metrics import compute_metrics
 from traction_control.control.nmpc import TractionController
+from traction_control.cpu_latency import LOW_LATENCY_US
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
 
@@ -189,11 +190,10 @@ def format_table(bench: dict[str, Any]) -> str:
                      f"{100 * b['rmse_relative_difference']:.1f} %")
     cl = bench["closed_loop"]
     lines.append(f"in-process loop: {cl['inprocess_realtime_factor']:.2f}x real time")
-    latency = bench.get("cpu_wakeup_latency_system_us")
-    low = f"controller holding a 0 us CPU wake-up latency limit (system's: {latency} us)"
+    low = f"with a {LOW_LATENCY_US} us CPU wake-up latency limit held by nmpc_controller"
     for key, what in (("lockstep", "lockstep ROS graph"),
                       ("lockstep_composed", "lockstep ROS graph, stack composed in one process"),
-                      ("lockstep_low_latency", f"lockstep ROS graph, {low}"),
+                      ("lockstep_low_latency", f"lockstep ROS graph {low}"),
                       ("lockstep_composed_low_latency", f"lockstep, composed, {low}")):
         if cl.get(f"{key}_refused"):
             lines.append(f"{what}: not measured ({cl[f'{key}_refused']})")
@@ -201,7 +201,7 @@ def format_table(bench: dict[str, Any]) -> str:
             lines.append(f"{what}: {cl[f'{key}_realtime_factor']:.2f}x real time")
     for key, what in (("realtime", "simulation preset"), ("realtime_experiment",
                                                             "experiment preset"),
-                      ("realtime_low_latency", f"simulation preset, {low}"),
+                      ("realtime_low_latency", f"simulation preset {low}"),
                       ("realtime_composed_low_latency", f"simulation preset, composed, {low}")):
         rt = bench.get(key)
         if rt and "refused" in rt:
@@ -212,6 +212,9 @@ def format_table(bench: dict[str, Any]) -> str:
                          f"{rt['latency_ms']['p99']:.2f} ms, deadline misses "
                          f"{rt['deadline_misses']} of {rt.get('deadline_ticks')} in "
                          f"{rt['duration_s']:.0f} s")
+    if bench.get("cpu_wakeup_latency_system_us") is not None:
+        lines.append(f"the system's CPU wake-up latency limit in the other runs: "
+                     f"{bench['cpu_wakeup_latency_system_us']} us")
     lines.append("goals:")
     for g in bench["goals"]:
         lines.append(f"  {g['goal']:40s} {g['target']:>10s}  measured {g['measured']}  "

@@ -22,14 +22,13 @@ from typing import Any
 
 import yaml
 
-from traction_control.cpu_latency import CpuLatencyError, system_limit_us
+from traction_control.cpu_latency import LOW_LATENCY_US, CpuLatencyError, system_limit_us
 from traction_control.graph.demo import run_configuration
 from traction_control.graph.session import GraphSpec
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup
 
 
-LOW_LATENCY_US = 0  # [us] the CPU wake-up latency limit of the low-latency runs
 RUNS = (  # key in the result: timing mode, preset, composed stack, wake-up latency limit [us]
     ("lockstep", "lockstep", "simulation", False, None),
     ("lockstep_composed", "lockstep", "simulation", True, None),
