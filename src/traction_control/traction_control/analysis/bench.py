@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -211,7 +212,9 @@ def format_table(bench: dict[str, Any]) -> str:
                          f"latency median {rt['latency_ms']['median']:.2f} ms, p99 "
                          f"{rt['latency_ms']['p99']:.2f} ms, deadline misses "
                          f"{rt['deadline_misses']} of {rt.get('deadline_ticks')} in "
-                         f"{rt['duration_s']:.0f} s")
+                         f"{rt['duration_s']:.0f} s"
+                         + ("" if rt.get("host_steal_ms") is None
+                            else f" (host steal {rt['host_steal_ms']:.0f} ms)"))
     if bench.get("cpu_wakeup_latency_system_us") is not None:
         lines.append(f"the system's CPU wake-up latency limit in the other runs: "
                      f"{bench['cpu_wakeup_latency_system_us']} us")
@@ -220,3 +223,15 @@ def format_table(bench: dict[str, Any]) -> str:
         lines.append(f"  {g['goal']:40s} {g['target']:>10s}  measured {g['measured']}  "
                      f"{g['note']}")
     return "\n".join(lines)
+
+
+def host_steal_s() -> float | None:
+    """CPU time the hypervisor has taken from this machine's CPUs since boot, summed over the
+    CPUs [s] (``steal`` of /proc/stat's ``cpu`` line); None where it cannot be read. Whole
+    milliseconds of it inside a 5 ms control period stall the graph whatever it does."""
+    try:
+        with open("/proc/stat", encoding="ascii") as stream:
+            fields = stream.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None

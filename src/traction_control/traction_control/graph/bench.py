@@ -10,6 +10,9 @@
   again with nmpc_controller holding a CPU wake-up latency limit of 0 us
   (``cpu_wakeup_latency_us``, :mod:`traction_control.cpu_latency`), as ``*_low_latency``;
   where the request was refused, the entry says why instead of giving figures.
+
+Each realtime entry has ``host_steal_ms``: the CPU time the hypervisor took from this
+virtual machine during the run (from /proc/stat), which no setting of the graph avoids.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import Any
 
 import yaml
 
+from traction_control.analysis.bench import host_steal_s
 from traction_control.cpu_latency import LOW_LATENCY_US, CpuLatencyError, system_limit_us
 from traction_control.graph.demo import run_configuration
 from traction_control.graph.session import GraphSpec
@@ -82,7 +86,11 @@ def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
             **spec.overrides, "nmpc_controller": {
                 **spec.overrides.get("nmpc_controller", {}),
                 "cpu_wakeup_latency_us": latency_us}})
+    steal_before = host_steal_s()
     run = dict(run_configuration(spec, out))
+    steal_after = host_steal_s()
+    if steal_before is not None and steal_after is not None:
+        run["host_steal_s"] = steal_after - steal_before
     if latency_us is not None:
         with open(out / "diagnostics.json", encoding="utf-8") as stream:
             held = json.load(stream).get("nmpc_controller", {}).get("cpu_wakeup_latency", "")
@@ -102,4 +110,7 @@ def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:
             "deadline_ticks": run.get("deadline_ticks"),
             "duration_s": run.get("wall_time_s"),
             "rate_hz": 1.0 / Setup.load(preset=preset).controller.horizon.step_s,
-            "peak_slip_fr": run.get("peak_slip_fr")}
+            "peak_slip_fr": run.get("peak_slip_fr"),
+            "host_steal_ms": None if run.get("host_steal_s") is None
+            else 1e3 * run["host_steal_s"]}
+
