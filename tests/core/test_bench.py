@@ -56,6 +56,8 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
                                          host_steal_ms=40.0)
     bench["realtime_composed_low_latency"] = {"refused": "refused: no permission"}
     bench["cpu_wakeup_latency_system_us"] = 2000000000
+    bench["wakeup"] = {"pause_ms": 1.0, "samples": 2000, "busy_us": 5.0, "sleep_us": 84.0,
+                       "sleep_low_latency_us": 9.25}
     bench["closed_loop"].update(lockstep_low_latency_realtime_factor=1.4,
                                 lockstep_composed_low_latency_realtime_factor=None,
                                 lockstep_composed_low_latency_refused="refused: no device")
@@ -70,6 +72,8 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
     assert (f"realtime graph, simulation preset, composed, {low}: not measured "
             "(refused: no permission)") in table
     assert "the system's CPU wake-up latency limit in the other runs: 2000000000 us" in table
+    assert ("one publish after a 1 ms pause (median of 2000): busy-waiting 5.0 us, sleeping "
+            "84.0 us, sleeping with a 0 us wake-up limit 9.2 us") in table
     # the goal is checked on the graph as the machine comes, not on the low-latency runs
     misses = next(g for g in bench["goals"] if g["goal"] == "realtime.deadline_misses")
     assert misses["measured"] == 100

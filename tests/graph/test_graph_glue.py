@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import csv
+import os
 import dataclasses
 import math
 from pathlib import Path
@@ -15,10 +16,12 @@ from rclpy.exceptions import InvalidParameterValueException  # noqa: F401  (rclp
 from traction_control.control.predictor import DelayPredictor
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.command import TorqueCommand
+from traction_control.cpu_latency import DEVICE, system_limit_us
 from traction_control.errors import FrictionMapError
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import PreviewSampler
+from traction_control.graph.bench import wakeup_cost
 from traction_control.graph.topology import (ALL_NODES, GRAPH, NODES, TOOLS, expected_matches,
                                              markdown_table)
 from traction_control.model.plant import Plant
@@ -285,3 +288,18 @@ def test_actuation_interval_applies_a_command_from_its_arrival() -> None:
     interval.override(0.0)
     interval.close(lambda n, torque: pieces.append((n, torque)))
     assert pieces == [(10, 0.0)]
+
+
+def test_the_wakeup_cost_is_measured_three_ways_and_leaves_no_request_behind() -> None:
+    writable = os.access(DEVICE, os.W_OK)
+    before = system_limit_us() if writable else None
+    environment = dict(os.environ)
+    cost = wakeup_cost(samples=50)
+    assert dict(os.environ) == environment  # joined the isolated domain's settings, and back
+    assert cost["samples"] == 50 and cost["pause_ms"] == 1.0
+    for key in ("busy_us", "sleep_us") + (("sleep_low_latency_us",) if writable else ()):
+        assert math.isfinite(cost[key]) and 0.0 < cost[key] < 1e5, (key, cost)
+    if writable:
+        assert system_limit_us() == before  # the request ended with the measurement
+    else:
+        assert cost["sleep_low_latency_us"] is None and str(DEVICE) in cost["refused"]

@@ -215,6 +215,14 @@ def format_table(bench: dict[str, Any]) -> str:
                          f"{rt['duration_s']:.0f} s"
                          + ("" if rt.get("host_steal_ms") is None
                             else f" (host steal {rt['host_steal_ms']:.0f} ms)"))
+    wake = bench.get("wakeup")
+    if wake:
+        low_us = wake.get("sleep_low_latency_us")
+        lines.append(f"one publish after a {wake['pause_ms']:g} ms pause (median of "
+                     f"{wake['samples']}): busy-waiting {wake['busy_us']:.1f} us, sleeping "
+                     f"{wake['sleep_us']:.1f} us, sleeping with a {LOW_LATENCY_US} us wake-up "
+                     "limit " + (f"{low_us:.1f} us" if low_us is not None
+                                 else f"not measured ({wake.get('refused')})"))
     if bench.get("cpu_wakeup_latency_system_us") is not None:
         lines.append(f"the system's CPU wake-up latency limit in the other runs: "
                      f"{bench['cpu_wakeup_latency_system_us']} us")

@@ -11,6 +11,8 @@
   (``cpu_wakeup_latency_us``, :mod:`traction_control.cpu_latency`), as ``*_low_latency``;
   where the request was refused, the entry says why instead of giving figures.
 
+``wakeup`` is what a sleep costs the next message here (:func:`wakeup_cost`).
+
 Each realtime entry has ``host_steal_ms``: the CPU time the hypervisor took from this
 virtual machine during the run (from /proc/stat), which no setting of the graph avoids.
 """
@@ -19,16 +21,26 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import secrets
 import tempfile
+import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
+import numpy as np
+import rclpy
 import yaml
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Header
 
 from traction_control.analysis.bench import host_steal_s
-from traction_control.cpu_latency import LOW_LATENCY_US, CpuLatencyError, system_limit_us
+from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
+                                          system_limit_us)
 from traction_control.graph.demo import run_configuration
-from traction_control.graph.session import GraphSpec
+from traction_control.graph.session import (GraphSpec, isolated_environment, join_environment,
+                                            restore_environment)
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup
 
@@ -67,7 +79,8 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview") -> dic
             runs[key] = _run(spec, Path(tmp) / key, latency)
     closed_loop: dict[str, Any] = {"lockstep_wall_s": runs["lockstep"].get("wall_time_s")}
     out: dict[str, Any] = {"closed_loop": closed_loop,
-                           "cpu_wakeup_latency_system_us": system_latency}
+                           "cpu_wakeup_latency_system_us": system_latency,
+                           "wakeup": wakeup_cost()}
     for key, mode, preset, _, _ in RUNS:
         if mode == "lockstep":
             closed_loop[f"{key}_realtime_factor"] = runs[key].get("realtime_factor")
@@ -114,3 +127,47 @@ def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:
             "host_steal_ms": None if run.get("host_steal_s") is None
             else 1e3 * run["host_steal_s"]}
 
+
+def wakeup_cost(samples: int = 2000, pause_s: float = 1e-3) -> dict[str, Any]:
+    """Median wall time of one rclpy publish of an empty std_msgs/Header (no subscriber) [us],
+    each after a pause of ``pause_s``: busy-waiting (``busy_us``), sleeping (``sleep_us``),
+    and sleeping while a ``LOW_LATENCY_US`` wake-up latency limit is held
+    (``sleep_low_latency_us``; None with ``refused`` when it cannot be held). Every node
+    sleeps between its messages, so ``sleep_us`` is what each message pays on this machine."""
+    domain_id = 1 + secrets.randbelow(101)
+    saved = join_environment(isolated_environment(domain_id))  # loopback discovery only
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    out: dict[str, Any] = {"pause_ms": pause_s * 1e3, "samples": samples}
+    try:
+        node = Node("wakeup_cost", context=context)
+        publisher = node.create_publisher(Header, "wakeup_cost", 10)
+        message = Header()
+
+        def median_us(pause: Callable[[], None]) -> float:
+            times = []
+            for _ in range(samples):
+                start = time.perf_counter()
+                publisher.publish(message)
+                times.append(time.perf_counter() - start)
+                pause()
+            return float(np.median(times) * 1e6)
+
+        def busy() -> None:
+            end = time.perf_counter() + pause_s
+            while time.perf_counter() < end:
+                pass
+
+        out["busy_us"] = median_us(busy)
+        out["sleep_us"] = median_us(lambda: time.sleep(pause_s))
+        try:
+            with CpuLatencyRequest(LOW_LATENCY_US):
+                out["sleep_low_latency_us"] = median_us(lambda: time.sleep(pause_s))
+        except CpuLatencyError as exc:
+            out.update(sleep_low_latency_us=None, refused=str(exc))
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+        restore_environment(saved)
+    return out

@@ -108,6 +108,31 @@ def run_parameters(spec: GraphSpec, out_dir: Path) -> dict[str, Any]:
     return data
 
 
+JOIN_VARIABLES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY",
+                  *PROFILE_VARIABLES)
+
+
+def join_environment(env: Mapping[str, str]) -> dict[str, str | None]:
+    """Give this process ``env``'s discovery settings (for an rclpy context of its own on the
+    run's domain); returns the values they replaced, for :func:`restore_environment`."""
+    saved = {k: os.environ.get(k) for k in JOIN_VARIABLES}
+    for key in JOIN_VARIABLES:
+        if key in env:
+            os.environ[key] = env[key]
+        else:
+            os.environ.pop(key, None)
+    return saved
+
+
+def restore_environment(saved: Mapping[str, str | None]) -> None:
+    """Undo :func:`join_environment`."""
+    for key, value in saved.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+
+
 class GraphSession:
     """Starts the nodes of one run and stops them again.
 
@@ -160,14 +185,7 @@ class GraphSession:
         if self.spec.record:
             bag_recording.start_recorder(self.processes, self.spec, self.out_dir, env,
                                          [base, params])
-        keys = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY",
-                *PROFILE_VARIABLES)
-        self._saved_env = {k: os.environ.get(k) for k in keys}
-        for key in keys:
-            if key in env:
-                os.environ[key] = env[key]
-            else:
-                os.environ.pop(key, None)
+        self._saved_env = join_environment(env)
         self.monitor = GraphMonitor(self.domain_id, v2x=self.spec.v2x)
 
     def wait_ready(self) -> None:
@@ -276,11 +294,7 @@ class GraphSession:
             if self.monitor is not None:
                 self.monitor.close()
                 self.monitor = None
-            for key, value in self._saved_env.items():  # the caller's environment again
-                if value is None:
-                    os.environ.pop(key, None)
-                else:
-                    os.environ[key] = value
+            restore_environment(self._saved_env)  # the caller's environment again
             self._saved_env = {}
 
 
