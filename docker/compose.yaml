@@ -18,6 +18,9 @@
 # /powertrain/state and /driver/torque_request and publishes /powertrain/torque_command.
 # Settings: ROS_DOMAIN_ID, TRACTION_SCENARIO ('' on a vehicle: no scenario), TRACTION_PARAMS
 # (a parameter file mounted into the containers, default the image's own).
+# Low wake-up latency (README, Performance): a parameter file with nmpc_controller's
+# cpu_wakeup_latency_us: 0, and `devices: [/dev/cpu_dma_latency]` on its service (not tried
+# here: no Docker engine on the development machine).
 x-traction: &traction
   image: traction-control:latest
   build:

@@ -137,10 +137,11 @@ def stage_sensitivities(m: InternalModelParams, ts: float, h: float,
     Jacobians J_x, J_u are formed once and the interval's are A <- J_x A, B <- J_x B + J_u.
 
     The values are those of differentiating the interval's expression (equal to round-off,
-    tested); the generated code has fewer operations (7 500 against 10 200 per stage for
-    the linearisation of the fast RTI with dense A, B; products restricted to A's and B's
-    structural nonzeros save another 300 per substep), because the substep's Jacobian is
-    sparse and cheaper to form than pushing every direction through it. The
+    tested); the generated code has fewer operations (CasADi's ``n_instructions`` at the
+    simulation preset: 1 600 per substep, 8 000 per stage, against 10 100 for the Jacobians
+    of the whole interval; the products over A's and B's structural non-zeros only, 300 per
+    substep fewer than dense ones), because the substep's Jacobian is sparse and cheaper to
+    form than pushing every direction through it. The
     returned Function is MX calling one SX substep function ``round(ts / h)`` times, so
     generated code holds that substep once (it runs about 6 % faster than the same
     operations inlined five times, measured in the fast RTI's preparation).
