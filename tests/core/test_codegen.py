@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -9,6 +11,8 @@ import pytest
 from traction_control.control import codegen
 from traction_control.control.nmpc import make_model
 from traction_control.control.ocp import TractionOcp
+from traction_control.errors import SolverError
+from traction_control.model.plant import BATCHES, plant_functions
 
 
 def _fun(scale: float) -> ca.Function:
@@ -50,3 +54,35 @@ def test_compiled_ocp_equals_the_virtual_machine(setup_experiment) -> None:
                         np.tile([0.3, 0.5, 0.04, 0.06, 3400.0, 3500.0], compiled.dims.n)])
     for a, b in zip(compiled.fn["linearise"](w, p), vm.fn["linearise"](w, p)):
         assert float(ca.norm_inf(a - b)) <= 1e-9 * max(1.0, float(ca.norm_inf(b)))
+
+
+def test_native_calls_equal_casadi_external_to_the_bit(setup) -> None:
+    native, origin = plant_functions(setup.vehicle, 5e-4)
+    library = Path(origin.split(":", 1)[1])
+    rng = np.random.default_rng(7)
+    y = np.concatenate([[8.0, 3.0], rng.uniform(20.0, 30.0, 4), rng.uniform(-0.05, 0.1, 4),
+                        [300.0, 1.0]])
+    mu = rng.uniform(0.2, 1.0, 4)
+    for name, args in (("plant_substep", (y, 250.0, mu)),
+                       (f"plant_steps_{BATCHES[0]}", (y, rng.uniform(0, 400, BATCHES[0]), mu)),
+                       ("plant_outputs", (y, 250.0, mu))):
+        ours = native[name](*args)
+        theirs = ca.external(name, str(library))(*args)
+        ours = ours if isinstance(ours, tuple) else (ours,)
+        theirs = theirs if isinstance(theirs, tuple) else (theirs,)
+        assert len(ours) == len(theirs)
+        for a, b in zip(ours, theirs):
+            assert a.shape == b.shape and np.array_equal(a, np.asarray(b)), name
+    with pytest.raises(SolverError, match="plant_substep: an argument of 3 values for an "
+                                          r"input of shape \(12, 1\)"):
+        native["plant_substep"](np.zeros(3), 0.0, mu)
+    with pytest.raises(SolverError, match="2 arguments for 3 inputs"):
+        native["plant_substep"](y, 0.0)
+
+
+def test_native_calls_refuse_sparse_inputs(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("TRACTION_CACHE_DIR", str(tmp_path))
+    x = ca.SX.sym("x", ca.Sparsity.diag(2))
+    with pytest.raises(SolverError, match="sparse_in: input 0 is sparse"):
+        codegen.compile_functions([ca.Function("sparse_in", [x], [ca.sum1(ca.sum2(x))])],
+                                  "sparse", native=True)

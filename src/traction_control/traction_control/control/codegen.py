@@ -21,10 +21,11 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import casadi as ca
 
+from traction_control.control.native_function import NativeFunction
 from traction_control.errors import SolverError
 
 COMPILER_FLAGS = ("-O1", "-fPIC", "-shared")
@@ -77,9 +78,14 @@ def library_key(source: str, cc: str, flags: Sequence[str] = ()) -> str:
     return digest.hexdigest()[:24]
 
 
-def compile_functions(functions: Sequence[ca.Function], name: str, *,
-                      use_codegen: bool = True) -> tuple[dict[str, ca.Function], str]:
+def compile_functions(functions: Sequence[ca.Function], name: str, *, use_codegen: bool = True,
+                      native: bool = False) -> tuple[dict[str, Any], str]:
     """Compiled versions of ``functions`` (by their names), and where they came from.
+
+    Args:
+        native: call the compiled code directly (:class:`~traction_control.control.
+            native_function.NativeFunction`: NumPy in and out, dense inputs and outputs,
+            no symbolic use) instead of through ``ca.external``.
 
     Returns:
         (functions by name, origin) with origin ``"compiled:<path>"``, ``"cache:<path>"``
@@ -99,6 +105,8 @@ def compile_functions(functions: Sequence[ca.Function], name: str, *,
             _warned_no_compiler = True
         return by_name, "vm"
     library, origin = compiled_library(generate_source(functions, name), name, cc)
+    if native:
+        return {n: NativeFunction(library, f) for n, f in by_name.items()}, origin
     return {n: ca.external(n, str(library)) for n in by_name}, origin
 
 

@@ -121,12 +121,12 @@ def plant_rhs(y: Any, torque_in: Any, mu: Any, vehicle: VehicleParams,
     return dy, ca.vertcat(*force), accel, ca.vertcat(*fz), torque
 
 
-_FUNCTIONS: dict[tuple[VehicleParams, float, bool], tuple[dict[str, ca.Function], str]] = {}
+_FUNCTIONS: dict[tuple[VehicleParams, float, bool], tuple[dict[str, Any], str]] = {}
 BATCHES = (10, 50)  # plant_steps_<n>: one control step of either preset at 0.5 ms
 
 
 def plant_functions(vehicle: VehicleParams, dt: float,
-                    use_codegen: bool = True) -> tuple[dict[str, ca.Function], str]:
+                    use_codegen: bool = True) -> tuple[dict[str, Any], str]:
     """Compiled ``plant_substep`` (y, T_in, mu) -> y+ (RK4 over dt), ``plant_steps_<n>``
     (y, T_in[n], mu) -> y after each of n substeps (the same substep, accumulated), and
     ``plant_outputs`` (y, T_in, mu) -> (delivered torque, motor speed, acceleration,
@@ -155,7 +155,7 @@ def plant_functions(vehicle: VehicleParams, dt: float,
             batches.append(ca.Function(f"plant_steps_{n}", [y0, t_seq, mu_mx],
                                        [step.mapaccum(n)(y0, t_seq, ca.repmat(mu_mx, 1, n))]))
         _FUNCTIONS[key] = compile_functions([step, *batches, outputs], "plant",
-                                            use_codegen=use_codegen)
+                                            use_codegen=use_codegen, native=True)
     return _FUNCTIONS[key]
 
 
@@ -268,8 +268,8 @@ class Plant:
             torque, motor_speed, accel, fz, force = self._fn["plant_outputs"](
                 self.y, self._torque_input, mu)
             self._outputs = PlantOutputs(
-                motor_torque_nm=float(torque), motor_speed_radps=float(motor_speed),
-                accel_mps2=float(accel), fz_n=np.asarray(fz).ravel(),
+                motor_torque_nm=_scalar(torque), motor_speed_radps=_scalar(motor_speed),
+                accel_mps2=_scalar(accel), fz_n=np.asarray(fz).ravel(),
                 force_n=np.asarray(force).ravel(), mu=mu)
         return self._outputs
 
@@ -292,6 +292,11 @@ class Plant:
     def radius_m(self) -> float:
         """Rolling radius [m]."""
         return self._r
+
+
+def _scalar(value: Any) -> float:
+    """A 1x1 result (DM from the virtual machine, array from the compiled code) as a float."""
+    return float(np.asarray(value).reshape(-1)[0])
 
 
 def true_slip_ratio(omega: np.ndarray, speed_mps: float, radius_m: float) -> np.ndarray:
