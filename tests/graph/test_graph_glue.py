@@ -192,26 +192,28 @@ def test_parameter_specs_refuse_out_of_range_wrong_type_and_unknown_choices() ->
 
 def test_timing_stats_percentiles_and_deadlines(tmp_path: Path) -> None:
     stats = TimingStats(0.005)
+    ticks = 50.0 + np.arange(0.0, 0.1, 0.005) + 0.0002 * (np.arange(20) % 2)
     for k in range(100):
-        stats.published(k)
+        stats.published(k, float(ticks[k]) if k < 20 else None)
     sent = {k: stats._published[k] for k in range(100)}
     for k in range(100):
         stats.command(k, sent[k] + 0.001 * (1 + k % 10))
-    stats.applied(100, on_time=True)  # the first command can come before the first tick
-    for k, tick in enumerate(np.arange(0.0, 0.1, 0.005) + 0.0002 * (np.arange(20) % 2)):
-        stats.tick(float(tick) + 50.0)
+    for k, tick in enumerate(ticks):
+        stats.tick(float(tick))
         stats.applied(k, on_time=k % 4 != 0)
     summary = stats.summary()
     assert summary["latency_ms_p50"] == pytest.approx(5.5)
     assert summary["latency_ms_max"] == pytest.approx(10.0)
-    assert summary["deadline_misses"] == 5 and summary["deadline_ticks"] == 21
+    assert summary["deadline_misses"] == 5 and summary["deadline_ticks"] == 20
     assert summary["jitter_ms_p99"] == pytest.approx(0.2, abs=1e-9)
     stats.write_csv(tmp_path / "timing.csv")
     rows = list(csv.DictReader((tmp_path / "timing.csv").open(encoding="utf-8")))
-    ticks = [float(r["tick_s"]) for r in rows]
-    assert math.isnan(ticks[0]) and ticks[1] == 0.0  # counted from the first tick
-    assert ticks[2:] == pytest.approx([0.005 * k + 0.0002 * (k % 2) for k in range(1, 20)])
-    assert [r["on_time"] for r in rows[1:5]] == ["0", "1", "1", "1"]
+    assert len(rows) == 20  # one per sample, timed by when it went out (its tick)
+    assert [float(r["tick_s"]) for r in rows] == pytest.approx(list(ticks - ticks[0]))
+    assert math.isnan(float(rows[0]["interval_ms"]))
+    assert [float(r["interval_ms"]) for r in rows[1:4]] == pytest.approx([5.2, 4.8, 5.2])
+    assert [r["on_time"] for r in rows[:5]] == ["0", "1", "1", "1", "0"]
+    assert [float(r["latency_ms"]) for r in rows[:3]] == pytest.approx([1.0, 2.0, 3.0])
 
 
 def test_topology_names_every_node_and_matches_are_consistent() -> None:

@@ -26,18 +26,20 @@ class TimingStats:
 
     def __init__(self, step_s: float) -> None:
         self.step_s = step_s
-        self._published: dict[int, float] = {}
+        self._published: dict[int, float] = {}  # awaiting their command
+        self._sent_at: dict[int, float] = {}    # every sample's publication [s]
         self.latency_by_stamp: dict[int, float] = {}
         self.latencies_s: list[float] = []
         self.intervals_s: list[float] = []
         self._last_tick: float | None = None
         self.on_time = 0
         self.misses = 0
-        self.ticks: list[tuple[float, int | None, bool]] = []  # (monotonic, sample ns, on time)
+        self.closed: list[tuple[int | None, bool]] = []  # (sample ns, on time), in order
 
-    def published(self, stamp_ns: int) -> None:
-        """A sample went out now."""
-        self._published[stamp_ns] = time.monotonic()
+    def published(self, stamp_ns: int, now: float | None = None) -> None:
+        """A sample went out (at its tick) at ``now`` (monotonic [s]; default: now)."""
+        self._published[stamp_ns] = self._sent_at[stamp_ns] = (
+            time.monotonic() if now is None else now)
 
     def command(self, stamp_ns: int, now: float) -> None:
         """The command for ``stamp_ns`` arrived at ``now`` (monotonic [s])."""
@@ -53,9 +55,9 @@ class TimingStats:
         self._last_tick = now
 
     def applied(self, sample_ns: int | None, on_time: bool) -> None:
-        """At a tick: was the command for the previous sample ``sample_ns`` there?"""
-        self.ticks.append((math.nan if self._last_tick is None else self._last_tick,
-                           sample_ns, on_time))
+        """Sample ``sample_ns`` is closed: with its own command (``on_time``), or at the next
+        tick without it (a deadline miss)."""
+        self.closed.append((sample_ns, on_time))
         if on_time:
             self.on_time += 1
         else:
@@ -78,15 +80,19 @@ class TimingStats:
                 "commands_timed": int(lat.size)}
 
     def write_csv(self, path: Path) -> None:
-        """One row per tick: time, interval, the sample it closed, on time, its latency."""
+        """One row per sample, in order: when it went out (its tick, from the first sample's
+        [s]), the time since the previous sample went out [ms], its stamp [s], whether its
+        command came before the next tick, and its latency [ms] (NaN: no command)."""
         with open(path, "w", newline="", encoding="utf-8") as stream:
             writer = csv.writer(stream)
             writer.writerow(("tick_s", "interval_ms", "sample_time_s", "on_time", "latency_ms"))
-            # the first sample's command can come before the first tick (no tick time)
-            start = next((t for t, _, _ in self.ticks if math.isfinite(t)), 0.0)
+            sent = [self._sent_at.get(ns, math.nan) if ns is not None else math.nan
+                    for ns, _ in self.closed]
+            start = next((t for t in sent if math.isfinite(t)), 0.0)
             previous = math.nan
-            for tick, sample_ns, on_time in self.ticks:
-                latency = self.latency_by_stamp.get(sample_ns, math.nan) if sample_ns else math.nan
+            for (sample_ns, on_time), tick in zip(self.closed, sent):
+                latency = (math.nan if sample_ns is None   # stamp 0 is the first sample's
+                           else self.latency_by_stamp.get(sample_ns, math.nan))
                 writer.writerow((f"{tick - start:.6f}", f"{(tick - previous) * 1e3:.3f}",
                                  f"{(sample_ns or 0) * 1e-9:.6f}", int(on_time),
                                  f"{latency * 1e3:.3f}"))
