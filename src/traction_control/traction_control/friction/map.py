@@ -67,7 +67,7 @@ class FrictionMap:
         out = np.full((2, d.size), self.default_mu)
         if self._starts.size:
             idx = np.searchsorted(self._starts, d, side="right") - 1
-            inside = (idx >= 0) & (d < self._ends[np.clip(idx, 0, None)])
+            inside = (idx >= 0) & (d < self._ends[np.maximum(idx, 0)])  # np.clip: 20x slower
             out[:, inside] = self._mu[:, idx[inside]]
         return out
 
