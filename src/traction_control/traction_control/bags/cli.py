@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -80,6 +81,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"\nreplayed {stats.messages} messages ({stats.loops} pass(es), "
               f"{stats.bag_span_s:.3f} s of bag time) in {stats.wall_s:.2f} s")
+    if stats.unacknowledged:
+        print("traction replay: warning: the last messages of "
+              f"{', '.join(stats.unacknowledged)} were not acknowledged by every subscriber "
+              "before the end", file=sys.stderr)
     return 0
 
 

@@ -18,6 +18,7 @@ from typing import Callable, Iterable
 
 import rclpy
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -33,6 +34,7 @@ from traction_control.nodes.runtime import spin_for
 
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 _SLEEP_SLICE_S = 0.02  # [s] longest sleep between checks (Ctrl-C stays responsive)
+FLUSH_TIMEOUT_S = 2.0  # [s] at the end, wait this long for the last reliable messages' acks
 
 
 class ReplayNode:
@@ -84,6 +86,18 @@ class ReplayNode:
         """Process callbacks for ``seconds`` of wall time."""
         spin_for(self.executor, seconds, _SLEEP_SLICE_S)
 
+    def flush(self, timeout_s: float = FLUSH_TIMEOUT_S) -> list[str]:
+        """Wait until the subscribers have acknowledged every reliable message (the last
+        ones would be lost with the publisher otherwise); returns the topics still
+        unacknowledged after ``timeout_s`` [s] in all."""
+        deadline = time.monotonic() + timeout_s
+        pending = []
+        for topic, publisher in self.publishers.items():
+            left = max(deadline - time.monotonic(), 0.0)
+            if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * NS_PER_S))):
+                pending.append(topic)
+        return pending
+
     def close(self) -> None:
         """Leave the domain."""
         self.executor.shutdown()
@@ -100,12 +114,15 @@ class ReplayStats:
         loops: passes through the bag.
         bag_span_s: bag time covered by one pass [s].
         wall_s: wall time of the replay [s].
+        unacknowledged: reliable topics whose last messages no subscriber had acknowledged
+            when the replay ended (after waiting ``FLUSH_TIMEOUT_S``).
     """
 
     messages: int = 0
     loops: int = 0
     bag_span_s: float = 0.0
     wall_s: float = 0.0
+    unacknowledged: list[str] = dataclasses.field(default_factory=list)
 
 
 def select_topics(bag: Bag, wanted: Iterable[str] | None) -> list[str]:
@@ -157,6 +174,7 @@ def replay(path: str, *, rate: float = 1.0, topics_: Iterable[str] | None = None
                 stats.loops += 1
                 if not loop or stats.messages == 0:
                     break
+            stats.unacknowledged = node.flush()
         finally:
             stats.wall_s = time.monotonic() - started
             node.close()
