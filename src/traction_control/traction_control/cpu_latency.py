@@ -87,6 +87,11 @@ class CpuLatencyRequest:
         self.close()
 
 
+def held_report(max_us: int) -> str:
+    """How a node reports a held request on /diagnostics (``cpu_wakeup_latency``)."""
+    return f"held at {max_us} us"
+
+
 def system_limit_us(device: Path = DEVICE) -> int:
     """The limit in force now, over every process's request [us] (the kernel's default,
     2 000 000 000, when nobody asks for one).

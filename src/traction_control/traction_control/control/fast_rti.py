@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from traction_control.control.codegen import compiled_library, compiler, generate_source
+from traction_control.control.native_function import DOUBLE_P, double_pointer
 from traction_control.control.ocp import TractionOcp
 from traction_control.control.solution import SolveResult
 from traction_control.errors import SolverError
@@ -39,7 +40,6 @@ from traction_control.model.internal import P, U, X
 HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 QP_SOLVERS = {"hpipm": 0, "condensed": 1}
 _C_SOURCES = ("rti_step.c", "qp_condensed.c")
-_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
 def _functions(ocp: TractionOcp) -> list[ca.Function]:
@@ -127,16 +127,16 @@ class FastRtiSolver:
         self.library_path, self.origin = compiled_library(sources, name, cc, flags)
         lib = ctypes.CDLL(str(self.library_path), mode=os.RTLD_LOCAL)
         lib.rti_create.restype = ctypes.c_void_p
-        lib.rti_create.argtypes = [ctypes.c_int, _DOUBLE_P, _DOUBLE_P, ctypes.c_double,
+        lib.rti_create.argtypes = [ctypes.c_int, DOUBLE_P, DOUBLE_P, ctypes.c_double,
                                    ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
                                    ctypes.c_double, ctypes.c_int]
         lib.rti_free.argtypes = [ctypes.c_void_p]
         lib.rti_prepare.restype = ctypes.c_int
-        lib.rti_prepare.argtypes = [ctypes.c_void_p, ctypes.c_double, _DOUBLE_P, _DOUBLE_P,
-                                    _DOUBLE_P, ctypes.c_int]
+        lib.rti_prepare.argtypes = [ctypes.c_void_p, ctypes.c_double, DOUBLE_P, DOUBLE_P,
+                                    DOUBLE_P, ctypes.c_int]
         lib.rti_feedback.restype = ctypes.c_int
-        lib.rti_feedback.argtypes = [ctypes.c_void_p, _DOUBLE_P, ctypes.c_double, _DOUBLE_P,
-                                     _DOUBLE_P, _DOUBLE_P, _DOUBLE_P]
+        lib.rti_feedback.argtypes = [ctypes.c_void_p, DOUBLE_P, ctypes.c_double, DOUBLE_P,
+                                     DOUBLE_P, DOUBLE_P, DOUBLE_P]
         self._lib = lib
         wt = ocp.weights
         weights = np.array([wt.slack, wt.torque, wt.integral])
@@ -144,9 +144,9 @@ class FastRtiSolver:
                                  [ocp.w_scale[ocp.u_index[0, U.torque_mod]],
                                   ocp.w_scale[ocp.u_index[0, U.eps_fl]]]])
         self.qp_solver = qp_solver
-        self._handle = lib.rti_create(d.n, _ptr(weights), _ptr(scales), float(torque_damping),
-                                      QP_SOLVERS[qp_solver], HPIPM_MODES[hpipm_mode],
-                                      int(iter_max), float(tol),
+        self._handle = lib.rti_create(d.n, double_pointer(weights), double_pointer(scales),
+                                      float(torque_damping), QP_SOLVERS[qp_solver],
+                                      HPIPM_MODES[hpipm_mode], int(iter_max), float(tol),
                                       float(mu0), qp_blocks(d.n, block_stages))
         if not self._handle:
             raise SolverError("rti_create failed (out of memory)")
@@ -157,7 +157,7 @@ class FastRtiSolver:
         self._p = np.zeros((d.n, P.size))
         self._x_in = np.zeros(X.size)
         # the buffers are filled in place, so their C pointers are taken once (2 us each)
-        self._ptrs = {name: _ptr(getattr(self, name))
+        self._ptrs = {name: double_pointer(getattr(self, name))
                       for name in ("_x", "_t", "_eps", "_info", "_p", "_x_in")}
         self.last_prepare_s = 0.0
         self.last_feedback_s = 0.0
@@ -255,8 +255,3 @@ class FastRtiSolver:
                            iterations=iterations, cost=float("nan"),
                            prepare_s=self.last_prepare_s, feedback_s=self.last_feedback_s)
 
-
-def _ptr(array: np.ndarray) -> "ctypes._Pointer[ctypes.c_double]":
-    if array.dtype != np.float64 or not array.flags["C_CONTIGUOUS"]:
-        raise SolverError("internal: arrays handed to the C solver must be contiguous float64")
-    return array.ctypes.data_as(_DOUBLE_P)

@@ -22,7 +22,14 @@ import numpy as np
 from traction_control.errors import SolverError
 
 _CASADI_INT = ctypes.c_longlong  # casadi_int of the generated code (long long int)
-_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+
+
+def double_pointer(array: np.ndarray) -> "ctypes._Pointer[ctypes.c_double]":
+    """The C pointer to ``array``'s data (contiguous float64 only)."""
+    if array.dtype != np.float64 or not array.flags["C_CONTIGUOUS"]:
+        raise SolverError("internal: arrays handed to C must be contiguous float64")
+    return array.ctypes.data_as(DOUBLE_P)
 
 
 class NativeFunction:
@@ -58,8 +65,8 @@ class NativeFunction:
         self._out_shapes = [template.size_out(i) for i in range(template.n_out())]
         self._inputs = [np.zeros(r * c) for r, c in self._in_shapes]
         self._outputs = [np.zeros(r * c) for r, c in self._out_shapes]
-        self._arg = (_DOUBLE_P * n_arg)(*(b.ctypes.data_as(_DOUBLE_P) for b in self._inputs))
-        self._res = (_DOUBLE_P * n_res)(*(b.ctypes.data_as(_DOUBLE_P) for b in self._outputs))
+        self._arg = (DOUBLE_P * n_arg)(*(double_pointer(b) for b in self._inputs))
+        self._res = (DOUBLE_P * n_res)(*(double_pointer(b) for b in self._outputs))
         self._iw = (_CASADI_INT * n_iw)()
         self._w = (ctypes.c_double * n_w)()
         function.restype = ctypes.c_int

@@ -37,10 +37,10 @@ from std_msgs.msg import Header
 
 from traction_control.analysis.bench import host_steal_s
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
-                                          system_limit_us)
+                                          held_report, system_limit_us)
 from traction_control.graph.demo import run_configuration
 from traction_control.graph.session import (GraphSpec, isolated_environment, join_environment,
-                                            restore_environment)
+                                            restore_environment, with_cpu_wakeup_latency)
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup
 
@@ -94,11 +94,7 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview") -> dic
 def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
     """One graph run; with ``latency_us``, nmpc_controller holds that wake-up latency limit
     (the summary gets ``refused`` with the reason when the request failed)."""
-    if latency_us is not None:
-        spec = dataclasses.replace(spec, overrides={
-            **spec.overrides, "nmpc_controller": {
-                **spec.overrides.get("nmpc_controller", {}),
-                "cpu_wakeup_latency_us": latency_us}})
+    spec = with_cpu_wakeup_latency(spec, latency_us)
     steal_before = host_steal_s()
     run = dict(run_configuration(spec, out))
     steal_after = host_steal_s()
@@ -107,7 +103,7 @@ def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
     if latency_us is not None:
         with open(out / "diagnostics.json", encoding="utf-8") as stream:
             held = json.load(stream).get("nmpc_controller", {}).get("cpu_wakeup_latency", "")
-        if held != f"held at {latency_us} us":
+        if held != held_report(latency_us):
             run = {"refused": held or "no report from nmpc_controller"}
     return run
 

@@ -23,7 +23,7 @@ from tqdm import tqdm
 from traction_control.analysis.plots import plot_runs
 from traction_control.analysis.report import write_step_mu_report
 from traction_control.analysis.trace import Trace
-from traction_control.graph.session import GraphSession, GraphSpec
+from traction_control.graph.session import GraphSession, GraphSpec, with_cpu_wakeup_latency
 from traction_control.sim.experiment import Setup, write_run
 
 AfterRun = Callable[[GraphSession], dict[str, Any]]
@@ -122,10 +122,9 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
     traces = {}
     with _TerminateAsInterrupt():
         for configuration in configurations:
-            overrides = ({} if cpu_wakeup_latency_us is None else
-                         {"nmpc_controller": {"cpu_wakeup_latency_us": cpu_wakeup_latency_us}})
-            spec = GraphSpec(configuration, mode=mode, scenario=scenario, preset=preset,
-                             record=record, composed=composed, overrides=overrides)
+            spec = with_cpu_wakeup_latency(GraphSpec(
+                configuration, mode=mode, scenario=scenario, preset=preset, record=record,
+                composed=composed), cpu_wakeup_latency_us)
             with tqdm(desc=f"{configuration} ({mode})", unit="step",
                       disable=not show_progress) as bar:
                 runner = run_v2x_configuration if v2x else run_configuration

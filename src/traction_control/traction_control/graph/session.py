@@ -76,6 +76,15 @@ class GraphSpec:
             raise GraphError(f"timing mode {self.mode!r}: expected one of {TIMING_MODES}")
 
 
+def with_cpu_wakeup_latency(spec: GraphSpec, max_us: int | None) -> GraphSpec:
+    """``spec`` with nmpc_controller holding a ``max_us`` CPU wake-up latency limit
+    (``cpu_wakeup_latency_us``; None: ``spec`` as it is)."""
+    if max_us is None:
+        return spec
+    controller = {**spec.overrides.get("nmpc_controller", {}), "cpu_wakeup_latency_us": max_us}
+    return dataclasses.replace(spec, overrides={**spec.overrides, "nmpc_controller": controller})
+
+
 def isolated_environment(domain_id: int, dds_profile: Path | None = None) -> dict[str, str]:
     """The environment of the run's processes: own domain, loopback discovery only.
 

@@ -20,7 +20,8 @@ from traction_msgs.msg import (ControllerDebug, DriverRequest, FrictionPreview, 
 from traction_control.control.command import TorqueCommand as CoreCommand
 from traction_control.control.command import admissible_driver_torque
 from traction_control.control.nmpc import TractionController
-from traction_control.cpu_latency import MAX_US, CpuLatencyError, CpuLatencyRequest
+from traction_control.cpu_latency import (MAX_US, CpuLatencyError, CpuLatencyRequest,
+                                          held_report)
 from traction_control.model.internal import X, slip_ratio
 from traction_control.nodes import convert, qos, topics
 from traction_control.nodes.context import load_context
@@ -212,7 +213,7 @@ class NmpcController(Node):
             self.get_logger().warning(str(exc))
             self.diag.values["cpu_wakeup_latency"] = f"refused: {exc}"
             return None, str(exc)
-        self.diag.values["cpu_wakeup_latency"] = f"held at {limit} us"
+        self.diag.values["cpu_wakeup_latency"] = held_report(limit)
         return request, ""
 
     def destroy_node(self) -> None:

@@ -26,8 +26,7 @@ class TimingStats:
 
     def __init__(self, step_s: float) -> None:
         self.step_s = step_s
-        self._published: dict[int, float] = {}  # awaiting their command
-        self._sent_at: dict[int, float] = {}    # every sample's publication [s]
+        self._published: dict[int, float] = {}  # every sample's publication (monotonic [s])
         self.latency_by_stamp: dict[int, float] = {}
         self.latencies_s: list[float] = []
         self.intervals_s: list[float] = []
@@ -38,13 +37,12 @@ class TimingStats:
 
     def published(self, stamp_ns: int, now: float | None = None) -> None:
         """A sample went out (at its tick) at ``now`` (monotonic [s]; default: now)."""
-        self._published[stamp_ns] = self._sent_at[stamp_ns] = (
-            time.monotonic() if now is None else now)
+        self._published[stamp_ns] = time.monotonic() if now is None else now
 
     def command(self, stamp_ns: int, now: float) -> None:
         """The command for ``stamp_ns`` arrived at ``now`` (monotonic [s])."""
-        sent = self._published.pop(stamp_ns, None)
-        if sent is not None:
+        sent = self._published.get(stamp_ns)
+        if sent is not None and stamp_ns not in self.latency_by_stamp:  # the first one only
             self.latencies_s.append(now - sent)
             self.latency_by_stamp[stamp_ns] = now - sent
 
@@ -86,7 +84,7 @@ class TimingStats:
         with open(path, "w", newline="", encoding="utf-8") as stream:
             writer = csv.writer(stream)
             writer.writerow(("tick_s", "interval_ms", "sample_time_s", "on_time", "latency_ms"))
-            sent = [self._sent_at.get(ns, math.nan) if ns is not None else math.nan
+            sent = [self._published.get(ns, math.nan) if ns is not None else math.nan
                     for ns, _ in self.closed]
             start = next((t for t in sent if math.isfinite(t)), 0.0)
             previous = math.nan
