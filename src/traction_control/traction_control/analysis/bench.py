@@ -3,8 +3,9 @@
 Every figure in ``bench.json`` is measured in the same invocation on the same machine:
 
 * per preset (``experiment`` N=10, ``simulation`` N=50): the step time of the fast RTI
-  (preparation, feedback, their sum; condensed QP), of its classic split variant, of the
-  same RTI with HPIPM as the QP solver and of the converged reference (IPOPT),
+  (preparation, feedback, their sum; condensed QP; rollout preparation, the default), of
+  its classic split variant (preparation in the background), of the same RTI with HPIPM
+  as the QP solver and of the converged reference (IPOPT),
   median / p99 / max over at least ``min_steps`` control steps of the
   step-mu scenario (repeated with further noise seeds until there are enough), their
   ratio, and the control quality (peak and RMSE of the front-right slip, seed 1);
@@ -170,7 +171,7 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
 
 def format_table(bench: dict[str, Any]) -> str:
     """A plain-text table of the benchmark."""
-    lines = [f"{'preset':11s} {'solver':11s} {'step median':>11s} {'p99':>8s} {'max':>8s} "
+    lines = [f"{'preset':11s} {'solver':12s} {'step median':>11s} {'p99':>8s} {'max':>8s} "
              f"{'prep med':>9s} {'fb med':>8s} {'peak':>7s} {'rmse':>8s} {'fail':>5s}"]
     for preset in ("experiment", "simulation"):
         for name in (entry[0] for entry in ENTRIES):
@@ -180,7 +181,7 @@ def format_table(bench: dict[str, Any]) -> str:
             prep = e.get("prepare_ms", {}).get("median")
             fb = e.get("feedback_ms", {}).get("median")
             lines.append(
-                f"{preset:11s} {name:11s} {e['step_ms']['median']:9.3f}ms "
+                f"{preset:11s} {name:12s} {e['step_ms']['median']:9.3f}ms "
                 f"{e['step_ms']['p99']:6.3f}ms {e['step_ms']['max']:6.2f}ms "
                 f"{'' if prep is None else f'{prep:7.3f}ms':>9s} "
                 f"{'' if fb is None else f'{fb:6.3f}ms':>8s} {e['peak_slip_fr']:7.4f} "

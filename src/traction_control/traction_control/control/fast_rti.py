@@ -13,7 +13,11 @@ QP is held in persistent memory. Its solver (``qp_solver``) is either
 
 Python makes two calls per control step: :meth:`FastRtiSolver.prepare` (linearise and
 condense; does not need the new state when the warm start is shifted) and
-:meth:`FastRtiSolver.feedback` (set x_0 and solve).
+:meth:`FastRtiSolver.feedback` (set x_0 and solve). With ``background``, the classic
+split's preparation (:meth:`FastRtiSolver.prepare_next`) is handed to a native worker
+thread of the C step and runs while the caller publishes the command and waits for the
+next state (without the interpreter lock); the next call waits for it, and the results are
+those of the preparation in the caller's thread, bit for bit.
 
 The shared library is built from the generated source, the C files and the wheel's
 HPIPM/BLASFEO headers, and cached by a hash like every generated function.
@@ -97,6 +101,7 @@ class FastRtiSolver:
         mu0: initial barrier parameter (0: HPIPM's default for the mode).
         block_stages: stages of the OCP condensed into one stage of the QP that HPIPM
             solves (its partial condensing; 1: not condensed).
+        background: run :meth:`prepare_next` in the C step's worker thread.
 
     Raises:
         SolverError: without a C compiler (the fast solver exists only compiled) or if
@@ -109,7 +114,7 @@ class FastRtiSolver:
     def __init__(self, ocp: TractionOcp, *, qp_solver: str = "condensed",
                  hpipm_mode: str = "speed", torque_damping: float = 0.0,
                  iter_max: int = 50, tol: float = 1e-6, mu0: float = 0.0,
-                 block_stages: int = 1) -> None:
+                 block_stages: int = 1, background: bool = False) -> None:
         cc = compiler()
         if cc is None:
             raise SolverError("the fast RTI solver needs a C compiler ($CC, gcc or cc); "
@@ -123,7 +128,7 @@ class FastRtiSolver:
             sources[file_name] = Path(__file__).with_name(file_name).read_text(encoding="utf-8")
         # -O3 and direct calls inside the library; no flag that changes IEEE arithmetic
         flags = [f"-I{casadi_dir / 'include'}", f"-L{casadi_dir}", "-lhpipm", "-lblasfeo",
-                 f"-Wl,-rpath,{casadi_dir}", "-lm", "-O3", "-fno-semantic-interposition"]
+                 f"-Wl,-rpath,{casadi_dir}", "-lm", "-pthread", "-O3", "-fno-semantic-interposition"]
         self.library_path, self.origin = compiled_library(sources, name, cc, flags)
         lib = ctypes.CDLL(str(self.library_path), mode=os.RTLD_LOCAL)
         lib.rti_create.restype = ctypes.c_void_p
@@ -134,6 +139,11 @@ class FastRtiSolver:
         lib.rti_prepare.restype = ctypes.c_int
         lib.rti_prepare.argtypes = [ctypes.c_void_p, ctypes.c_double, DOUBLE_P, DOUBLE_P,
                                     DOUBLE_P, ctypes.c_int]
+        lib.rti_prepare_start.restype = ctypes.c_int
+        lib.rti_prepare_start.argtypes = [ctypes.c_void_p, ctypes.c_double, DOUBLE_P, DOUBLE_P,
+                                          DOUBLE_P]
+        lib.rti_prepare_wait.restype = ctypes.c_int
+        lib.rti_prepare_wait.argtypes = [ctypes.c_void_p, DOUBLE_P]
         lib.rti_feedback.restype = ctypes.c_int
         lib.rti_feedback.argtypes = [ctypes.c_void_p, DOUBLE_P, ctypes.c_double, DOUBLE_P,
                                      DOUBLE_P, DOUBLE_P, DOUBLE_P]
@@ -156,12 +166,16 @@ class FastRtiSolver:
         self._info = np.zeros(3)
         self._p = np.zeros((d.n, P.size))
         self._x_in = np.zeros(X.size)
+        self._prepare_s = np.zeros(1)
         # the buffers are filled in place, so their C pointers are taken once (2 us each)
         self._ptrs = {name: double_pointer(getattr(self, name))
-                      for name in ("_x", "_t", "_eps", "_info", "_p", "_x_in")}
+                      for name in ("_x", "_t", "_eps", "_info", "_p", "_x_in", "_prepare_s")}
+        self.background = bool(background)
         self.last_prepare_s = 0.0
         self.last_feedback_s = 0.0
         self._prepared = False
+        self._posted = False  # a background preparation was posted and not yet waited for
+        self._post_s = 0.0  # the caller's time for posting it [s]
 
     def __del__(self) -> None:
         handle = getattr(self, "_handle", None)
@@ -176,18 +190,25 @@ class FastRtiSolver:
 
         Returns False when the linearisation is not finite.
         """
+        self._collect()
         start = time.perf_counter()
-        self._x[:] = xs
-        self._t[:] = torques
-        self._p[:] = stage_params
-        ptrs = self._ptrs
+        ptrs = self._load(stage_params, xs, torques)
         ok = self._lib.rti_prepare(self._handle, float(torque_driver), ptrs["_p"],
                                    ptrs["_x"], ptrs["_t"], int(rollout)) == 0
         self.last_prepare_s = time.perf_counter() - start
         return ok
 
+    def _load(self, stage_params: np.ndarray, xs: np.ndarray,
+              torques: np.ndarray) -> dict[str, object]:
+        """Copy a linearisation point into the C step's buffers; their pointers."""
+        self._x[:] = xs
+        self._t[:] = torques
+        self._p[:] = stage_params
+        return self._ptrs
+
     def feedback(self, x_in: np.ndarray, torque_driver: float) -> tuple[int, int]:
         """Solve with x_0 = x_in; returns (QP status, iterations); the plan is updated."""
+        self._collect()
         start = time.perf_counter()
         self._x_in[:] = x_in
         ptrs = self._ptrs
@@ -207,8 +228,8 @@ class FastRtiSolver:
         xs, us = self.ocp.split(w0)
         xs = xs.copy()
         xs[0] = x_in
-        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))
-                and np.all(np.isfinite(params))):
+        if not (np.isfinite(xs).all() and np.isfinite(us).all()
+                and np.isfinite(params).all()):
             return self._result(False, "non_finite_input", 0)
         if not self.prepare(torque_driver, stage_params, xs, us[:, U.torque_mod], rollout=True):
             return self._result(False, "non_finite_linearisation", 0)
@@ -221,21 +242,46 @@ class FastRtiSolver:
     def prepare_next(self, torque_driver: float, stage_params: np.ndarray, xs: np.ndarray,
                      torques: np.ndarray) -> None:
         """Preparation for the next step, before its state is known: linearise at the
-        shifted plan (no rollout). :meth:`solve_prepared` then only sets x_0 and solves."""
-        self._prepared = bool(np.all(np.isfinite(xs)) and np.all(np.isfinite(torques))
-                              and self.prepare(torque_driver, stage_params, xs, torques,
-                                               rollout=False))
+        shifted plan (no rollout). :meth:`solve_prepared` then only sets x_0 and solves.
+        With ``background`` the preparation is posted to the worker thread and this returns
+        at once (in the caller's thread if the worker cannot be started)."""
+        finite = bool(np.isfinite(xs).all() and np.isfinite(torques).all())
+        if finite and self.background:
+            self._collect()
+            start = time.perf_counter()
+            ptrs = self._load(stage_params, xs, torques)
+            self._posted = self._lib.rti_prepare_start(
+                self._handle, float(torque_driver), ptrs["_p"], ptrs["_x"], ptrs["_t"]) == 0
+            self._post_s = time.perf_counter() - start
+            if self._posted:
+                return
+        self._prepared = finite and self.prepare(torque_driver, stage_params, xs, torques,
+                                                 rollout=False)
+
+    def _collect(self) -> None:
+        """Wait for a posted background preparation; its outcome and time become this
+        solver's (``prepared``; ``last_prepare_s``: the worker's time plus the caller's for
+        posting it, so that it compares with a preparation in the caller's thread)."""
+        if self._posted:
+            self._posted = False
+            self._prepared = self._lib.rti_prepare_wait(self._handle,
+                                                        self._ptrs["_prepare_s"]) == 0
+            self.last_prepare_s = float(self._prepare_s[0]) + self._post_s
 
     @property
     def prepared(self) -> bool:
-        """True when :meth:`prepare_next` ran since the last solve."""
+        """True when :meth:`prepare_next` ran since the last solve (and its linearisation
+        is finite; waits for a background preparation)."""
+        if getattr(self, "_posted", False):
+            self._collect()
         return getattr(self, "_prepared", False)
 
     def solve_prepared(self, x_in: np.ndarray, torque_driver: float) -> SolveResult:
         """Feedback phase of the split: x_0 = x_in on the prepared QP."""
+        self._collect()
         self._prepared = False
         self.last_prepare_s, prepare_s = 0.0, self.last_prepare_s
-        if not np.all(np.isfinite(x_in)):
+        if not np.isfinite(x_in).all():
             return self._result(False, "non_finite_input", 0)
         status, iterations = self.feedback(x_in, torque_driver)
         ok = status == 0
@@ -249,7 +295,7 @@ class FastRtiSolver:
         us[:, U.torque_mod] = self._t
         us[:, [U.eps_fl, U.eps_fr]] = self._eps
         w = self.ocp.join(self._x, us)
-        finite = bool(np.all(np.isfinite(w)))
+        finite = bool(np.isfinite(w).all())
         return SolveResult(w=w, success=ok and finite, status=status if finite else "non_finite",
                            solve_time_s=self.last_prepare_s + self.last_feedback_s,
                            iterations=iterations, cost=float("nan"),

@@ -59,7 +59,9 @@ def make_solver(ocp: TractionOcp, settings: ControllerSettings):  # type: ignore
             return FastRtiSolver(ocp, qp_solver=cfg.qp_solver, hpipm_mode=cfg.hpipm_mode,
                                  torque_damping=damping,
                                  iter_max=cfg.qp_iter_max, tol=cfg.qp_tol,
-                                 block_stages=cfg.qp_block_stages)
+                                 block_stages=cfg.qp_block_stages,
+                                 background=cfg.preparation == "shift"
+                                 and cfg.background_preparation)
         print("traction_control: solver 'fast' needs a C compiler; using 'rti' (CasADi's "
               "virtual machine), same iteration, slower", file=sys.stderr)
     if cfg.kind in ("rti", "fast"):
@@ -142,14 +144,15 @@ class TractionController:
         assert self.ocp is not None and self.solver is not None
         x_in = np.concatenate([predicted.x_phys, self.e_int + predicted.e_int_increment])
         stage_params = self._stage_params(preview, state)
-        params = self.ocp.pack_params(x_in, limit, stage_params)
         split = self.settings.solver.preparation == "shift" and hasattr(self.solver, "prepare_next")
-        if split and self.solver.prepared:
+        # the prepared QP is the last step's, at its plan: used only right after that step
+        # succeeded (not after a reset, a passthrough or a failure)
+        if split and self._plan is not None and self._plan_age == 0 and self.solver.prepared:
             result: SolveResult = self.solver.solve_prepared(x_in, limit)
         else:
             lbw, ubw = self.ocp.bounds(x_in, limit)
-            result = self.solver.solve(params, lbw, ubw, self._initial_guess(x_in, limit,
-                                                                              stage_params))
+            result = self.solver.solve(self.ocp.pack_params(x_in, limit, stage_params), lbw, ubw,
+                                       self._initial_guess(x_in, limit, stage_params))
         if self.solve_log is not None:
             self.solve_log.append(result)
         mode = self.configuration

@@ -42,7 +42,7 @@ class PredictedState:
 
     def is_finite(self) -> bool:
         """True when every number is finite."""
-        return bool(np.all(np.isfinite(self.x_phys)) and np.all(np.isfinite(self.e_int_increment))
+        return bool(np.isfinite(self.x_phys).all() and np.isfinite(self.e_int_increment).all()
                     and np.isfinite(self.dt_delay) and np.isfinite(self.dx_delay))
 
 

@@ -25,12 +25,22 @@
  * (HPIPM's part_cond: the matrices in the preparation, the right-hand sides again in the
  * feedback once x_0 is known), solved, and its solution expanded to the N stages.
  *
+ * rti_prepare_start posts the preparation (no rollout) to a native worker thread of the
+ * handle and returns at once: the classic split's preparation then runs while the caller
+ * publishes the command and waits for the next state, without Python's interpreter lock.
+ * rti_prepare_wait, and every other call on the handle, first waits for it. The worker is
+ * started at the first post, in the process that posts (a handle is not carried across a
+ * fork with a preparation running: the child sees it unprepared).
+ *
  * All arrays are column-major, physical units at the interface; the QP works in the
  * scaled variables x / x_scale, T / t_scale, eps / eps_scale.
  */
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 #include <math.h>
+#include <time.h>
+#include <unistd.h>
 #if defined(__x86_64__) || defined(__i386__)
 #include <xmmintrin.h>
 #define TC_FTZ_ON(saved) do { saved = _mm_getcsr(); _mm_setcsr(saved | 0x8040); } while (0)
@@ -105,6 +115,16 @@ typedef struct {
     double tol;
     cqp_t *cqp;
     double *gaps, *qv, *rdiag, *svec, *lb, *ub, *du;
+    /* background preparation: one job at a time, guarded by lock, signalled on cond */
+    pthread_t worker;
+    pthread_mutex_t lock;
+    pthread_cond_t cond;
+    pid_t worker_pid;  /* the process whose worker runs (0: none started) */
+    int job, quit;
+    double job_t_driver;
+    const double *job_p, *job_u;
+    double *job_x;
+    double prepare_s;  /* wall time of the last preparation [s] */
 } rti_t;
 
 static void *xmalloc(size_t size) {
@@ -112,8 +132,45 @@ static void *xmalloc(size_t size) {
     return p;
 }
 
+static double monotonic_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int has_worker(rti_t *r) {
+    if (!r->worker_pid) return 0;
+    if (r->worker_pid == getpid()) return 1;
+    /* a forked child: the worker is the parent's; a job it was running is lost */
+    if (r->job) { r->job = 0; r->prepared = 0; }
+    r->worker_pid = 0;
+    return 0;
+}
+
+/* Block until no background preparation is posted or running. */
+static void wait_job(rti_t *r) {
+    if (!has_worker(r)) return;
+    pthread_mutex_lock(&r->lock);
+    while (r->job) pthread_cond_wait(&r->cond, &r->lock);
+    pthread_mutex_unlock(&r->lock);
+}
+
+static void stop_worker(rti_t *r) {
+    if (!has_worker(r)) return;
+    pthread_mutex_lock(&r->lock);
+    while (r->job) pthread_cond_wait(&r->cond, &r->lock);
+    r->quit = 1;
+    pthread_cond_broadcast(&r->cond);
+    pthread_mutex_unlock(&r->lock);
+    pthread_join(r->worker, NULL);
+    pthread_mutex_destroy(&r->lock);
+    pthread_cond_destroy(&r->cond);
+    r->worker_pid = 0;
+}
+
 void rti_free(rti_t *r) {
     if (!r) return;
+    stop_worker(r);
     free(r->mem_dim); free(r->mem_qp); free(r->mem_sol); free(r->mem_arg); free(r->mem_ws);
     free(r->block_size); free(r->mem_dim2); free(r->mem_qp2); free(r->mem_sol2);
     free(r->mem_pc_arg); free(r->mem_pc_ws);
@@ -287,9 +344,10 @@ static void torque_terms(rti_t *r, int k) {
  * With rollout != 0, X is replaced stage by stage by the simulation from X[0] under U
  * (and written back): each stage is linearised where the previous one ended, in the
  * same call that simulates it. Returns 0, or 1 if the linearisation is not finite. */
-int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const double *U,
-                int rollout) {
+static int prepare_stages(rti_t *r, double t_driver, const double *p, double *X,
+                          const double *U, int rollout) {
     int n = r->n;
+    r->prepared = 0;
     to_scaled(r, X, U);
     for (int k = 0; k < n; ++k) {
         r->cas_arg[0] = r->xs + k * NX; r->cas_arg[1] = r->us + k; r->cas_arg[2] = p + k * NP;
@@ -356,6 +414,68 @@ int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const dou
     return 0;
 }
 
+/* The preparation, in the caller's thread (after any background one has ended). */
+int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const double *U,
+                int rollout) {
+    wait_job(r);
+    double start = monotonic_s();
+    int status = prepare_stages(r, t_driver, p, X, U, rollout);
+    r->prepare_s = monotonic_s() - start;
+    return status;
+}
+
+static void *worker_main(void *arg) {
+    rti_t *r = arg;
+    pthread_mutex_lock(&r->lock);
+    for (;;) {
+        while (!r->job && !r->quit) pthread_cond_wait(&r->cond, &r->lock);
+        if (r->quit) break;
+        pthread_mutex_unlock(&r->lock);
+        double start = monotonic_s();
+        prepare_stages(r, r->job_t_driver, r->job_p, r->job_x, r->job_u, 0);  /* sets prepared */
+        double elapsed = monotonic_s() - start;
+        pthread_mutex_lock(&r->lock);
+        r->prepare_s = elapsed;
+        r->job = 0;
+        pthread_cond_broadcast(&r->cond);
+    }
+    pthread_mutex_unlock(&r->lock);
+    return NULL;
+}
+
+/* Post the preparation at (X, U) without rollout to the worker and return: 0 posted,
+ * -1 the worker could not be started (nothing posted; prepare in the caller's thread).
+ * p, X and U must stay unchanged until rti_prepare_wait returns. */
+int rti_prepare_start(rti_t *r, double t_driver, const double *p, double *X, const double *U) {
+    wait_job(r);
+    if (!r->worker_pid) {
+        if (pthread_mutex_init(&r->lock, NULL)) return -1;
+        if (pthread_cond_init(&r->cond, NULL)) { pthread_mutex_destroy(&r->lock); return -1; }
+        r->job = r->quit = 0;
+        if (pthread_create(&r->worker, NULL, worker_main, r)) {
+            pthread_cond_destroy(&r->cond);
+            pthread_mutex_destroy(&r->lock);
+            return -1;
+        }
+        r->worker_pid = getpid();
+    }
+    pthread_mutex_lock(&r->lock);
+    r->prepared = 0;
+    r->job_t_driver = t_driver; r->job_p = p; r->job_x = X; r->job_u = U;
+    r->job = 1;
+    pthread_cond_broadcast(&r->cond);
+    pthread_mutex_unlock(&r->lock);
+    return 0;
+}
+
+/* Wait for the posted preparation; returns 0 when the QP is prepared (1: the
+ * linearisation was not finite) and the preparation's wall time in *prepare_s. */
+int rti_prepare_wait(rti_t *r, double *prepare_s) {
+    wait_job(r);
+    *prepare_s = r->prepare_s;
+    return r->prepared ? 0 : 1;
+}
+
 /* The condensed QP's feedback: solve for the torque steps, then the states and the
  * slacks they imply (eps = max(0, -(e + C dx)), the minimiser over the slack). */
 static int condensed_feedback(rti_t *r, const double *dx0, double *X, double *U,
@@ -399,6 +519,7 @@ static int condensed_feedback(rti_t *r, const double *dx0, double *X, double *U,
 int rti_feedback(rti_t *r, const double *x_in, double t_driver, double *X, double *U,
                  double *eps, double *info) {
     int n = r->n;
+    wait_job(r);
     if (!r->prepared) return 10;
     if (t_driver != r->t_driver_s * r->t_scale) {
         /* the driver's request changed since the preparation: bound and cost follow it */

@@ -13,6 +13,7 @@ from traction_control.paths import config_file
 CONFIGURATIONS = ("passive", "nmpc", "preview", "preview-nocomp")
 PRESETS = ("experiment", "simulation")
 SOLVERS = ("fast", "rti", "ipopt")
+PREPARATIONS = ("rollout", "shift")
 
 
 @register
@@ -77,6 +78,11 @@ class SolverSettings:
     through CasADi's ``conic`` interface, ``rti_iterations`` per step (runs without a
     compiler); ``ipopt``: IPOPT with the exact Hessian on the same OCP to ``tol`` (the
     converged reference).
+
+    ``preparation`` (fast): ``rollout`` linearises at the warm start simulated from x_in,
+    once x_in is known; ``shift`` is the classic split, linearising at the shifted plan
+    right after the command, with ``background_preparation`` in the C step's worker
+    thread while the command goes out.
     """
 
     rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
@@ -89,6 +95,7 @@ class SolverSettings:
     hpipm_mode: str = "robust"
     qp_solver: str = "condensed"
     preparation: str = "rollout"
+    background_preparation: bool = True
     kind: str = "fast"
 
 
@@ -141,9 +148,9 @@ def load_controller_settings(path: Path | None = None, *, preset: str | None = N
     kind = solver or solver_cfg.kind
     if kind not in SOLVERS:
         raise ConfigError(f"{where}: solver.kind={kind!r}: expected one of {SOLVERS}")
-    if solver_cfg.preparation not in ("rollout", "shift"):
+    if solver_cfg.preparation not in PREPARATIONS:
         raise ConfigError(f"{where}: solver.preparation={solver_cfg.preparation!r}: expected "
-                          "rollout or shift")
+                          f"one of {PREPARATIONS}")
     if solver_cfg.hpipm_mode not in ("speed_abs", "speed", "balance", "robust"):
         raise ConfigError(f"{where}: solver.hpipm_mode={solver_cfg.hpipm_mode!r}: expected "
                           "speed_abs, speed, balance or robust")

@@ -59,7 +59,7 @@ class SensorSample:
 
     def is_finite(self) -> bool:
         """True when every number is finite."""
-        return bool(np.all(np.isfinite(self.omega)) and math.isfinite(self.accel_mps2)
+        return bool(np.isfinite(self.omega).all() and math.isfinite(self.accel_mps2)
                     and math.isfinite(self.motor_torque_nm) and math.isfinite(self.time_s))
 
 

@@ -94,5 +94,5 @@ class PreviewSampler:
 
 def is_finite_preview(p: FrictionPreview) -> bool:
     """True when every number in the preview is finite."""
-    return bool(np.all(np.isfinite(p.mu)) and np.all(np.isfinite(p.sigma_ref))
+    return bool(np.isfinite(p.mu).all() and np.isfinite(p.sigma_ref).all()
                 and math.isfinite(p.dt_delay) and math.isfinite(p.dx_delay))

@@ -204,7 +204,7 @@ def preview_problem(msg: FrictionPreviewMsg, points: int) -> str:
         return f"arrays of {[len(a) for a in arrays]} points, expected {points}"
     preview = friction_preview(msg)
     now = np.concatenate([preview.mu_now, preview.sigma_ref_now, preview.distances_m])
-    if not (is_finite_preview(preview) and np.all(np.isfinite(now))):
+    if not (is_finite_preview(preview) and np.isfinite(now).all()):
         return "non-finite value"
     return ""
 

@@ -1,0 +1,123 @@
+"""The classic split's preparation in the C step's worker thread: the same numbers as in
+the caller's thread, its failures seen, a forked child starting its own worker, and a
+controller that never uses a preparation left over from another run."""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+
+import numpy as np
+import pytest
+
+from traction_control.control.fast_rti import FastRtiSolver
+from traction_control.control.nmpc import TractionController, make_model
+from traction_control.control.ocp import TractionOcp
+from traction_control.model.internal import P, U, X
+from traction_control.sim.experiment import Setup, run
+from traction_control.sim.scenario import load_scenario
+
+X_IN = np.array([150.0, 10.0, 10.0, 0.3, 0.3, 0.0, 0.0])  # spinning on wet boards
+MU = 0.3
+
+
+@pytest.fixture(scope="module")
+def ocp(setup):
+    return TractionOcp(make_model(setup.vehicle, setup.controller), setup.controller)
+
+
+def _stage(ocp, mu=MU):
+    sref = 0.037 * mu / 0.3
+    return np.tile([mu, mu, sref, sref, 3300.0, 3300.0], (ocp.dims.n, 1))
+
+
+def _steps(solver, ocp, count=6):
+    """``count`` split steps from a rolled-out start; the plans and preparation times."""
+    stage = _stage(ocp)
+    us = np.zeros((ocp.dims.n, U.size))
+    us[:, U.torque_mod] = 212.0
+    xs, us = ocp.consistent_guess(X_IN, us, stage)
+    x_in = X_IN.copy()
+    plans, prepare_s = [], []
+    for k in range(count):
+        solver.prepare_next(212.0, stage, xs, us[:, U.torque_mod])
+        assert solver.prepared
+        result = solver.solve_prepared(x_in, 212.0 - 5.0 * k)
+        assert result.success
+        plans.append(result.w.copy())
+        prepare_s.append(result.prepare_s)
+        xs, us = ocp.split(result.w)
+        xs = np.vstack([xs[1:], xs[-1:]])
+        us = np.vstack([us[1:], us[-1:]])
+        x_in = xs[0] * (1.0 + 1e-3 * np.sin(k + np.arange(X.size)))  # not the plan's
+    return plans, prepare_s
+
+
+def test_background_preparation_gives_the_same_steps_bit_for_bit(ocp) -> None:
+    inline, _ = _steps(FastRtiSolver(ocp), ocp)
+    background, prepare_s = _steps(FastRtiSolver(ocp, background=True), ocp)
+    assert all(np.array_equal(a, b) for a, b in zip(inline, background))
+    assert all(0.0 < t < 1.0 for t in prepare_s)  # the worker's time, measured
+
+
+def test_a_background_preparation_that_is_not_finite_is_not_prepared(ocp) -> None:
+    solver = FastRtiSolver(ocp, background=True)
+    params = _stage(ocp)
+    params[3, P.mu_fl] = np.nan
+    xs = np.tile(X_IN, (ocp.dims.n + 1, 1))
+    solver.prepare_next(212.0, params, xs, np.full(ocp.dims.n, 212.0))
+    assert not solver.prepared
+    result = solver.solve_prepared(X_IN, 212.0)
+    assert not result.success and result.status == "condensed_status:10"  # not prepared
+
+
+_FORKED: dict = {}
+
+
+def _child_steps(_: int) -> list:
+    solver, ocp = _FORKED["solver"], _FORKED["ocp"]
+    return _steps(solver, ocp)[0]
+
+
+def test_a_forked_child_starts_its_own_worker(ocp) -> None:
+    """A solver whose worker ran in the parent still prepares in a forked child (the
+    worker thread is not inherited), with the parent's numbers."""
+    solver = FastRtiSolver(ocp, background=True)
+    expected, _ = _steps(solver, ocp)
+    _FORKED.update(solver=solver, ocp=ocp)
+    try:
+        with multiprocessing.get_context("fork").Pool(1) as pool:
+            plans = pool.map_async(_child_steps, [0]).get(timeout=120)[0]  # hangs: no worker
+    finally:
+        _FORKED.clear()
+    assert all(np.array_equal(a, b) for a, b in zip(expected, plans))
+
+
+def _split(setup: Setup, background: bool) -> Setup:
+    solver = dataclasses.replace(setup.controller.solver, preparation="shift",
+                                 background_preparation=background)
+    return dataclasses.replace(setup, controller=setup.controller.replace(solver=solver))
+
+
+def test_closed_loop_with_background_preparation_is_the_inline_one(setup) -> None:
+    """step-mu through the whole loop: the same trace, column by column, bit for bit (the
+    solver's wall time aside)."""
+    scenario = load_scenario("step-mu")
+    traces = [run(_split(setup, bg), scenario, "preview").trace for bg in (False, True)]
+    columns = [c for c in traces[0].arrays() if c != "solve_ms"]
+    differ = [c for c in columns if not np.array_equal(traces[0][c], traces[1][c])]
+    assert not differ
+    assert np.max(traces[1]["solve_ms"]) > 0.0
+
+
+def test_a_reused_controller_does_not_start_on_the_last_runs_preparation(setup) -> None:
+    """A run ends with the next step prepared; the next run with the same controller (as
+    sweeps reuse them) must not feed its first state to that QP: the second run is the
+    first, bit for bit."""
+    st = _split(setup, True)
+    scenario = load_scenario("step-mu")
+    controller = TractionController(st.vehicle, st.controller, "preview")
+    first = run(st, scenario, "preview", controller=controller).trace
+    second = run(st, scenario, "preview", controller=controller).trace
+    assert np.array_equal(first["torque_mod_nm"], second["torque_mod_nm"])
+    assert np.array_equal(first["slip_fr"], second["slip_fr"])
