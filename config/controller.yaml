@@ -29,6 +29,7 @@ solver:
   qp_block_stages: 2            # fast, hpipm: OCP stages condensed into one QP stage by HPIPM (1: none); 2 measured fastest, see README
   rti_iterations: 1             # rti: Gauss-Newton SQP iterations per control step
   rti_torque_damping_s: 0.25     # proximal weight on the torque step x T_s [s] (50 at 5 ms)
+  split_max_state_deviation: 0.3  # fast, shift: prepared QP used while |x_in - predicted x_0| <= this x nominal (motor peak torque, 50 rad/s, 1 m/s, 0.01 s); see README
   hpipm_mode: robust            # HPIPM preset: speed_abs, speed, balance, robust
   max_iter: 200                 # ipopt iterations
   tol: 1.0e-8                   # ipopt KKT tolerance

@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
+import pytest
+
 from traction_control.cloud.fleet import run_fleet
+from traction_control.sim.experiment import Setup
 
 
-def test_the_fleet_learns_the_wet_boards(tmp_path) -> None:
-    rows = run_fleet(tmp_path, vehicles=3, show_progress=False)
+@pytest.mark.parametrize("preparation", ["rollout", "shift"])
+def test_the_fleet_learns_the_wet_boards(tmp_path, preparation) -> None:
+    """With either preparation of the fast RTI (the split's first vehicle, spinning with
+    no map, once spoilt the map the others got: see README, Solvers)."""
+    setup = Setup.load()
+    solver = dataclasses.replace(setup.controller.solver, preparation=preparation)
+    setup = dataclasses.replace(setup, controller=setup.controller.replace(solver=solver))
+    rows = run_fleet(tmp_path, vehicles=3, show_progress=False, setup=setup)
     first, second, third = rows
     assert first["map_segments"] == 0 and first["uploaded"] > 10
     assert first["accepted"] == first["uploaded"]           # the service took them all

@@ -1,6 +1,7 @@
-"""The classic split's preparation in the C step's worker thread: the same numbers as in
-the caller's thread, its failures seen, a forked child starting its own worker, and a
-controller that never uses a preparation left over from another run."""
+"""The classic split: its preparation in the C step's worker thread gives the same numbers
+as in the caller's thread, its failures are seen, a forked child starts its own worker; a
+controller never uses a preparation left over from another run, nor one whose plan
+mispredicted the state."""
 
 from __future__ import annotations
 
@@ -121,3 +122,21 @@ def test_a_reused_controller_does_not_start_on_the_last_runs_preparation(setup) 
     second = run(st, scenario, "preview", controller=controller).trace
     assert np.array_equal(first["torque_mod_nm"], second["torque_mod_nm"])
     assert np.array_equal(first["slip_fr"], second["slip_fr"])
+
+
+@pytest.mark.parametrize("tolerance, relinearised", [(0.3, (20, 200)), (1e9, (1, 1))])
+def test_the_split_relinearises_where_the_plan_mispredicted_the_state(setup, tolerance,
+                                                                      relinearised) -> None:
+    """The non-pre-emptive NMPC spins on the wet boards (it assumes mu now ahead): there the
+    plan's prediction of the slip speeds is off by more than 0.3 m/s and the step
+    linearises afresh from x_in; with the check off, only the first step does."""
+    st = _split(setup, False)
+    st = dataclasses.replace(st, controller=st.controller.replace(solver=dataclasses.replace(
+        st.controller.solver, split_max_state_deviation=tolerance)))
+    controller = TractionController(st.vehicle, st.controller, "nmpc")
+    run(st, load_scenario("step-mu"), "nmpc", controller=controller)
+    low, high = relinearised
+    assert low <= controller.relinearised <= high
+    preview = TractionController(st.vehicle, st.controller, "preview")
+    run(st, load_scenario("step-mu"), "preview", controller=preview)
+    assert preview.relinearised == 1  # with the patch known ahead the plan holds

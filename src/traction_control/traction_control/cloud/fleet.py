@@ -113,14 +113,16 @@ class CloudProcess:
 
 
 def run_fleet(out_dir: Path, *, vehicles: int = 4, scenario_name: str = "step-mu",
-              configuration: str = "preview", show_progress: bool = True) -> list[dict[str, Any]]:
-    """Drive ``vehicles`` vehicles through one cloud service; write results and fleet.json."""
+              configuration: str = "preview", show_progress: bool = True,
+              setup: Setup | None = None) -> list[dict[str, Any]]:
+    """Drive ``vehicles`` vehicles through one cloud service; write results and fleet.json.
+    ``setup``: vehicle and controller (default: the repository's configuration)."""
     if vehicles < 1:
         raise TractionError(f"fleet: vehicles={vehicles}: expected at least 1")
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario = load_scenario(scenario_name)
     road = scenario.name
-    setup = Setup.load()
+    setup = setup or Setup.load()
     cloud = CloudProcess(out_dir / "cloud", road)
     rows: list[dict[str, Any]] = []
     try:

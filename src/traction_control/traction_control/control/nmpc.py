@@ -94,11 +94,14 @@ class TractionController:
         if configuration != "passive":
             self.ocp = ocp or TractionOcp(self.model, settings)
             self.solver = solver or make_solver(self.ocp, settings)
+            self._inv_x_nominal = 1.0 / self.ocp.w_scale[self.ocp.x_index[0]]
         self.e_int = np.zeros(2)
         self.failures = 0
+        self.relinearised = 0  # split: steps that did not use the prepared QP
         self.solve_log: list[SolveResult] | None = None  # set to a list to keep every solve
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self._plan_age = 0
+        self._x0_predicted: np.ndarray | None = None  # split: the state the plan predicted
         self._last: TorqueCommand | None = None
 
     @property
@@ -115,8 +118,10 @@ class TractionController:
         """Forget integral states and the warm start (a new run)."""
         self.e_int[:] = 0.0
         self.failures = 0
+        self.relinearised = 0
         self._plan = None
         self._plan_age = 0
+        self._x0_predicted = None
         self._last = None
 
     # ---------------------------------------------------------------- the step
@@ -145,11 +150,10 @@ class TractionController:
         x_in = np.concatenate([predicted.x_phys, self.e_int + predicted.e_int_increment])
         stage_params = self._stage_params(preview, state)
         split = self.settings.solver.preparation == "shift" and hasattr(self.solver, "prepare_next")
-        # the prepared QP is the last step's, at its plan: used only right after that step
-        # succeeded (not after a reset, a passthrough or a failure)
-        if split and self._plan is not None and self._plan_age == 0 and self.solver.prepared:
+        if split and self._prepared_for(x_in) and self.solver.prepared:
             result: SolveResult = self.solver.solve_prepared(x_in, limit)
         else:
+            self.relinearised += split
             lbw, ubw = self.ocp.bounds(x_in, limit)
             result = self.solver.solve(self.ocp.pack_params(x_in, limit, stage_params), lbw, ubw,
                                        self._initial_guess(x_in, limit, stage_params))
@@ -158,6 +162,7 @@ class TractionController:
         mode = self.configuration
         if self.uses_preview and not preview.preview:  # the preview was refused
             mode = "map-fallback"
+        self._x0_predicted = None
         if result.success:
             xs, us = self.ocp.split(result.w)
             self._plan = (xs, us)
@@ -227,11 +232,24 @@ class TractionController:
             xs, us = self.ocp.consistent_guess(x_in, us, stage_params)
         return self.ocp.join(xs, us)
 
+    def _prepared_for(self, x_in: np.ndarray) -> bool:
+        """Split: whether the prepared QP may take ``x_in``. It is the last step's,
+        linearised along that step's plan: used right after that step succeeded (not after a
+        reset, a passthrough or a failure) and while x_in is within
+        ``split_max_state_deviation`` nominal magnitudes of the state the plan predicted.
+        (In a spin with no friction ahead known, the model mispredicts the slip speeds by
+        more than that, and the plan is a poor linearisation point.)"""
+        if self._x0_predicted is None or self._plan is None or self._plan_age != 0:
+            return False
+        deviation = np.abs(x_in - self._x0_predicted) * self._inv_x_nominal
+        return bool(deviation.max() <= self.settings.solver.split_max_state_deviation)
+
     def _prepare_next(self, xs: np.ndarray, us: np.ndarray, stage_params: np.ndarray,
                       limit: float) -> None:
         """Classic RTI split: linearise for the next step now, at the plan shifted by one
         step with the preview shifted by one node (constant speed, as eq. 20 assumes)."""
         xs_next, us_next = shift_trajectory(xs, us, xs[1])
+        self._x0_predicted = xs_next[0].copy()
         params_next = np.vstack([stage_params[1:], stage_params[-1:]])
         self.solver.prepare_next(limit, params_next, xs_next,
                                  np.clip(us_next[:, U.torque_mod], 0.0, limit))

@@ -82,7 +82,10 @@ class SolverSettings:
     ``preparation`` (fast): ``rollout`` linearises at the warm start simulated from x_in,
     once x_in is known; ``shift`` is the classic split, linearising at the shifted plan
     right after the command, with ``background_preparation`` in the C step's worker
-    thread while the command goes out.
+    thread while the command goes out. The prepared QP is used only while x_in stays
+    within ``split_max_state_deviation`` nominal magnitudes (the OCP's scaling, largest
+    over the states) of the state the plan predicted; otherwise that step linearises
+    afresh with a rollout from x_in.
     """
 
     rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
@@ -90,6 +93,9 @@ class SolverSettings:
     qp_tol: float = bounded(1e-14, 1e-1, "QP solver tolerance (fast)")
     qp_block_stages: int = bounded(1, 1000, "OCP stages per QP stage, partial condensing (fast)")
     rti_torque_damping_s: float = bounded(0.0, 1e4, "proximal weight x T_s on the scaled torque step [s]")
+    split_max_state_deviation: float = bounded(
+        0.0, 1e9, "shift: largest |x_in - predicted x_0| / x_nominal for which the prepared "
+        "QP is used [-]")
     max_iter: int = bounded(1, 10000, "iterations of ipopt")
     tol: float = bounded(1e-14, 1.0, "KKT tolerance of ipopt")
     hpipm_mode: str = "robust"
