@@ -200,7 +200,10 @@ def format_table(bench: dict[str, Any]) -> str:
         if cl.get(f"{key}_refused"):
             lines.append(f"{what}: not measured ({cl[f'{key}_refused']})")
         elif cl.get(f"{key}_realtime_factor") is not None:
-            lines.append(f"{what}: {cl[f'{key}_realtime_factor']:.2f}x real time")
+            each = cl.get(f"{key}_realtime_factors")
+            lines.append(f"{what}: {cl[f'{key}_realtime_factor']:.2f}x real time"
+                         + (f" (median of {', '.join(f'{f:.2f}' for f in each)})" if each
+                            else ""))
     for key, what in (("realtime", "simulation preset"), ("realtime_experiment",
                                                             "experiment preset"),
                       ("realtime_low_latency", f"simulation preset {low}"),

@@ -1,7 +1,9 @@
 """The ROS graph's part of ``traction bench``: lockstep speed and realtime latency.
 
 * lockstep: the step-mu scenario with the preview controller through the graph;
-  simulated seconds per wall second from the plant's run summary; the same with the four
+  simulated seconds per wall second from the plant's run summary, the median of
+  :data:`LOCKSTEP_RUNS` runs (each run's in ``*_realtime_factors``: the graph's speed varies
+  from run to run on these machines far more than the solver's); the same with the four
   stack nodes composed in one ``traction_stack`` process;
 * realtime: the ``endurance-60s`` scenario (60 s, or ``realtime_s``) at the simulation
   preset (200 Hz) in wall-clock mode; sensor-to-command latency median and p99, jitter and deadline misses;
@@ -45,6 +47,7 @@ from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup
 
 
+LOCKSTEP_RUNS = 3
 RUNS = (  # key in the result: timing mode, preset, composed stack, wake-up latency limit [us]
     ("lockstep", "lockstep", "simulation", False, None),
     ("lockstep_composed", "lockstep", "simulation", True, None),
@@ -76,7 +79,10 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview") -> dic
             if mode == "realtime":
                 spec = dataclasses.replace(spec, scenario=str(scenario),
                                            stall_timeout_s=max(30.0, realtime_s))
-            runs[key] = _run(spec, Path(tmp) / key, latency)
+            if mode == "lockstep":
+                runs[key] = _lockstep(spec, Path(tmp) / key, latency)
+            else:
+                runs[key] = _run(spec, Path(tmp) / key, latency)
     closed_loop: dict[str, Any] = {"lockstep_wall_s": runs["lockstep"].get("wall_time_s")}
     out: dict[str, Any] = {"closed_loop": closed_loop,
                            "cpu_wakeup_latency_system_us": system_latency,
@@ -84,6 +90,7 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview") -> dic
     for key, mode, preset, _, _ in RUNS:
         if mode == "lockstep":
             closed_loop[f"{key}_realtime_factor"] = runs[key].get("realtime_factor")
+            closed_loop[f"{key}_realtime_factors"] = runs[key].get("realtime_factors")
             if "refused" in runs[key]:
                 closed_loop[f"{key}_refused"] = runs[key]["refused"]
         else:
@@ -106,6 +113,21 @@ def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
         if held != held_report(latency_us):
             run = {"refused": held or "no report from nmpc_controller"}
     return run
+
+
+def _lockstep(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
+    """:data:`LOCKSTEP_RUNS` lockstep runs: the first run's summary with the median
+    realtime factor and wall time, and every run's factor (or the first refusal)."""
+    runs = [_run(spec, out / f"run{i + 1}", latency_us) for i in range(LOCKSTEP_RUNS)]
+    refused = next((r for r in runs if "refused" in r), None)
+    if refused is not None:
+        return refused
+    factors = [r.get("realtime_factor") for r in runs]
+    if any(f is None for f in factors):
+        return runs[0]
+    return {**runs[0], "realtime_factor": float(np.median(factors)),
+            "realtime_factors": [float(f) for f in factors],
+            "wall_time_s": float(np.median([r["wall_time_s"] for r in runs]))}
 
 
 def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:
