@@ -140,7 +140,8 @@ class NmpcController(Node):
                                        complete["preview"], torque_driver)
         self.last_step_ns = self.get_clock().now().nanoseconds
         self.publish(command, stamp)
-        if self.params["publish_debug"]:
+        # the plan is built only for someone (volatile QoS: unmatched, it reaches nobody)
+        if self.params["publish_debug"] and self.debug_pub.get_subscription_count() > 0:
             self.publish_debug(command, stamp, complete["preview"].sigma_ref)
 
     def fresh_driver_torque(self) -> float:

@@ -195,12 +195,14 @@ class PlantSimulator(Node):
         self.driver_pub.publish(convert.driver_msg(time_s, self.torque_driver,
                                                    self.scenario.driver.pedal_at(time_s),
                                                    self.sequence))
-        self.truth_pub.publish(ground_truth_msg(truth, convert.stamp(time_s), self.sequence))
+        if self.truth_pub.get_subscription_count() > 0:  # volatile: unmatched, to nobody
+            self.truth_pub.publish(ground_truth_msg(truth, convert.stamp(time_s), self.sequence))
+            self.diag.tick(topics.GROUND_TRUTH)
         self.timing.published(self.sample_ns)
         self.wait_started = time.monotonic()
         self.k += 1
         for topic in (topics.CLOCK, topics.WHEEL_SPEEDS, topics.IMU, topics.POWERTRAIN_STATE,
-                      topics.DRIVER_REQUEST, topics.GROUND_TRUTH):
+                      topics.DRIVER_REQUEST):
             self.diag.tick(topic)
 
     def integrate(self, torque_nm: float) -> None:
