@@ -272,9 +272,8 @@ class FastRtiSolver:
     def prepared(self) -> bool:
         """True when :meth:`prepare_next` ran since the last solve (and its linearisation
         is finite; waits for a background preparation)."""
-        if getattr(self, "_posted", False):
-            self._collect()
-        return getattr(self, "_prepared", False)
+        self._collect()
+        return self._prepared
 
     def solve_prepared(self, x_in: np.ndarray, torque_driver: float) -> SolveResult:
         """Feedback phase of the split: x_0 = x_in on the prepared QP."""

@@ -101,7 +101,6 @@ class TractionController:
         self.solve_log: list[SolveResult] | None = None  # set to a list to keep every solve
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self._plan_age = 0
-        self._x0_predicted: np.ndarray | None = None  # split: the state the plan predicted
         self._last: TorqueCommand | None = None
 
     @property
@@ -121,7 +120,6 @@ class TractionController:
         self.relinearised = 0
         self._plan = None
         self._plan_age = 0
-        self._x0_predicted = None
         self._last = None
 
     # ---------------------------------------------------------------- the step
@@ -162,7 +160,6 @@ class TractionController:
         mode = self.configuration
         if self.uses_preview and not preview.preview:  # the preview was refused
             mode = "map-fallback"
-        self._x0_predicted = None
         if result.success:
             xs, us = self.ocp.split(result.w)
             self._plan = (xs, us)
@@ -239,9 +236,10 @@ class TractionController:
         ``split_max_state_deviation`` nominal magnitudes of the state the plan predicted.
         (In a spin with no friction ahead known, the model mispredicts the slip speeds by
         more than that, and the plan is a poor linearisation point.)"""
-        if self._x0_predicted is None or self._plan is None or self._plan_age != 0:
+        if self._plan is None or self._plan_age != 0:
             return False
-        deviation = np.abs(x_in - self._x0_predicted) * self._inv_x_nominal
+        predicted = self._plan[0][1]  # where _prepare_next shifted the plan to start
+        deviation = np.abs(x_in - predicted) * self._inv_x_nominal
         return bool(deviation.max() <= self.settings.solver.split_max_state_deviation)
 
     def _prepare_next(self, xs: np.ndarray, us: np.ndarray, stage_params: np.ndarray,
@@ -249,7 +247,6 @@ class TractionController:
         """Classic RTI split: linearise for the next step now, at the plan shifted by one
         step with the preview shifted by one node (constant speed, as eq. 20 assumes)."""
         xs_next, us_next = shift_trajectory(xs, us, xs[1])
-        self._x0_predicted = xs_next[0].copy()
         params_next = np.vstack([stage_params[1:], stage_params[-1:]])
         self.solver.prepare_next(limit, params_next, xs_next,
                                  np.clip(us_next[:, U.torque_mod], 0.0, limit))

@@ -124,7 +124,7 @@ typedef struct {
     double job_t_driver;
     const double *job_p, *job_u;
     double *job_x;
-    double prepare_s;  /* wall time of the last preparation [s] */
+    double prepare_s;  /* wall time of the last background preparation [s] */
 } rti_t;
 
 static void *xmalloc(size_t size) {
@@ -157,8 +157,8 @@ static void wait_job(rti_t *r) {
 
 static void stop_worker(rti_t *r) {
     if (!has_worker(r)) return;
+    wait_job(r);
     pthread_mutex_lock(&r->lock);
-    while (r->job) pthread_cond_wait(&r->cond, &r->lock);
     r->quit = 1;
     pthread_cond_broadcast(&r->cond);
     pthread_mutex_unlock(&r->lock);
@@ -418,10 +418,7 @@ static int prepare_stages(rti_t *r, double t_driver, const double *p, double *X,
 int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const double *U,
                 int rollout) {
     wait_job(r);
-    double start = monotonic_s();
-    int status = prepare_stages(r, t_driver, p, X, U, rollout);
-    r->prepare_s = monotonic_s() - start;
-    return status;
+    return prepare_stages(r, t_driver, p, X, U, rollout);
 }
 
 static void *worker_main(void *arg) {
