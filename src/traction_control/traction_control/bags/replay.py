@@ -34,7 +34,11 @@ from traction_control.nodes.runtime import spin_for
 
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 _SLEEP_SLICE_S = 0.02  # [s] longest sleep between checks (Ctrl-C stays responsive)
-FLUSH_TIMEOUT_S = 2.0  # [s] at the end, wait this long for the last reliable messages' acks
+# [s] at the end, wait this long for the last reliable messages' acks: longer than two of
+# Fast DDS's periodic heartbeats (3 s by default, WriterTimes.heartbeat_period), after which
+# a reader whose last acknowledgement went missing acknowledges again (2 s missed it in about
+# one replay in five here); the wait ends as soon as every message is acknowledged
+FLUSH_TIMEOUT_S = 7.0
 
 
 class ReplayNode:
