@@ -22,7 +22,7 @@ integral:
 solver:
   kind: fast                    # fast (compiled RTI, default), rti (same on HPIPM through CasADi), ipopt (reference)
   qp_solver: condensed          # fast: condensed (projected Newton on the torque QP, default) or hpipm; see README
-  preparation: rollout          # fast: rollout (linearise at the warm start simulated from x_in, default) or shift (classic split: at the shifted plan, right after the command); see README, Solvers
+  preparation: shift            # fast: shift (classic split: at the shifted plan, right after the command, default) or rollout (linearise at the warm start simulated from x_in, once it is known); see README, Solvers
   background_preparation: true  # fast, shift: that preparation runs in a native worker thread while the command goes out
   qp_iter_max: 50               # fast: QP iterations at most (Newton steps, or HPIPM interior-point iterations)
   qp_tol: 1.0e-6                # fast: QP tolerance (condensed: relative projected gradient; HPIPM: residuals)

@@ -14,7 +14,8 @@ def _entry(median: float, peak: float, rmse: float) -> dict:
 
 
 def _bench(fast_ms: float, realtime_misses: int | None) -> dict:
-    preset = {"fast": _entry(fast_ms, 0.050, 0.0365), "fast_split": _entry(fast_ms, 0.050, 0.0364),
+    preset = {"fast": _entry(fast_ms, 0.050, 0.0365),
+              "fast_rollout": _entry(fast_ms, 0.050, 0.0364),
               "reference": _entry(36.0, 0.0507, 0.0368)}
     preset.update(speedup_median=36.0 / fast_ms, speedup_feedback_median=36.0 / fast_ms,
                   peak_slip_difference=0.0007, rmse_relative_difference=0.3 / 36.8)

@@ -3,9 +3,9 @@
 Every figure in ``bench.json`` is measured in the same invocation on the same machine:
 
 * per preset (``experiment`` N=10, ``simulation`` N=50): the step time of the fast RTI
-  (preparation, feedback, their sum; condensed QP; rollout preparation, the default), of
-  its classic split variant (preparation in the background), of the same RTI with HPIPM
-  as the QP solver and of the converged reference (IPOPT),
+  (preparation, feedback, their sum; condensed QP; the classic split with its preparation
+  in the background, the default), of its rollout variant (linearised once x_in is
+  known), of the same RTI with HPIPM as the QP solver and of the converged reference (IPOPT),
   median / p99 / max over at least ``min_steps`` control steps of the
   step-mu scenario (repeated with further noise seeds until there are enough), their
   ratio, and the control quality (peak and RMSE of the front-right slip, seed 1);
@@ -35,10 +35,10 @@ from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
 
 ENTRIES = (  # name in bench.json: solver kind, preparation, QP solver of the fast RTI
-    ("fast", "fast", "rollout", "condensed"),
-    ("fast_split", "fast", "shift", "condensed"),
-    ("fast_hpipm", "fast", "rollout", "hpipm"),
-    ("reference", "ipopt", "rollout", "condensed"),
+    ("fast", "fast", "shift", "condensed"),
+    ("fast_rollout", "fast", "rollout", "condensed"),
+    ("fast_hpipm", "fast", "shift", "hpipm"),
+    ("reference", "ipopt", "shift", "condensed"),
 )
 GOALS = {
     "simulation.fast.step_ms.median": ("<=", 0.3),
@@ -149,7 +149,7 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
         b = bench[preset]
         b["speedup_median"] = b["reference"]["step_ms"]["median"] / b["fast"]["step_ms"]["median"]
         b["speedup_feedback_median"] = (b["reference"]["step_ms"]["median"]
-                                        / b["fast_split"]["feedback_ms"]["median"])
+                                        / b["fast"]["feedback_ms"]["median"])
         b["peak_slip_difference"] = abs(b["fast"]["peak_slip_fr"] - b["reference"]["peak_slip_fr"])
         b["rmse_relative_difference"] = (abs(b["fast"]["rmse_slip_fr"]
                                              - b["reference"]["rmse_slip_fr"])

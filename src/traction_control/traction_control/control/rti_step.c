@@ -32,6 +32,13 @@
  * started at the first post, in the process that posts (a handle is not carried across a
  * fork with a preparation running: the child sees it unprepared).
  *
+ * Both sides poll before they sleep, because on a virtual machine the wake-up of a
+ * sleeping thread on an idle CPU can cost as much as the preparation itself: a caller
+ * waiting for the job polls for up to POLL_S, and the worker, once done, polls for the
+ * next post for up to POLL_S when the last two posts came less than POLL_S apart (a loop
+ * running faster than real time); at a control rate of a few milliseconds or slower it
+ * sleeps at once and takes no CPU between the steps.
+ *
  * All arrays are column-major, physical units at the interface; the QP works in the
  * scaled variables x / x_scale, T / t_scale, eps / eps_scale.
  */
@@ -68,6 +75,12 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
               int iter_max, double tol, double *du_out, double *info);
 
 #define NX 7
+#define POLL_S 1e-3
+#if defined(__x86_64__) || defined(__i386__)
+#define CPU_RELAX() _mm_pause()
+#else
+#define CPU_RELAX() ((void)0)
+#endif
 #define UG_BIG 1e3
 #define NP 6
 #define NG 2
@@ -125,6 +138,8 @@ typedef struct {
     const double *job_p, *job_u;
     double *job_x;
     double prepare_s;  /* wall time of the last background preparation [s] */
+    double last_post_s;  /* monotonic time of the last post [s] */
+    int poll_next;  /* the last two posts came less than POLL_S apart */
 } rti_t;
 
 static void *xmalloc(size_t size) {
@@ -150,6 +165,8 @@ static int has_worker(rti_t *r) {
 /* Block until no background preparation is posted or running. */
 static void wait_job(rti_t *r) {
     if (!has_worker(r)) return;
+    double until = monotonic_s() + POLL_S;
+    while (__atomic_load_n(&r->job, __ATOMIC_ACQUIRE) && monotonic_s() < until) CPU_RELAX();
     pthread_mutex_lock(&r->lock);
     while (r->job) pthread_cond_wait(&r->cond, &r->lock);
     pthread_mutex_unlock(&r->lock);
@@ -423,8 +440,15 @@ int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const dou
 
 static void *worker_main(void *arg) {
     rti_t *r = arg;
-    pthread_mutex_lock(&r->lock);
+    int poll = 0;
     for (;;) {
+        if (poll) {
+            double until = monotonic_s() + POLL_S;
+            while (!__atomic_load_n(&r->job, __ATOMIC_ACQUIRE)
+                   && !__atomic_load_n(&r->quit, __ATOMIC_ACQUIRE) && monotonic_s() < until)
+                CPU_RELAX();
+        }
+        pthread_mutex_lock(&r->lock);
         while (!r->job && !r->quit) pthread_cond_wait(&r->cond, &r->lock);
         if (r->quit) break;
         pthread_mutex_unlock(&r->lock);
@@ -433,8 +457,10 @@ static void *worker_main(void *arg) {
         double elapsed = monotonic_s() - start;
         pthread_mutex_lock(&r->lock);
         r->prepare_s = elapsed;
-        r->job = 0;
+        poll = r->poll_next;
+        __atomic_store_n(&r->job, 0, __ATOMIC_RELEASE);
         pthread_cond_broadcast(&r->cond);
+        pthread_mutex_unlock(&r->lock);
     }
     pthread_mutex_unlock(&r->lock);
     return NULL;
@@ -449,6 +475,8 @@ int rti_prepare_start(rti_t *r, double t_driver, const double *p, double *X, con
         if (pthread_mutex_init(&r->lock, NULL)) return -1;
         if (pthread_cond_init(&r->cond, NULL)) { pthread_mutex_destroy(&r->lock); return -1; }
         r->job = r->quit = 0;
+        r->last_post_s = 0.0;
+        r->poll_next = 0;
         if (pthread_create(&r->worker, NULL, worker_main, r)) {
             pthread_cond_destroy(&r->cond);
             pthread_mutex_destroy(&r->lock);
@@ -456,10 +484,13 @@ int rti_prepare_start(rti_t *r, double t_driver, const double *p, double *X, con
         }
         r->worker_pid = getpid();
     }
+    double now = monotonic_s();
     pthread_mutex_lock(&r->lock);
+    r->poll_next = now - r->last_post_s < POLL_S;
+    r->last_post_s = now;
     r->prepared = 0;
     r->job_t_driver = t_driver; r->job_p = p; r->job_x = X; r->job_u = U;
-    r->job = 1;
+    __atomic_store_n(&r->job, 1, __ATOMIC_RELEASE);
     pthread_cond_broadcast(&r->cond);
     pthread_mutex_unlock(&r->lock);
     return 0;

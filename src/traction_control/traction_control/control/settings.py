@@ -79,10 +79,10 @@ class SolverSettings:
     compiler); ``ipopt``: IPOPT with the exact Hessian on the same OCP to ``tol`` (the
     converged reference).
 
-    ``preparation`` (fast): ``rollout`` linearises at the warm start simulated from x_in,
-    once x_in is known; ``shift`` is the classic split, linearising at the shifted plan
-    right after the command, with ``background_preparation`` in the C step's worker
-    thread while the command goes out. The prepared QP is used only while x_in stays
+    ``preparation`` (fast): ``shift`` (default) is the classic split, linearising at the
+    shifted plan right after the command, with ``background_preparation`` in the C step's
+    worker thread while the command goes out; ``rollout`` linearises at the warm start
+    simulated from x_in, once x_in is known. The prepared QP is used only while x_in stays
     within ``split_max_state_deviation`` nominal magnitudes (the OCP's scaling, largest
     over the states) of the state the plan predicted; otherwise that step linearises
     afresh with a rollout from x_in.
@@ -100,7 +100,7 @@ class SolverSettings:
     tol: float = bounded(1e-14, 1.0, "KKT tolerance of ipopt")
     hpipm_mode: str = "robust"
     qp_solver: str = "condensed"
-    preparation: str = "rollout"
+    preparation: str = "shift"
     background_preparation: bool = True
     kind: str = "fast"
 
