@@ -67,3 +67,20 @@ def test_unknown_mu_falls_back_to_mu_now(sampler) -> None:
 def test_bad_maps_are_refused_naming_the_segment(segments, message) -> None:
     with pytest.raises(FrictionMapError, match=message):
         FrictionMap(segments)
+
+
+def test_map_samples_each_segment_on_its_half_open_range_and_the_default_elsewhere() -> None:
+    """Touching segments, a gap, the edges themselves, before, beyond, inf and NaN: every
+    sample equals the segment that contains it ([start, end)), else the default."""
+    fmap = FrictionMap([FrictionSegment(0.0, 1.0, 0.9, 0.8), FrictionSegment(1.0, 2.5, 0.3, 0.4),
+                        FrictionSegment(4.0, 5.0, 0.1, 0.2)], default_mu=0.7)
+    d = np.array([-1.0, 0.0, 0.5, 1.0 - 1e-12, 1.0, 2.5 - 1e-12, 2.5, 3.0, 4.0, 4.99, 5.0, 9.0,
+                  math.inf, -math.inf, math.nan])
+    expected = []
+    for x in d:
+        seg = fmap.segment_at(x) if math.isfinite(x) else None
+        expected.append((seg.mu_left, seg.mu_right) if seg else (0.7, 0.7))
+    np.testing.assert_array_equal(fmap.sample(d), np.array(expected).T)
+    assert fmap.sample(1.0).shape == (2, 1) and fmap.sample(1.0)[:, 0].tolist() == [0.3, 0.4]
+    empty = FrictionMap([], default_mu=math.nan)
+    assert np.isnan(empty.sample([0.0, 3.0])).all() and empty.sample(0.0).shape == (2, 1)

@@ -77,8 +77,11 @@ class SpeedEstimator:
         self.vehicle = vehicle
         self.settings = settings
         self.radius = vehicle.wheels.radius_m
-        self.x = np.array([initial_speed_mps, 0.0])
-        self.cov = np.diag([0.01, 0.05**2])
+        # x = [V, b] and the symmetric covariance [[p_vv, p_vb], [p_vb, p_bb]] as scalars:
+        # at this size NumPy's per-call cost is most of the filter's time
+        self.speed_mps, self.bias_mps2 = float(initial_speed_mps), 0.0
+        self._p_vv, self._p_vb, self._p_bb = 0.01, 0.0, 0.05**2
+        self._lag_tau_s = vehicle.body.pitch_time_constant_s
         self.position_m = 0.0
         self.load_accel_mps2 = 0.0  # acceleration as the load transfer sees it (pitch lag)
         self._last_time: float | None = None
@@ -96,33 +99,39 @@ class SpeedEstimator:
             return None
         s = self.settings
         dt = 0.0 if self._last_time is None else sample.time_s - self._last_time
-        speed_before = self.x[0]
-        if dt > 0.0:
-            f = np.array([[1.0, -dt], [0.0, 1.0]])
-            self.x = np.array([self.x[0] + dt * (sample.accel_mps2 - self.x[1]), self.x[1]])
-            q = np.diag([(s.accel_noise_std_mps2 * dt) ** 2, s.bias_walk_std_mps2_sqrt_s**2 * dt])
-            self.cov = f @ self.cov @ f.T + q
-        z = self.radius * 0.5 * (sample.omega[2] + sample.omega[3])
-        innovation = z - self.x[0]
-        gain = self.cov[:, 0] / (self.cov[0, 0] + s.speed_meas_std_mps**2)
-        self.x = self.x + gain * innovation
-        self.cov = self.cov - np.outer(gain, self.cov[0, :])
-        self.position_m += 0.5 * dt * (speed_before + self.x[0])
-        accel = float(sample.accel_mps2 - self.x[1])
-        lag = 1.0 - math.exp(-dt / self.vehicle.body.pitch_time_constant_s)
+        omega_fl, omega_fr, omega_rl, omega_rr = (float(w) for w in sample.omega)
+        accel_meas = float(sample.accel_mps2)
+        speed_before = self.speed_mps
+        if dt > 0.0:  # predict: x <- F x + [dt a, 0], P <- F P F' + Q with F = [[1, -dt], [0, 1]]
+            self.speed_mps += dt * (accel_meas - self.bias_mps2)
+            p_vb = self._p_vb - dt * self._p_bb
+            self._p_vv = (self._p_vv - dt * self._p_vb) - dt * p_vb \
+                + (s.accel_noise_std_mps2 * dt) ** 2
+            self._p_vb = p_vb
+            self._p_bb += s.bias_walk_std_mps2_sqrt_s**2 * dt
+        # update with z = V: gain K = P[:, 0] / (P_vv + r), P <- P - K P[0, :]
+        z = self.radius * 0.5 * (omega_rl + omega_rr)
+        innovation = z - self.speed_mps
+        denominator = self._p_vv + s.speed_meas_std_mps**2
+        gain_v, gain_b = self._p_vv / denominator, self._p_vb / denominator
+        self.speed_mps += gain_v * innovation
+        self.bias_mps2 += gain_b * innovation
+        p_vv, p_vb = self._p_vv, self._p_vb
+        self._p_vv = p_vv - gain_v * p_vv
+        self._p_vb = p_vb - gain_v * p_vb
+        self._p_bb -= gain_b * p_vb
+        self.position_m += 0.5 * dt * (speed_before + self.speed_mps)
+        accel = accel_meas - self.bias_mps2
+        lag = 1.0 - math.exp(-dt / self._lag_tau_s)
         self.load_accel_mps2 += lag * (accel - self.load_accel_mps2)
         self._last_time = sample.time_s
-        return self._state(sample, accel)
-
-    def _state(self, sample: SensorSample, accel: float) -> VehicleState:
-        speed = float(self.x[0])
-        wr = sample.omega[:2] * self.radius
-        slip = wr - speed
-        ratio = slip / np.sqrt(wr**2 + self.settings.slip_ratio_floor_mps**2)
+        speed, floor2 = self.speed_mps, self.settings.slip_ratio_floor_mps**2
+        wr_fl, wr_fr = omega_fl * self.radius, omega_fr * self.radius
         fz = self.vehicle.front_wheel_load_n(self.load_accel_mps2)
         return VehicleState(
-            time_s=sample.time_s, speed_mps=speed, position_m=float(self.position_m),
-            accel_mps2=accel, omega_fl=float(sample.omega[0]), omega_fr=float(sample.omega[1]),
-            slip_speed_fl=float(slip[0]), slip_speed_fr=float(slip[1]),
-            slip_ratio_fl=float(ratio[0]), slip_ratio_fr=float(ratio[1]), fz_fl=fz, fz_fr=fz,
-            motor_torque_nm=sample.motor_torque_nm)
+            time_s=sample.time_s, speed_mps=speed, position_m=self.position_m,
+            accel_mps2=accel, omega_fl=omega_fl, omega_fr=omega_fr,
+            slip_speed_fl=wr_fl - speed, slip_speed_fr=wr_fr - speed,
+            slip_ratio_fl=(wr_fl - speed) / math.sqrt(wr_fl * wr_fl + floor2),
+            slip_ratio_fr=(wr_fr - speed) / math.sqrt(wr_fr * wr_fr + floor2),
+            fz_fl=fz, fz_fr=fz, motor_torque_nm=sample.motor_torque_nm)

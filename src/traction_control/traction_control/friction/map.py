@@ -53,8 +53,16 @@ class FrictionMap:
         _validate(self.segments, self.default_mu)
         self._starts = np.array([s.start_m for s in self.segments], dtype=float)
         self._ends = np.array([s.end_m for s in self.segments], dtype=float)
-        self._mu = np.array([[s.mu_left for s in self.segments],
-                             [s.mu_right for s in self.segments]], dtype=float).reshape(2, -1)
+        # the road as intervals between consecutive segment edges: column j of _table
+        # holds mu on [_edges[j-1], _edges[j]) (default_mu in gaps and beyond), so one
+        # searchsorted finds every sample
+        self._edges = np.unique(np.concatenate([self._starts, self._ends]))
+        self._table = np.full((2, self._edges.size + 1), self.default_mu)
+        for seg in self.segments:
+            first = int(np.searchsorted(self._edges, seg.start_m)) + 1
+            last = int(np.searchsorted(self._edges, seg.end_m))
+            self._table[0, first:last + 1] = seg.mu_left
+            self._table[1, first:last + 1] = seg.mu_right
 
     @classmethod
     def uniform(cls, mu: float, length_m: float = 1e6) -> "FrictionMap":
@@ -63,13 +71,8 @@ class FrictionMap:
 
     def sample(self, distance_m: Any) -> np.ndarray:
         """mu [-] at the given distances, shape (2, n): row 0 left, row 1 right."""
-        d = np.atleast_1d(np.asarray(distance_m, dtype=float))
-        out = np.full((2, d.size), self.default_mu)
-        if self._starts.size:
-            idx = np.searchsorted(self._starts, d, side="right") - 1
-            inside = (idx >= 0) & (d < self._ends[np.maximum(idx, 0)])  # np.clip: 20x slower
-            out[:, inside] = self._mu[:, idx[inside]]
-        return out
+        d = np.asarray(distance_m, dtype=float).reshape(-1)
+        return self._table[:, np.searchsorted(self._edges, d, side="right")]
 
     def segment_at(self, distance_m: float) -> FrictionSegment | None:
         """The segment containing ``distance_m``, or None."""
