@@ -40,8 +40,8 @@ class RecordedRun:
         killed: the bag of the recorder killed with SIGKILL.
         killed_at_step: plant steps done when it was killed, as the plant's last status
             before the kill said (its diagnostics period late, so at most the true count).
-        killed_by_step: plant steps done by the plant's first status after the kill (at
-            least the true count).
+        killed_by_step: plant steps done by the plant's second status received after the
+            kill (published after it, so at least the true count).
         killed_info: the run information the killed recorder was given (--info).
         steps: control steps of the run.
         metrics: the run's metrics.json.
@@ -103,8 +103,13 @@ def recorded_run(tmp_path_factory: pytest.TempPathFactory, venv_bin: Path) -> Re
             session.wait_until(lambda s: s.step()[1] > 0 and s.step()[0] >= s.step()[1] // 2,
                                120.0, "half of the run")
             killed_at = session.step()[0]
+            statuses = session.monitor.received.get("plant_simulator", 0)
             os.killpg(recorder.pid, signal.SIGKILL)
-            session.spin_for(0.6)  # more than two diagnostics periods (0.25 s) after the kill
+            # the second status received after the kill was published after it (the first
+            # may have been on its way); a fixed wait of 0.6 s missed that under load
+            session.wait_until(
+                lambda s: s.monitor.received.get("plant_simulator", 0) >= statuses + 2, 30.0,
+                "two plant statuses after the kill")
             killed_by = session.step()[0]
             recorder.wait(timeout=10)
             session.wait_finished()

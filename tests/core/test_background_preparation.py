@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import time
 
 import numpy as np
 import pytest
@@ -78,6 +79,30 @@ _FORKED: dict = {}
 def _child_steps(_: int) -> list:
     solver, ocp = _FORKED["solver"], _FORKED["ocp"]
     return _steps(solver, ocp)[0]
+
+
+def test_at_a_graphs_pace_the_worker_takes_no_cpu_between_preparations(ocp) -> None:
+    """Posts 20 ms apart (a node at the graph's pace): the worker sleeps between them
+    instead of polling for the next post (which would add up to 1 ms of CPU per post).
+    The worker thread's CPU time beyond the preparations' own stays under 0.2 ms per post."""
+    solver = FastRtiSolver(ocp, background=True)
+    stage = _stage(ocp)
+    us = np.zeros((ocp.dims.n, U.size))
+    us[:, U.torque_mod] = 212.0
+    xs, us = ocp.consistent_guess(X_IN, us, stage)
+    assert solver.worker_cpu_s == 0.0  # not started yet
+    posts, prepare_s = 10, 0.0
+    solver.prepare_next(212.0, stage, xs, us[:, U.torque_mod])  # starts the worker
+    time.sleep(0.02)
+    assert solver.prepared
+    cpu = solver.worker_cpu_s
+    for _ in range(posts):
+        solver.prepare_next(212.0, stage, xs, us[:, U.torque_mod])
+        time.sleep(0.02)  # the preparation (about 0.2 ms) ends long before this
+        assert solver.prepared
+        prepare_s += solver.last_prepare_s
+    extra = solver.worker_cpu_s - cpu - prepare_s
+    assert extra < 0.2e-3 * posts, f"{extra * 1e3:.2f} ms of worker CPU beyond the preparations"
 
 
 def test_a_forked_child_starts_its_own_worker(ocp) -> None:

@@ -54,7 +54,7 @@ def test_a_goal_not_measured_is_said_so_and_the_table_shows_every_goal() -> None
 def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured() -> None:
     bench = _bench(0.25, 100)
     bench["realtime_low_latency"] = dict(bench["realtime"], deadline_misses=7,
-                                         host_steal_ms=40.0)
+                                         host_steal_ms=40.0, peak_slip_fr=0.0516)
     bench["realtime_composed_low_latency"] = {"refused": "refused: no permission"}
     bench["cpu_wakeup_latency_system_us"] = 2000000000
     bench["wakeup"] = {"pause_ms": 1.0, "samples": 2000, "busy_us": 5.0, "sleep_us": 84.0,
@@ -69,7 +69,8 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
     assert f"lockstep ROS graph {low}: 1.40x real time (median of 1.20, 1.40, 1.50)" in table
     assert f"lockstep, composed, {low}: not measured (refused: no device)" in table
     assert any(line.startswith(f"realtime graph, simulation preset {low} (200 Hz)")
-               and line.endswith("deadline misses 7 of 12000 in 60 s (host steal 40 ms)")
+               and line.endswith("deadline misses 7 of 12000 in 60 s, peak slip 0.052 "
+                                 "(host steal 40 ms)")
                for line in table)
     assert (f"realtime graph, simulation preset, composed, {low}: not measured "
             "(refused: no permission)") in table

@@ -96,7 +96,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             print(f"traction bench: the ROS graph figures are skipped ({exc})", file=sys.stderr)
         else:
             def graph():  # type: ignore[no-untyped-def]
-                return graph_bench(realtime_s=args.realtime_s)
+                return graph_bench(realtime_s=args.realtime_s, work_dir=Path(args.out) / "graph")
     bench = run_bench(Path(args.out), min_steps=args.steps, graph=graph,
                       show_progress=not args.quiet)
     print(format_table(bench))
@@ -193,7 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Measure the fast RTI against the converged reference "
                        "(IPOPT) on the step-mu scenario for both presets, the in-process loop "
                        "and the ROS graph (lockstep and realtime); write bench.json and "
-                       "print a table with the goals met or missed.")
+                       "print a table with the goals met or missed. Each graph run's "
+                       "output (metrics, trace, timing, diagnostics, logs) is kept in "
+                       "OUT/graph/.")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--steps", type=int, default=1000, help="control steps per solver and preset")
     p.add_argument("--realtime-s", type=float, default=60.0, help="length of the realtime run")

@@ -217,6 +217,8 @@ def format_table(bench: dict[str, Any]) -> str:
                          f"{rt['latency_ms']['p99']:.2f} ms, deadline misses "
                          f"{rt['deadline_misses']} of {rt.get('deadline_ticks')} in "
                          f"{rt['duration_s']:.0f} s"
+                         + ("" if rt.get("peak_slip_fr") is None
+                            else f", peak slip {rt['peak_slip_fr']:.3f}")
                          + ("" if rt.get("host_steal_ms") is None
                             else f" (host steal {rt['host_steal_ms']:.0f} ms)"))
     wake = bench.get("wakeup")

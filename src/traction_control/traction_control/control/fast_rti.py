@@ -17,7 +17,9 @@ condense; does not need the new state when the warm start is shifted) and
 split's preparation (:meth:`FastRtiSolver.prepare_next`) is handed to a native worker
 thread of the C step and runs while the caller publishes the command and waits for the
 next state (without the interpreter lock); the next call waits for it, and the results are
-those of the preparation in the caller's thread, bit for bit.
+those of the preparation in the caller's thread, bit for bit. The worker and a waiting
+caller poll for up to 1 ms before they sleep (the worker only while posts come less than
+1 ms apart), because a thread woken on an idle virtual CPU starts late and runs slowly.
 
 The shared library is built from the generated source, the C files and the wheel's
 HPIPM/BLASFEO headers, and cached by a hash like every generated function.
@@ -144,6 +146,8 @@ class FastRtiSolver:
                                           DOUBLE_P]
         lib.rti_prepare_wait.restype = ctypes.c_int
         lib.rti_prepare_wait.argtypes = [ctypes.c_void_p, DOUBLE_P]
+        lib.rti_worker_cpu_s.restype = ctypes.c_double
+        lib.rti_worker_cpu_s.argtypes = [ctypes.c_void_p]
         lib.rti_feedback.restype = ctypes.c_int
         lib.rti_feedback.argtypes = [ctypes.c_void_p, DOUBLE_P, ctypes.c_double, DOUBLE_P,
                                      DOUBLE_P, DOUBLE_P, DOUBLE_P]
@@ -267,6 +271,11 @@ class FastRtiSolver:
             self._prepared = self._lib.rti_prepare_wait(self._handle,
                                                         self._ptrs["_prepare_s"]) == 0
             self.last_prepare_s = float(self._prepare_s[0]) + self._post_s
+
+    @property
+    def worker_cpu_s(self) -> float:
+        """CPU time the background worker thread has used so far [s] (0 before it started)."""
+        return float(self._lib.rti_worker_cpu_s(self._handle))
 
     @property
     def prepared(self) -> bool:

@@ -496,6 +496,15 @@ int rti_prepare_start(rti_t *r, double t_driver, const double *p, double *X, con
     return 0;
 }
 
+/* CPU time the worker thread has used so far [s] (0 before it started). */
+double rti_worker_cpu_s(rti_t *r) {
+    clockid_t clock;
+    struct timespec ts;
+    if (!has_worker(r) || pthread_getcpuclockid(r->worker, &clock) || clock_gettime(clock, &ts))
+        return 0.0;
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 /* Wait for the posted preparation; returns 0 when the QP is prepared (1: the
  * linearisation was not finite) and the preparation's wall time in *prepare_s. */
 int rti_prepare_wait(rti_t *r, double *prepare_s) {

@@ -21,6 +21,7 @@ virtual machine during the run (from /proc/stat), which no setting of the graph 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import secrets
@@ -60,16 +61,24 @@ RUNS = (  # key in the result: timing mode, preset, composed stack, wake-up late
 )
 
 
-def graph_bench(realtime_s: float = 60.0, configuration: str = "preview") -> dict[str, Any]:
+def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
+                work_dir: Path | None = None) -> dict[str, Any]:
     """Run the graph measurements; returns ``{"closed_loop": {...}, "realtime": {...},
     "realtime_experiment": {...}, "realtime_low_latency": {...},
-    "realtime_composed_low_latency": {...}}``."""
+    "realtime_composed_low_latency": {...}}``. Each run's output (metrics, trace, timing,
+    diagnostics, node logs) stays in ``work_dir/<key>`` when given, else in a temporary
+    directory that is removed."""
     runs: dict[str, dict[str, Any]] = {}
     try:  # the setting the runs without a request of their own get
         system_latency: int | None = system_limit_us()
     except CpuLatencyError:
         system_latency = None
-    with tempfile.TemporaryDirectory(prefix="traction-bench-") as tmp:
+    with contextlib.ExitStack() as stack:
+        if work_dir is None:
+            tmp = stack.enter_context(tempfile.TemporaryDirectory(prefix="traction-bench-"))
+        else:
+            work_dir.mkdir(parents=True, exist_ok=True)
+            tmp = str(work_dir)
         scenario = Path(tmp) / "endurance.yaml"  # endurance-60s, lasting realtime_s
         data = yaml.safe_load(scenario_file("endurance-60s").read_text(encoding="utf-8"))
         scenario.write_text(yaml.safe_dump({**data, "duration_s": float(realtime_s)}),

@@ -44,6 +44,7 @@ class GraphMonitor:
         self.executor.add_node(self.node)
         self.status: dict[str, dict[str, str]] = {}
         self.messages: dict[str, str] = {}
+        self.received: dict[str, int] = {}  # statuses received per node
         self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on_diagnostics,
                                       qos.DIAGNOSTICS)
         self.start_client = self.node.create_client(Trigger, topics.START_SERVICE)
@@ -52,6 +53,7 @@ class GraphMonitor:
         for status in msg.status:
             self.status[status.name] = status_values(status)
             self.messages[status.name] = status.message
+            self.received[status.name] = self.received.get(status.name, 0) + 1
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds`` of wall time."""
