@@ -176,7 +176,7 @@ static void stop_worker(rti_t *r) {
     if (!has_worker(r)) return;
     wait_job(r);
     pthread_mutex_lock(&r->lock);
-    r->quit = 1;
+    __atomic_store_n(&r->quit, 1, __ATOMIC_RELEASE);  /* a polling worker reads it unlocked */
     pthread_cond_broadcast(&r->cond);
     pthread_mutex_unlock(&r->lock);
     pthread_join(r->worker, NULL);
