@@ -162,11 +162,19 @@ static int has_worker(rti_t *r) {
     return 0;
 }
 
+/* Poll for up to POLL_S until the job flag is `job` or the worker is told to quit
+ * (the lock is not held; the caller then checks again under it). */
+static void poll_job(rti_t *r, int job) {
+    double until = monotonic_s() + POLL_S;
+    while (__atomic_load_n(&r->job, __ATOMIC_ACQUIRE) != job
+           && !__atomic_load_n(&r->quit, __ATOMIC_ACQUIRE) && monotonic_s() < until)
+        CPU_RELAX();
+}
+
 /* Block until no background preparation is posted or running. */
 static void wait_job(rti_t *r) {
     if (!has_worker(r)) return;
-    double until = monotonic_s() + POLL_S;
-    while (__atomic_load_n(&r->job, __ATOMIC_ACQUIRE) && monotonic_s() < until) CPU_RELAX();
+    poll_job(r, 0);
     pthread_mutex_lock(&r->lock);
     while (r->job) pthread_cond_wait(&r->cond, &r->lock);
     pthread_mutex_unlock(&r->lock);
@@ -442,12 +450,7 @@ static void *worker_main(void *arg) {
     rti_t *r = arg;
     int poll = 0;
     for (;;) {
-        if (poll) {
-            double until = monotonic_s() + POLL_S;
-            while (!__atomic_load_n(&r->job, __ATOMIC_ACQUIRE)
-                   && !__atomic_load_n(&r->quit, __ATOMIC_ACQUIRE) && monotonic_s() < until)
-                CPU_RELAX();
-        }
+        if (poll) poll_job(r, 1);
         pthread_mutex_lock(&r->lock);
         while (!r->job && !r->quit) pthread_cond_wait(&r->cond, &r->lock);
         if (r->quit) break;

@@ -81,7 +81,6 @@ class SpeedEstimator:
         # at this size NumPy's per-call cost is most of the filter's time
         self.speed_mps, self.bias_mps2 = float(initial_speed_mps), 0.0
         self._p_vv, self._p_vb, self._p_bb = 0.01, 0.0, 0.05**2
-        self._lag_tau_s = vehicle.body.pitch_time_constant_s
         self.position_m = 0.0
         self.load_accel_mps2 = 0.0  # acceleration as the load transfer sees it (pitch lag)
         self._last_time: float | None = None
@@ -122,7 +121,7 @@ class SpeedEstimator:
         self._p_bb -= gain_b * p_vb
         self.position_m += 0.5 * dt * (speed_before + self.speed_mps)
         accel = accel_meas - self.bias_mps2
-        lag = 1.0 - math.exp(-dt / self._lag_tau_s)
+        lag = 1.0 - math.exp(-dt / self.vehicle.body.pitch_time_constant_s)
         self.load_accel_mps2 += lag * (accel - self.load_accel_mps2)
         self._last_time = sample.time_s
         speed, floor2 = self.speed_mps, self.settings.slip_ratio_floor_mps**2

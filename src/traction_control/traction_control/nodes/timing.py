@@ -27,8 +27,7 @@ class TimingStats:
     def __init__(self, step_s: float) -> None:
         self.step_s = step_s
         self._published: dict[int, float] = {}  # every sample's publication (monotonic [s])
-        self.latency_by_stamp: dict[int, float] = {}
-        self.latencies_s: list[float] = []
+        self.latency_by_stamp: dict[int, float] = {}  # [s], in the order the commands came
         self.intervals_s: list[float] = []
         self._last_tick: float | None = None
         self.on_time = 0
@@ -43,7 +42,6 @@ class TimingStats:
         """The command for ``stamp_ns`` arrived at ``now`` (monotonic [s])."""
         sent = self._published.get(stamp_ns)
         if sent is not None and stamp_ns not in self.latency_by_stamp:  # the first one only
-            self.latencies_s.append(now - sent)
             self.latency_by_stamp[stamp_ns] = now - sent
 
     def tick(self, now: float) -> None:
@@ -63,7 +61,7 @@ class TimingStats:
 
     def summary(self) -> dict[str, float | int]:
         """Percentiles [ms] and counts."""
-        lat = np.array(self.latencies_s) * 1e3
+        lat = np.fromiter(self.latency_by_stamp.values(), float) * 1e3
         dev = np.abs(np.array(self.intervals_s) - self.step_s) * 1e3
 
         def pct(a: np.ndarray, q: float) -> float:
