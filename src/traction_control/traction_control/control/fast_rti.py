@@ -2,8 +2,9 @@
 
 The same Gauss-Newton RTI as :mod:`traction_control.control.rti_solver`, with what
 costs time there moved into C (:file:`rti_step.c`): the stage linearisation (which
-also gives the rollout) is a CasADi-generated function called stage by stage, and the
-QP is held in persistent memory. Its solver (``qp_solver``) is either
+also gives the rollout) is a CasADi-generated function called stage by stage, or, at
+independent points (the classic split), four stages per call on AVX2 vectors
+(:mod:`~traction_control.control.lane_codegen`), and the QP is held in persistent memory. Its solver (``qp_solver``) is either
 
 * ``condensed`` (:file:`qp_condensed.c`): the slip slacks eliminated (their optimum is
   max(0, -(e + C dx))), the states condensed out in the preparation, and the QP in the
@@ -36,6 +37,7 @@ import casadi as ca
 import numpy as np
 
 from traction_control.control.codegen import compiled_library, compiler, generate_source
+from traction_control.control.lane_codegen import lane_source
 from traction_control.control.native_function import DOUBLE_P, double_pointer
 from traction_control.control.ocp import TractionOcp
 from traction_control.control.solution import SolveResult
@@ -50,9 +52,13 @@ _C_SOURCES = ("rti_step.c", "qp_condensed.c")
 
 def _functions(ocp: TractionOcp) -> list[ca.Function]:
     """tc_stage: one stage's scaled map, slip errors and their Jacobians, (xs, ts, p) ->
-    (f, df/dxs, df/dts, e, de/dxs); the C step calls it stage by stage. MX around the
-    substep and slip-error functions, so the generated code calls them (see
-    :func:`~traction_control.model.integrators.stage_sensitivities`)."""
+    (f, df/dxs, df/dts, e, de/dxs); the C step calls it stage by stage, or four stages
+    at once through its lane code. Built as MX around the substep and slip-error functions
+    (see :func:`~traction_control.model.integrators.stage_sensitivities`), then expanded to
+    one SX function: the lane code is written from its instruction list, and the scalar code
+    generated from the same expansion is equal to it to the bit. (The expansion costs the
+    scalar code about 10 %: 2.85 against 2.60 us per stage, measured with the generated
+    calls in place.)"""
     x_scale = ocp.w_scale[ocp.x_index[0]]
     t_scale = float(ocp.w_scale[ocp.u_index[0, U.torque_mod]])
     eps_scale = float(ocp.w_scale[ocp.u_index[0, U.eps_fl]])
@@ -75,7 +81,7 @@ def _functions(ocp: TractionOcp) -> list[ca.Function]:
     # dense outputs: the C side reads full column-major blocks, not CasADi's nonzeros
     stage = ca.Function("tc_stage", [xs, ts, p],
                         [ca.densify(v) for v in (f_s, a_s, b_s, e_s, de_s)])
-    return [stage]
+    return [stage.expand()]
 
 
 def _casadi_dir() -> Path:
@@ -104,6 +110,10 @@ class FastRtiSolver:
         block_stages: stages of the OCP condensed into one stage of the QP that HPIPM
             solves (its partial condensing; 1: not condensed).
         background: run :meth:`prepare_next` in the C step's worker thread.
+        lanes: evaluate four stages per call of the stage function in a preparation
+            without rollout, when the CPU has AVX2 (:mod:`~traction_control.control.lane_codegen`;
+            equal to the one-stage code to the bit). The attribute ``lanes`` says what
+            runs: 4, or 1 (off, or no AVX2).
 
     Raises:
         SolverError: without a C compiler (the fast solver exists only compiled) or if
@@ -116,7 +126,7 @@ class FastRtiSolver:
     def __init__(self, ocp: TractionOcp, *, qp_solver: str = "condensed",
                  hpipm_mode: str = "speed", torque_damping: float = 0.0,
                  iter_max: int = 50, tol: float = 1e-6, mu0: float = 0.0,
-                 block_stages: int = 1, background: bool = False) -> None:
+                 block_stages: int = 1, background: bool = False, lanes: bool = True) -> None:
         cc = compiler()
         if cc is None:
             raise SolverError("the fast RTI solver needs a C compiler ($CC, gcc or cc); "
@@ -125,7 +135,9 @@ class FastRtiSolver:
         d = ocp.dims
         casadi_dir = _casadi_dir()
         name = f"traction_fast_rti_n{d.n}"
-        sources = {f"{name}_casadi.c": generate_source(_functions(ocp), f"{name}_casadi")}
+        functions = _functions(ocp)
+        sources = {f"{name}_casadi.c": generate_source(functions, f"{name}_casadi"),
+                   f"{name}_lanes.c": lane_source(functions[0], "tc_stage4")}
         for file_name in _C_SOURCES:
             sources[file_name] = Path(__file__).with_name(file_name).read_text(encoding="utf-8")
         # -O3 and direct calls inside the library; no flag that changes IEEE arithmetic
@@ -136,7 +148,9 @@ class FastRtiSolver:
         lib.rti_create.restype = ctypes.c_void_p
         lib.rti_create.argtypes = [ctypes.c_int, DOUBLE_P, DOUBLE_P, ctypes.c_double,
                                    ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double,
-                                   ctypes.c_double, ctypes.c_int]
+                                   ctypes.c_double, ctypes.c_int, ctypes.c_int]
+        lib.rti_lanes.restype = ctypes.c_int
+        lib.rti_lanes.argtypes = [ctypes.c_void_p]
         lib.rti_free.argtypes = [ctypes.c_void_p]
         lib.rti_prepare.restype = ctypes.c_int
         lib.rti_prepare.argtypes = [ctypes.c_void_p, ctypes.c_double, DOUBLE_P, DOUBLE_P,
@@ -161,9 +175,10 @@ class FastRtiSolver:
         self._handle = lib.rti_create(d.n, double_pointer(weights), double_pointer(scales),
                                       float(torque_damping), QP_SOLVERS[qp_solver],
                                       HPIPM_MODES[hpipm_mode], int(iter_max), float(tol),
-                                      float(mu0), qp_blocks(d.n, block_stages))
+                                      float(mu0), qp_blocks(d.n, block_stages), int(lanes))
         if not self._handle:
             raise SolverError("rti_create failed (out of memory)")
+        self.lanes = int(lib.rti_lanes(self._handle))
         self._x = np.zeros((d.n + 1, X.size))
         self._t = np.zeros(d.n)
         self._eps = np.zeros((d.n, 2))

@@ -143,8 +143,8 @@ def stage_sensitivities(m: InternalModelParams, ts: float, h: float,
     substep fewer than dense ones), because the substep's Jacobian is sparse and cheaper to
     form than pushing every direction through it. The
     returned Function is MX calling one SX substep function ``round(ts / h)`` times, so
-    generated code holds that substep once (it runs about 6 % faster than the same
-    operations inlined five times, measured in the fast RTI's preparation).
+    generated code holds that substep once (it runs about 6-10 % faster than the same
+    operations inlined five times; the fast RTI expands it nevertheless, for its lane code).
 
     Raises:
         ConfigError: if ``ts`` is not a whole multiple of ``h``.

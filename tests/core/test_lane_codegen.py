@@ -1,0 +1,101 @@
+"""Four-lane generated code (lane_codegen): equal to CasADi's scalar code to the bit."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from traction_control.control.codegen import compiled_library, compiler, generate_source
+from traction_control.control.fast_rti import FastRtiSolver
+from traction_control.control.lane_codegen import LANES, lane_source
+from traction_control.control.native_function import DOUBLE_P, NativeFunction
+from traction_control.control.nmpc import make_model
+from traction_control.control.ocp import TractionOcp
+from traction_control.model.internal import U
+
+
+def _every_operation() -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    y = ca.SX.sym("y")
+    first = ca.sin(x[0]) * y + ca.atan(x[1]) / x[2] - ca.cos(x[2]) ** 2
+    second = ca.sqrt(x[0] * x[0] + 1.0) + 1.0 / x[1] + 2.0 * x[0]
+    return ca.Function("ops", [x, y], [ca.vertcat(first, second, -(x[0] * y)),
+                                       ca.horzcat(x[:2], x[1:])])
+
+
+def _lanes_library(fun: ca.Function, tmp_path, monkeypatch):
+    if compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("TRACTION_CACHE_DIR", str(tmp_path))
+    sources = {"scalar.c": generate_source([fun], "scalar"),
+               "lanes.c": lane_source(fun, f"{fun.name()}4")}
+    library, _ = compiled_library(sources, "lanes_test", compiler(), ["-lm"])
+    return library
+
+
+def _call_lanes(library, fun: ca.Function, inputs: list[list[np.ndarray]]) -> list[np.ndarray]:
+    """Call NAME4 with lane l's inputs ``inputs[l]``; outputs (nnz, LANES) per output."""
+    lib = ctypes.CDLL(str(library), mode=os.RTLD_LOCAL)
+    if not lib[f"{fun.name()}4_supported"]():
+        pytest.skip("this CPU has no AVX2")
+    packed = [np.ascontiguousarray(np.stack([np.ravel(inputs[lane][i], order="F")
+                                             for lane in range(LANES)], axis=1))
+              for i in range(fun.n_in())]
+    outs = [np.zeros((fun.nnz_out(i), LANES)) for i in range(fun.n_out())]
+    arg = (DOUBLE_P * fun.n_in())(*(p.ctypes.data_as(DOUBLE_P) for p in packed))
+    res = (DOUBLE_P * fun.n_out())(*(o.ctypes.data_as(DOUBLE_P) for o in outs))
+    assert lib[f"{fun.name()}4"](arg, res) == 0
+    return outs
+
+
+def test_lanes_equal_the_scalar_generated_code_to_the_bit(tmp_path, monkeypatch) -> None:
+    fun = _every_operation()
+    used = {fun.instruction_id(k) for k in range(fun.n_instructions())}
+    assert {ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_DIV, ca.OP_NEG, ca.OP_TWICE, ca.OP_SQ,
+            ca.OP_INV, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS, ca.OP_ATAN} <= used
+    library = _lanes_library(fun, tmp_path, monkeypatch)
+    scalar = NativeFunction(library, fun)
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        inputs = [[rng.uniform(-3.0, 3.0, 3), rng.uniform(-3.0, 3.0, 1)] for _ in range(LANES)]
+        lanes = _call_lanes(library, fun, inputs)
+        for lane in range(LANES):
+            expected = scalar(*inputs[lane])
+            for out, value in zip(lanes, expected):
+                np.testing.assert_array_equal(out[:, lane], np.ravel(value, order="F"))
+
+
+def test_unsupported_operations_are_named() -> None:
+    x = ca.SX.sym("x")
+    with pytest.raises(ValueError, match="OP_EXP.*'bad'"):
+        lane_source(ca.Function("bad", [x], [ca.exp(x)]), "bad4")
+
+
+@pytest.mark.parametrize("preset_fixture", ["setup_experiment", "setup"])
+def test_split_preparation_on_lanes_equals_one_stage_at_a_time(request, preset_fixture) -> None:
+    """N = 10 and N = 50: the last group of four stages is partly beyond the horizon."""
+    setup = request.getfixturevalue(preset_fixture)
+    ocp = TractionOcp(make_model(setup.vehicle, setup.controller), setup.controller)
+    solvers = [FastRtiSolver(ocp, torque_damping=50.0, lanes=on) for on in (False, True)]
+    if solvers[1].lanes != LANES:
+        pytest.skip("this CPU has no AVX2")
+    assert solvers[0].lanes == 1
+    n = ocp.dims.n
+    rng = np.random.default_rng(5)
+    x_in = np.array([150.0, 10.0, 10.0, 0.3, 0.3, 0.001, 0.0]) * (1 + 0.1 * rng.standard_normal(7))
+    stage = np.tile([0.3, 0.35, 0.03, 0.035, 3300.0, 3400.0], (n, 1))
+    stage *= 1 + 0.05 * rng.standard_normal((n, 6))
+    us = np.zeros((n, 3))
+    us[:, U.torque_mod] = 150.0 + 10.0 * rng.standard_normal(n)
+    xs = ocp.rollout(x_in, us, stage) * (1 + 1e-3 * rng.standard_normal((n + 1, 7)))
+    results = []
+    for solver in solvers:
+        solver.prepare_next(212.0, stage, xs.copy(), us[:, U.torque_mod].copy())
+        results.append(solver.solve_prepared(x_in, 212.0))
+    assert all(r.success for r in results)
+    np.testing.assert_array_equal(results[0].w, results[1].w)
+    assert np.ptp(ocp.split(results[0].w)[1][:, U.torque_mod]) > 1.0  # a real plan
