@@ -11,7 +11,8 @@ import pytest
 
 from traction_control.control.codegen import compiled_library, compiler, generate_source
 from traction_control.control.fast_rti import FastRtiSolver
-from traction_control.control.lane_codegen import LANES, lane_source
+from traction_control.control.lane_codegen import (LANES, StagePipeline, lane_pipeline_source,
+                                                   lane_source)
 from traction_control.control.native_function import DOUBLE_P, NativeFunction
 from traction_control.control.nmpc import make_model
 from traction_control.control.ocp import TractionOcp
@@ -27,12 +28,12 @@ def _every_operation() -> ca.Function:
                                        ca.horzcat(x[:2], x[1:])])
 
 
-def _lanes_library(fun: ca.Function, tmp_path, monkeypatch):
+def _lanes_library(fun: ca.Function, tmp_path, monkeypatch, lanes_code: str | None = None):
     if compiler() is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("TRACTION_CACHE_DIR", str(tmp_path))
     sources = {"scalar.c": generate_source([fun], "scalar"),
-               "lanes.c": lane_source(fun, f"{fun.name()}4")}
+               "lanes.c": lanes_code or lane_source(fun, f"{fun.name()}4")}
     library, _ = compiled_library(sources, "lanes_test", compiler(), ["-lm"])
     return library
 
@@ -67,6 +68,42 @@ def test_lanes_equal_the_scalar_generated_code_to_the_bit(tmp_path, monkeypatch)
             expected = scalar(*inputs[lane])
             for out, value in zip(lanes, expected):
                 np.testing.assert_array_equal(out[:, lane], np.ravel(value, order="F"))
+
+
+@pytest.mark.parametrize("repeats", [0, 1, 4, 5])
+def test_a_pipeline_on_lanes_equals_casadis_mx_composition(tmp_path, monkeypatch, repeats) -> None:
+    x, y = ca.SX.sym("x", 2), ca.SX.sym("y")
+    z = ca.SX.sym("z", 3)
+    pipe = StagePipeline(
+        first=ca.Function("first", [x, y], [ca.vertcat(x * y, ca.atan(x[0]))]),
+        middle=ca.Function("middle", [z, x, y], [ca.vertcat(z[1] * ca.cos(y), z[0] / z[2] + x[1],
+                                                            ca.sqrt(z[2] * z[2] + 1.0))]),
+        repeats=repeats,
+        last=ca.Function("last", [z, x, y], [z[:2] * 0.5 - x, ca.sin(z[2]) * y]))
+    xm, ym = ca.MX.sym("x", 2), ca.MX.sym("y")
+    zm = pipe.first(xm, ym)
+    for _ in range(repeats):
+        zm = pipe.middle(zm, xm, ym)
+    composed = ca.Function("piped", [xm, ym], list(pipe.last(zm, xm, ym)))
+    library = _lanes_library(composed, tmp_path, monkeypatch,
+                             lane_pipeline_source(pipe, "piped4"))
+    scalar = NativeFunction(library, composed)
+    rng = np.random.default_rng(7)
+    inputs = [[rng.uniform(0.5, 2.0, 2), rng.uniform(0.5, 2.0, 1)] for _ in range(LANES)]
+    lanes = _call_lanes(library, composed, inputs)
+    for lane in range(LANES):
+        for out, value in zip(lanes, scalar(*inputs[lane])):
+            np.testing.assert_array_equal(out[:, lane], np.ravel(value, order="F"))
+    assert not np.allclose(lanes[0][:, 0], lanes[0][:, 1])  # the lanes hold different inputs
+
+
+def test_a_pipeline_whose_sizes_disagree_is_refused() -> None:
+    x, z = ca.SX.sym("x"), ca.SX.sym("z", 2)
+    pipe = StagePipeline(ca.Function("f", [x], [ca.vertcat(x, x)]),
+                         ca.Function("m", [z, x], [z[0]]), 1,
+                         ca.Function("l", [z, x], [z]))
+    with pytest.raises(ValueError, match="carried vector"):
+        lane_pipeline_source(pipe, "bad4")
 
 
 def test_unsupported_operations_are_named() -> None:

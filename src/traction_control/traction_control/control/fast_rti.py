@@ -37,12 +37,12 @@ import casadi as ca
 import numpy as np
 
 from traction_control.control.codegen import compiled_library, compiler, generate_source
-from traction_control.control.lane_codegen import lane_source
+from traction_control.control.lane_codegen import StagePipeline, lane_pipeline_source
 from traction_control.control.native_function import DOUBLE_P, double_pointer
 from traction_control.control.ocp import TractionOcp
 from traction_control.control.solution import SolveResult
 from traction_control.errors import SolverError
-from traction_control.model.integrators import stage_sensitivities
+from traction_control.model.integrators import substep_chain, substep_count
 from traction_control.model.internal import P, U, X
 
 HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
@@ -50,38 +50,54 @@ QP_SOLVERS = {"hpipm": 0, "condensed": 1}
 _C_SOURCES = ("rti_step.c", "qp_condensed.c")
 
 
-def _functions(ocp: TractionOcp) -> list[ca.Function]:
-    """tc_stage: one stage's scaled map, slip errors and their Jacobians, (xs, ts, p) ->
-    (f, df/dxs, df/dts, e, de/dxs); the C step calls it stage by stage, or four stages
-    at once through its lane code. Built as MX around the substep and slip-error functions
-    (see :func:`~traction_control.model.integrators.stage_sensitivities`), then expanded to
-    one SX function: the lane code is written from its instruction list, and the scalar code
-    generated from the same expansion is equal to it to the bit. (The expansion costs the
-    scalar code about 10 %: 2.85 against 2.60 us per stage, measured with the generated
-    calls in place.)"""
+def _stage_pipeline(ocp: TractionOcp) -> StagePipeline:
+    """tc_stage as three SX functions over a carried vector z = [x, u, A, B] (physical x
+    and u; A and B the nonzeros of the chain rule's Jacobians so far): ``first`` scales
+    the stage's inputs (xs, ts, p) and starts A = I, B = 0; ``middle`` is one substep with
+    its chain rule (:func:`~traction_control.model.integrators.substep_chain`), repeated
+    once per substep; ``last`` scales the result and adds the slip errors and their
+    Jacobian (f, df/dxs, df/dts, e, de/dxs: dense, as the C side reads them)."""
     x_scale = ocp.w_scale[ocp.x_index[0]]
     t_scale = float(ocp.w_scale[ocp.u_index[0, U.torque_mod]])
     eps_scale = float(ocp.w_scale[ocp.u_index[0, U.eps_fl]])
-    xe = ca.SX.sym("xs", X.size)
-    pe = ca.SX.sym("p", P.size)
-    e_sx = ocp.slip_error(xe * x_scale, pe) / eps_scale
-    slip = ca.Function("tc_slip", [xe, pe], [ca.densify(e_sx), ca.densify(ca.jacobian(e_sx, xe))])
-    xs = ca.MX.sym("xs", X.size)
-    ts = ca.MX.sym("ts")
-    p = ca.MX.sym("p", P.size)
     hz = ocp.settings.horizon
-    f, dfdx, dfdu = stage_sensitivities(ocp.model, hz.step_s, hz.integration_step_s,
-                                        ocp.settings.integrator)(
-        xs * x_scale, ca.vertcat(ts * t_scale, 0.0, 0.0), p)
+    chain, sp_a, sp_b = substep_chain(ocp.model, hz.integration_step_s, ocp.settings.integrator)
+    xs, ts, p = ca.SX.sym("xs", X.size), ca.SX.sym("ts"), ca.SX.sym("p", P.size)
+    sizes = [X.size, U.size, sp_a.nnz(), sp_b.nnz()]
+    z = ca.SX.sym("z", sum(sizes))
+    x, u, a_nz, b_nz = ca.vertsplit(z, list(np.cumsum([0, *sizes])))
+    a, b = ca.SX(sp_a, a_nz), ca.SX(sp_b, b_nz)
+    def nonzeros(m: ca.SX) -> ca.SX:
+        return ca.vertcat(*m.nonzeros())
+
+    first = ca.Function("tc_stage_first", [xs, ts, p], [ca.vertcat(
+        xs * x_scale, ts * t_scale, 0.0, 0.0, nonzeros(ca.project(ca.SX.eye(X.size), sp_a)),
+        ca.SX.zeros(sp_b.nnz()))])
+    x_next, a_next, b_next = chain(x, u, p, a, b)
+    middle = ca.Function("tc_stage_middle", [z, xs, ts, p],
+                         [ca.vertcat(x_next, u, nonzeros(a_next), nonzeros(b_next))])
     inv_x = 1.0 / x_scale  # scaled: f_s = f / x_scale of x = xs * x_scale, T = ts * t_scale
-    f_s = f * inv_x
-    a_s = dfdx * ca.DM(np.outer(inv_x, x_scale))
-    b_s = dfdu[:, U.torque_mod] * ca.DM(inv_x * t_scale)
-    e_s, de_s = slip(xs, p)
-    # dense outputs: the C side reads full column-major blocks, not CasADi's nonzeros
-    stage = ca.Function("tc_stage", [xs, ts, p],
-                        [ca.densify(v) for v in (f_s, a_s, b_s, e_s, de_s)])
-    return [stage.expand()]
+    e_s = ocp.slip_error(xs * x_scale, p) / eps_scale
+    outputs = [x * inv_x, ca.densify(a) * ca.DM(np.outer(inv_x, x_scale)),
+               ca.densify(b)[:, U.torque_mod] * ca.DM(inv_x * t_scale), e_s,
+               ca.jacobian(e_s, xs)]
+    last = ca.Function("tc_stage_last", [z, xs, ts, p], [ca.densify(v) for v in outputs])
+    return StagePipeline(first, middle, substep_count(hz.step_s, hz.integration_step_s), last)
+
+
+def _functions(ocp: TractionOcp) -> list[ca.Function]:
+    """tc_stage (xs, ts, p) -> (f, df/dxs, df/dts, e, de/dxs), the scaled stage map, its
+    slip errors and their Jacobians: MX calling the SX functions of :func:`_stage_pipeline`
+    in sequence, so generated code holds each once (the substep is called, not inlined
+    once per substep: 2.60 against 2.85 us per stage at the simulation preset, and the
+    experiment preset's 25 substeps would be 37 000 inlined operations per stage). The C
+    step calls it stage by stage, and the pipeline's lane code four stages at once."""
+    pipe = _stage_pipeline(ocp)
+    xs, ts, p = ca.MX.sym("xs", X.size), ca.MX.sym("ts"), ca.MX.sym("p", P.size)
+    z = pipe.first(xs, ts, p)
+    for _ in range(pipe.repeats):
+        z = pipe.middle(z, xs, ts, p)
+    return [ca.Function("tc_stage", [xs, ts, p], list(pipe.last(z, xs, ts, p)))]
 
 
 def _casadi_dir() -> Path:
@@ -135,9 +151,8 @@ class FastRtiSolver:
         d = ocp.dims
         casadi_dir = _casadi_dir()
         name = f"traction_fast_rti_n{d.n}"
-        functions = _functions(ocp)
-        sources = {f"{name}_casadi.c": generate_source(functions, f"{name}_casadi"),
-                   f"{name}_lanes.c": lane_source(functions[0], "tc_stage4")}
+        sources = {f"{name}_casadi.c": generate_source(_functions(ocp), f"{name}_casadi"),
+                   f"{name}_lanes.c": lane_pipeline_source(_stage_pipeline(ocp), "tc_stage4")}
         for file_name in _C_SOURCES:
             sources[file_name] = Path(__file__).with_name(file_name).read_text(encoding="utf-8")
         # -O3 and direct calls inside the library; no flag that changes IEEE arithmetic

@@ -105,7 +105,12 @@ def _check_structure(jac: ca.SX) -> None:
                           "structured Rosenbrock solve does not handle")
 
 
-def _substeps(ts: float, h: float) -> int:
+def substep_count(ts: float, h: float) -> int:
+    """Substeps of length ``h`` in a control interval ``ts`` [s].
+
+    Raises:
+        ConfigError: if ``ts`` is not a whole multiple of ``h``.
+    """
     steps = round(ts / h)
     if steps < 1 or abs(steps * h - ts) > 1e-9:
         raise ConfigError(f"control step {ts} s is not a whole multiple of the integration "
@@ -119,7 +124,7 @@ def stage_function(m: InternalModelParams, ts: float, h: float, method: str = "r
     Raises:
         ConfigError: if ``ts`` is not a whole multiple of ``h``.
     """
-    steps = _substeps(ts, h)
+    steps = substep_count(ts, h)
     sub = substep_function(m, h, method)
     x = ca.SX.sym("x", X.size)
     u = ca.SX.sym("u", U.size)
@@ -149,20 +154,8 @@ def stage_sensitivities(m: InternalModelParams, ts: float, h: float,
     Raises:
         ConfigError: if ``ts`` is not a whole multiple of ``h``.
     """
-    steps = _substeps(ts, h)
-    x = ca.SX.sym("x", X.size)
-    u = ca.SX.sym("u", U.size)
-    p = ca.SX.sym("p", P.size)
-    x_next = substep_function(m, h, method)(x, u, p)
-    jx, ju = ca.jacobian(x_next, x), ca.jacobian(x_next, u)
-    # A and B keep the sparsity of the closure of J_x's (the sides are decoupled, the
-    # torque lag depends on itself only), so the products skip the structural zeros
-    sp_a = _closure(ca.Sparsity.diag(X.size) + jx.sparsity(), jx.sparsity())
-    sp_b = _closure(ju.sparsity(), jx.sparsity())
-    a, b = ca.SX.sym("a", sp_a), ca.SX.sym("b", sp_b)
-    chain = ca.Function("substep_chain", [x, u, p, a, b],
-                        [x_next, ca.project(ca.mtimes(jx, a), sp_a),
-                         ca.project(ca.mtimes(jx, b) + ju, sp_b)])
+    steps = substep_count(ts, h)
+    chain, sp_a, sp_b = substep_chain(m, h, method)
     xm = ca.MX.sym("x", X.size)
     um = ca.MX.sym("u", U.size)
     pm = ca.MX.sym("p", P.size)
@@ -171,6 +164,26 @@ def stage_sensitivities(m: InternalModelParams, ts: float, h: float,
         xk, ak, bk = chain(xk, um, pm, ak, bk)
     return ca.Function("stage_sens", [xm, um, pm], [xk, ca.densify(ak), ca.densify(bk)],
                        ["x", "u", "p"], ["x_next", "dx_next_dx", "dx_next_du"])
+
+
+def substep_chain(m: InternalModelParams, h: float,
+                  method: str = "ros2") -> tuple[ca.Function, ca.Sparsity, ca.Sparsity]:
+    """One substep of length ``h`` [s] with the chain rule of :func:`stage_sensitivities`:
+    the SX Function (x, u, p, A, B) -> (x+, J_x A, J_x B + J_u), and the sparsities of A and
+    B, those of the closure of J_x's (the sides are decoupled, the torque lag depends on
+    itself only), so that the products skip the structural zeros."""
+    x = ca.SX.sym("x", X.size)
+    u = ca.SX.sym("u", U.size)
+    p = ca.SX.sym("p", P.size)
+    x_next = substep_function(m, h, method)(x, u, p)
+    jx, ju = ca.jacobian(x_next, x), ca.jacobian(x_next, u)
+    sp_a = _closure(ca.Sparsity.diag(X.size) + jx.sparsity(), jx.sparsity())
+    sp_b = _closure(ju.sparsity(), jx.sparsity())
+    a, b = ca.SX.sym("a", sp_a), ca.SX.sym("b", sp_b)
+    chain = ca.Function("substep_chain", [x, u, p, a, b],
+                        [x_next, ca.project(ca.mtimes(jx, a), sp_a),
+                         ca.project(ca.mtimes(jx, b) + ju, sp_b)])
+    return chain, sp_a, sp_b
 
 
 def _closure(pattern: ca.Sparsity, left: ca.Sparsity) -> ca.Sparsity:
