@@ -113,8 +113,12 @@ def test_unsupported_operations_are_named() -> None:
 
 
 @pytest.mark.parametrize("preset_fixture", ["setup_experiment", "setup"])
-def test_split_preparation_on_lanes_equals_one_stage_at_a_time(request, preset_fixture) -> None:
-    """N = 10 and N = 50: the last group of four stages is partly beyond the horizon."""
+@pytest.mark.parametrize("preparation", ["shift", "rollout"])
+def test_preparation_on_lanes_equals_one_stage_at_a_time(request, preset_fixture,
+                                                         preparation) -> None:
+    """N = 10 and N = 50 (the last group of four stages is partly beyond the horizon); the
+    split's preparation at the shifted plan, and a full step with its rollout (simulated
+    with the map alone, then linearised on lanes)."""
     setup = request.getfixturevalue(preset_fixture)
     ocp = TractionOcp(make_model(setup.vehicle, setup.controller), setup.controller)
     solvers = [FastRtiSolver(ocp, torque_damping=50.0, lanes=on) for on in (False, True)]
@@ -131,8 +135,13 @@ def test_split_preparation_on_lanes_equals_one_stage_at_a_time(request, preset_f
     xs = ocp.rollout(x_in, us, stage) * (1 + 1e-3 * rng.standard_normal((n + 1, 7)))
     results = []
     for solver in solvers:
-        solver.prepare_next(212.0, stage, xs.copy(), us[:, U.torque_mod].copy())
-        results.append(solver.solve_prepared(x_in, 212.0))
+        if preparation == "shift":
+            solver.prepare_next(212.0, stage, xs.copy(), us[:, U.torque_mod].copy())
+            results.append(solver.solve_prepared(x_in, 212.0))
+        else:
+            lbw, ubw = ocp.bounds(x_in, 212.0)
+            results.append(solver.solve(ocp.pack_params(x_in, 212.0, stage), lbw, ubw,
+                                        ocp.join(xs, us)))
     assert all(r.success for r in results)
     np.testing.assert_array_equal(results[0].w, results[1].w)
     assert np.ptp(ocp.split(results[0].w)[1][:, U.torque_mod]) > 1.0  # a real plan

@@ -42,7 +42,7 @@ from traction_control.control.native_function import DOUBLE_P, double_pointer
 from traction_control.control.ocp import TractionOcp
 from traction_control.control.solution import SolveResult
 from traction_control.errors import SolverError
-from traction_control.model.integrators import substep_chain, substep_count
+from traction_control.model.integrators import substep_chain, substep_count, substep_function
 from traction_control.model.internal import P, U, X
 
 HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
@@ -67,6 +67,7 @@ def _stage_pipeline(ocp: TractionOcp) -> StagePipeline:
     z = ca.SX.sym("z", sum(sizes))
     x, u, a_nz, b_nz = ca.vertsplit(z, list(np.cumsum([0, *sizes])))
     a, b = ca.SX(sp_a, a_nz), ca.SX(sp_b, b_nz)
+
     def nonzeros(m: ca.SX) -> ca.SX:
         return ca.vertcat(*m.nonzeros())
 
@@ -85,19 +86,43 @@ def _stage_pipeline(ocp: TractionOcp) -> StagePipeline:
     return StagePipeline(first, middle, substep_count(hz.step_s, hz.integration_step_s), last)
 
 
-def _functions(ocp: TractionOcp) -> list[ca.Function]:
-    """tc_stage (xs, ts, p) -> (f, df/dxs, df/dts, e, de/dxs), the scaled stage map, its
-    slip errors and their Jacobians: MX calling the SX functions of :func:`_stage_pipeline`
-    in sequence, so generated code holds each once (the substep is called, not inlined
-    once per substep: 2.60 against 2.85 us per stage at the simulation preset, and the
-    experiment preset's 25 substeps would be 37 000 inlined operations per stage). The C
-    step calls it stage by stage, and the pipeline's lane code four stages at once."""
-    pipe = _stage_pipeline(ocp)
+def _map_pipeline(ocp: TractionOcp) -> StagePipeline:
+    """The scaled stage map alone, (xs, ts, p) -> f, with the same operations as f in
+    :func:`_stage_pipeline` (so the two give the same f to the bit): a rollout simulates
+    with it stage after stage and linearises the stages afterwards, four at a time."""
+    x_scale = ocp.w_scale[ocp.x_index[0]]
+    t_scale = float(ocp.w_scale[ocp.u_index[0, U.torque_mod]])
+    hz = ocp.settings.horizon
+    substep = substep_function(ocp.model, hz.integration_step_s, ocp.settings.integrator)
+    xs, ts, p = ca.SX.sym("xs", X.size), ca.SX.sym("ts"), ca.SX.sym("p", P.size)
+    z = ca.SX.sym("z", X.size + U.size)
+    x, u = z[:X.size], z[X.size:]
+    first = ca.Function("tc_map_first", [xs, ts, p], [ca.vertcat(xs * x_scale, ts * t_scale,
+                                                                 0.0, 0.0)])
+    middle = ca.Function("tc_map_middle", [z, xs, ts, p], [ca.vertcat(substep(x, u, p), u)])
+    last = ca.Function("tc_map_last", [z, xs, ts, p], [x * (1.0 / x_scale)])
+    return StagePipeline(first, middle, substep_count(hz.step_s, hz.integration_step_s), last)
+
+
+def _composed(pipe: StagePipeline, name: str) -> ca.Function:
+    """``pipe`` as one MX Function calling its SX functions in sequence, so generated code
+    holds each once (the substep is called, not inlined once per substep: 2.60 against
+    2.85 us per stage for tc_stage at the simulation preset, and the experiment preset's 25
+    substeps would be 37 000 inlined operations per stage)."""
     xs, ts, p = ca.MX.sym("xs", X.size), ca.MX.sym("ts"), ca.MX.sym("p", P.size)
     z = pipe.first(xs, ts, p)
     for _ in range(pipe.repeats):
         z = pipe.middle(z, xs, ts, p)
-    return [ca.Function("tc_stage", [xs, ts, p], list(pipe.last(z, xs, ts, p)))]
+    out = pipe.last(z, xs, ts, p)
+    return ca.Function(name, [xs, ts, p], list(out) if isinstance(out, tuple) else [out])
+
+
+def _functions(ocp: TractionOcp) -> list[ca.Function]:
+    """The C step's generated functions: tc_stage (xs, ts, p) -> (f, df/dxs, df/dts, e,
+    de/dxs), the scaled stage map, its slip errors and their Jacobians; tc_stage_next, the
+    map alone. The C step calls them stage by stage, and tc_stage's lane code four stages
+    at once."""
+    return [_composed(_stage_pipeline(ocp), "tc_stage"), _composed(_map_pipeline(ocp), "tc_stage_next")]
 
 
 def _casadi_dir() -> Path:
