@@ -229,6 +229,9 @@ class FastRtiSolver:
         # the buffers are filled in place, so their C pointers are taken once (2 us each)
         self._ptrs = {name: double_pointer(getattr(self, name))
                       for name in ("_x", "_t", "_eps", "_info", "_p", "_x_in", "_prepare_s")}
+        u_idx = ocp.u_index
+        self._w_parts = ((ocp.x_index.ravel(), self._x), (u_idx[:, U.torque_mod], self._t),
+                         (u_idx[:, [U.eps_fl, U.eps_fr]].ravel(), self._eps))  # w from C's buffers
         self.background = bool(background)
         self.last_prepare_s = 0.0
         self.last_feedback_s = 0.0
@@ -354,10 +357,9 @@ class FastRtiSolver:
         return result
 
     def _result(self, ok: bool, status: str, iterations: int) -> SolveResult:
-        us = np.zeros((self.ocp.dims.n, U.size))
-        us[:, U.torque_mod] = self._t
-        us[:, [U.eps_fl, U.eps_fr]] = self._eps
-        w = self.ocp.join(self._x, us)
+        w = np.empty(self.ocp.dims.nw)
+        for index, values in self._w_parts:
+            w[index] = values.ravel()
         finite = bool(np.isfinite(w).all())
         return SolveResult(w=w, success=ok and finite, status=status if finite else "non_finite",
                            solve_time_s=self.last_prepare_s + self.last_feedback_s,

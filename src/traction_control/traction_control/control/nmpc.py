@@ -185,29 +185,29 @@ class TractionController:
 
     def _update_integral(self, state: VehicleState, preview: FrictionPreview) -> None:
         """Conditional integration of the measured error (17) with a clamp."""
-        v_ctrl = self.model.v_ctrl
-        sigma = np.array([
-            slip_ratio(state.slip_speed_fl, state.omega_fl, self.model.radius, v_ctrl, math.sqrt),
-            slip_ratio(state.slip_speed_fr, state.omega_fr, self.model.radius, v_ctrl, math.sqrt)])
-        error = preview.sigma_ref_now - sigma
+        v_ctrl, radius = self.model.v_ctrl, self.model.radius
         last = self._last
         active = last is not None and last.torque_mod < last.torque_driver - 1e-6
-        integrate = active | (error < 0.0)
-        self.e_int = np.where(integrate, self.e_int + self.step_s * error, 0.0)
         limit = self.settings.integral.limit_s
-        self.e_int = np.clip(self.e_int, -limit, limit)
+        e_int = []
+        for side, (slip_speed, omega) in enumerate(((state.slip_speed_fl, state.omega_fl),
+                                                    (state.slip_speed_fr, state.omega_fr))):
+            error = float(preview.sigma_ref_now[side]) - slip_ratio(slip_speed, omega, radius,
+                                                                     v_ctrl, math.sqrt)
+            value = self.e_int[side] + self.step_s * error if active or error < 0.0 else 0.0
+            e_int.append(min(max(value, -limit), limit))
+        self.e_int = np.array(e_int)
 
     def _stage_params(self, preview: FrictionPreview, state: VehicleState) -> np.ndarray:
+        # the two mu and the two sigma_ref are adjacent in p: filled as slices
+        assert (P.mu_fr, P.sigma_ref_fr) == (P.mu_fl + 1, P.sigma_ref_fl + 1)
         n = self.ocp.dims.n  # type: ignore[union-attr]
         sp = np.empty((n, P.size))
-        sp[:, P.mu_fl] = preview.mu[0, :n]
-        sp[:, P.mu_fr] = preview.mu[1, :n]
-        sp[:, P.sigma_ref_fl] = preview.sigma_ref[0, :n]
-        sp[:, P.sigma_ref_fr] = preview.sigma_ref[1, :n]
+        np.maximum(preview.mu[:, :n].T, self.settings.reference_slip.min_mu,
+                   out=sp[:, P.mu_fl:P.mu_fr + 1])
+        sp[:, P.sigma_ref_fl:P.sigma_ref_fr + 1] = preview.sigma_ref[:, :n].T
         sp[:, P.fz_fl] = state.fz_fl
         sp[:, P.fz_fr] = state.fz_fr
-        sp[:, [P.mu_fl, P.mu_fr]] = np.maximum(sp[:, [P.mu_fl, P.mu_fr]],
-                                               self.settings.reference_slip.min_mu)
         return sp
 
     def _initial_guess(self, x_in: np.ndarray, limit: float, stage_params: np.ndarray) -> np.ndarray:
@@ -247,7 +247,7 @@ class TractionController:
         """Classic RTI split: linearise for the next step now, at the plan shifted by one
         step with the preview shifted by one node (constant speed, as eq. 20 assumes)."""
         xs_next, us_next = shift_trajectory(xs, us, xs[1])
-        params_next = np.vstack([stage_params[1:], stage_params[-1:]])
+        params_next = np.concatenate((stage_params[1:], stage_params[-1:]))
         self.solver.prepare_next(limit, params_next, xs_next,
                                  np.clip(us_next[:, U.torque_mod], 0.0, limit))
 

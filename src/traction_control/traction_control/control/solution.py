@@ -37,7 +37,7 @@ def shift_trajectory(xs: np.ndarray, us: np.ndarray, x_in: np.ndarray) -> tuple[
     Args:
         xs: previous states (N+1, nx); us: previous controls (N, nu).
     """
-    xs_new = np.vstack([xs[1:], xs[-1:]])
-    us_new = np.vstack([us[1:], us[-1:]])
+    xs_new = np.concatenate((xs[1:], xs[-1:]))
+    us_new = np.concatenate((us[1:], us[-1:]))
     xs_new[0] = x_in
     return xs_new, us_new
