@@ -9,7 +9,8 @@ Every figure in ``bench.json`` is measured in the same invocation on the same ma
   median / p99 / max over at least ``min_steps`` control steps of the
   step-mu scenario (repeated with further noise seeds until there are enough), their
   ratio, and the control quality (peak and RMSE of the front-right slip, seed 1);
-* the in-process closed loop's speed (simulated seconds per wall second);
+* the in-process closed loop's speed (simulated seconds per wall second; the median of
+  ``INPROCESS_RUNS`` runs of step-mu, each in ``inprocess_realtime_factors``);
 * the lockstep and realtime ROS graph figures when the graph runner is installed
   (:mod:`traction_control.graph`), otherwise ``null`` with the reason.
 
@@ -40,6 +41,7 @@ ENTRIES = (  # name in bench.json: solver kind, preparation, QP solver of the fa
     ("fast_hpipm", "fast", "shift", "hpipm"),
     ("reference", "ipopt", "shift", "condensed"),
 )
+INPROCESS_RUNS = 5  # one run is 0.12-0.17 s of wall time: its speed varies 1.5x run to run
 GOALS = {
     "simulation.fast.step_ms.median": ("<=", 0.3),
     "simulation.fast.step_ms.p99": ("<=", 1.0),
@@ -95,10 +97,14 @@ def _inprocess_speed(configuration: str) -> dict[str, float]:
     scenario = load_scenario("step-mu")
     controller = TractionController(setup.vehicle, setup.controller, configuration)
     run(setup, scenario, configuration, controller=controller)  # warm: caches, imports
-    start = time.perf_counter()
-    run(setup, scenario, configuration, controller=controller)
-    wall = time.perf_counter() - start
+    walls = []
+    for _ in range(INPROCESS_RUNS):
+        start = time.perf_counter()
+        run(setup, scenario, configuration, controller=controller)
+        walls.append(time.perf_counter() - start)
+    wall = float(np.median(walls))
     return {"inprocess_realtime_factor": scenario.duration_s / wall,
+            "inprocess_realtime_factors": [scenario.duration_s / w for w in walls],
             "inprocess_wall_s": wall, "simulated_s": scenario.duration_s}
 
 
@@ -192,7 +198,9 @@ def format_table(bench: dict[str, Any]) -> str:
                      f"difference {b['peak_slip_difference']:.4f}, RMSE difference "
                      f"{100 * b['rmse_relative_difference']:.1f} %")
     cl = bench["closed_loop"]
-    lines.append(f"in-process loop: {cl['inprocess_realtime_factor']:.2f}x real time")
+    each = cl.get("inprocess_realtime_factors")
+    lines.append(f"in-process loop: {cl['inprocess_realtime_factor']:.2f}x real time"
+                 + (f" (median of {', '.join(f'{f:.2f}' for f in each)})" if each else ""))
     low = f"with a {LOW_LATENCY_US} us CPU wake-up latency limit held by nmpc_controller"
     for key, what in (("lockstep", "lockstep ROS graph"),
                       ("lockstep_composed", "lockstep ROS graph, stack composed in one process"),
