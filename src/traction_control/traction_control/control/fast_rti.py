@@ -2,9 +2,10 @@
 
 The same Gauss-Newton RTI as :mod:`traction_control.control.rti_solver`, with what
 costs time there moved into C (:file:`rti_step.c`): the stage linearisation (which
-also gives the rollout) is a CasADi-generated function called stage by stage, or, at
-independent points (the classic split), four stages per call on AVX2 vectors
-(:mod:`~traction_control.control.lane_codegen`), and the QP is held in persistent memory. Its solver (``qp_solver``) is either
+also gives the rollout) is a CasADi-generated function called stage by stage, or four
+stages per call on AVX2 vectors (:mod:`~traction_control.control.lane_codegen`; a rollout
+then simulates first, stage after stage, with the map alone), and the QP is held in
+persistent memory. Its solver (``qp_solver``) is either
 
 * ``condensed`` (:file:`qp_condensed.c`): the slip slacks eliminated (their optimum is
   max(0, -(e + C dx))), the states condensed out in the preparation, and the QP in the
@@ -151,10 +152,10 @@ class FastRtiSolver:
         block_stages: stages of the OCP condensed into one stage of the QP that HPIPM
             solves (its partial condensing; 1: not condensed).
         background: run :meth:`prepare_next` in the C step's worker thread.
-        lanes: evaluate four stages per call of the stage function in a preparation
-            without rollout, when the CPU has AVX2 (:mod:`~traction_control.control.lane_codegen`;
-            equal to the one-stage code to the bit). The attribute ``lanes`` says what
-            runs: 4, or 1 (off, or no AVX2).
+        lanes: linearise four stages per call of the stage function when the CPU has
+            AVX2 (:mod:`~traction_control.control.lane_codegen`; equal to the one-stage
+            code to the bit; a rollout first simulates the stages one by one with the map
+            alone). The attribute ``lanes`` says what runs: 4, or 1 (off, or no AVX2).
 
     Raises:
         SolverError: without a C compiler (the fast solver exists only compiled) or if

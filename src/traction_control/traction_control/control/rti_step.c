@@ -132,7 +132,7 @@ typedef struct {
     double **cas_res;
     cint *cas_iw;
     double *cas_w;
-    int lanes;  /* the preparation without rollout evaluates LANES stages per call */
+    int lanes;  /* the preparation linearises LANES stages per call */
     double *lane_x, *lane_t, *lane_p, *lane_out[5];
     double t_driver_s;
     int prepared;
@@ -226,7 +226,8 @@ void rti_free(rti_t *r) {
 /* weights: W_eps, W_T, W_int; scales: x_scale[7], t_scale, eps_scale; qp_kind: 0 HPIPM,
  * 1 condensed; iter_max, tol: the QP solver's iteration limit and tolerance; for HPIPM,
  * mode 0..3 = speed_abs, speed, balance, robust, mu0 its initial barrier (0: default)
- * and blocks the N2 stages after partial condensing (0 or >= n: none). Returns NULL on
+ * and blocks the N2 stages after partial condensing (0 or >= n: none); lanes: linearise
+ * LANES stages per call where the CPU can (tc_stage4_supported). Returns NULL on
  * allocation failure. */
 rti_t *rti_create(int n, const double *weights, const double *scales, double damping,
                   int qp_kind, int mode, int iter_max, double tol, double mu0, int blocks,
@@ -377,7 +378,7 @@ rti_t *rti_create(int n, const double *weights, const double *scales, double dam
     return r;
 }
 
-/* Whether the preparation without rollout evaluates LANES stages per call. */
+/* Stages the preparation linearises per call: LANES, or 1. */
 int rti_lanes(const rti_t *r) { return r->lanes ? LANES : 1; }
 
 static void to_scaled(const rti_t *r, const double *X, const double *U) {
