@@ -54,7 +54,9 @@ def test_bridge_connects_with_tls_login_and_acl_by_default(
         wait_for(lambda: any(p.mode == FrictionPreview.MODE_PREVIEW and 0.3 in p.mu_right
                              for p in probe.messages(topics.FRICTION_PREVIEW)), 20.0,
                  "the patch in the preview")
-        assert probe.value("v2x_bridge", "link") == "up"
+        # /diagnostics comes once a period: the latest status may predate the connection
+        wait_for(lambda: probe.value("v2x_bridge", "link") == "up", 10.0,
+                 "the bridge to report its link up on /diagnostics")
     finally:
         service.terminate()
         service.wait(timeout=10)
