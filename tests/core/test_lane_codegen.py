@@ -80,11 +80,7 @@ def test_a_pipeline_on_lanes_equals_casadis_mx_composition(tmp_path, monkeypatch
                                                             ca.sqrt(z[2] * z[2] + 1.0))]),
         repeats=repeats,
         last=ca.Function("last", [z, x, y], [z[:2] * 0.5 - x, ca.sin(z[2]) * y]))
-    xm, ym = ca.MX.sym("x", 2), ca.MX.sym("y")
-    zm = pipe.first(xm, ym)
-    for _ in range(repeats):
-        zm = pipe.middle(zm, xm, ym)
-    composed = ca.Function("piped", [xm, ym], list(pipe.last(zm, xm, ym)))
+    composed = pipe.composed("piped")
     library = _lanes_library(composed, tmp_path, monkeypatch,
                              lane_pipeline_source(pipe, "piped4"))
     scalar = NativeFunction(library, composed)

@@ -51,6 +51,20 @@ QP_SOLVERS = {"hpipm": 0, "condensed": 1}
 _C_SOURCES = ("rti_step.c", "qp_condensed.c")
 
 
+def _scaled_start(ocp: TractionOcp, xs: ca.SX, ts: ca.SX) -> ca.SX:
+    """The start of both pipelines' carried vector: physical x = xs * x_scale and
+    u = [ts * t_scale, 0, 0] (the slacks do not drive x). One expression for both, so that
+    their f agree to the bit."""
+    x_scale = ocp.w_scale[ocp.x_index[0]]
+    t_scale = float(ocp.w_scale[ocp.u_index[0, U.torque_mod]])
+    return ca.vertcat(xs * x_scale, ts * t_scale, 0.0, 0.0)
+
+
+def _scaled_end(ocp: TractionOcp, x: ca.SX) -> ca.SX:
+    """f in scaled states, f / x_scale, at the end of both pipelines."""
+    return x * (1.0 / ocp.w_scale[ocp.x_index[0]])
+
+
 def _stage_pipeline(ocp: TractionOcp) -> StagePipeline:
     """tc_stage as three SX functions over a carried vector z = [x, u, A, B] (physical x
     and u; A and B the nonzeros of the chain rule's Jacobians so far): ``first`` scales
@@ -73,14 +87,14 @@ def _stage_pipeline(ocp: TractionOcp) -> StagePipeline:
         return ca.vertcat(*m.nonzeros())
 
     first = ca.Function("tc_stage_first", [xs, ts, p], [ca.vertcat(
-        xs * x_scale, ts * t_scale, 0.0, 0.0, nonzeros(ca.project(ca.SX.eye(X.size), sp_a)),
+        _scaled_start(ocp, xs, ts), nonzeros(ca.project(ca.SX.eye(X.size), sp_a)),
         ca.SX.zeros(sp_b.nnz()))])
     x_next, a_next, b_next = chain(x, u, p, a, b)
     middle = ca.Function("tc_stage_middle", [z, xs, ts, p],
                          [ca.vertcat(x_next, u, nonzeros(a_next), nonzeros(b_next))])
-    inv_x = 1.0 / x_scale  # scaled: f_s = f / x_scale of x = xs * x_scale, T = ts * t_scale
+    inv_x = 1.0 / x_scale  # scaled: A_s = A x_scale / x_scale, B_s = B t_scale / x_scale
     e_s = ocp.slip_error(xs * x_scale, p) / eps_scale
-    outputs = [x * inv_x, ca.densify(a) * ca.DM(np.outer(inv_x, x_scale)),
+    outputs = [_scaled_end(ocp, x), ca.densify(a) * ca.DM(np.outer(inv_x, x_scale)),
                ca.densify(b)[:, U.torque_mod] * ca.DM(inv_x * t_scale), e_s,
                ca.jacobian(e_s, xs)]
     last = ca.Function("tc_stage_last", [z, xs, ts, p], [ca.densify(v) for v in outputs])
@@ -91,39 +105,15 @@ def _map_pipeline(ocp: TractionOcp) -> StagePipeline:
     """The scaled stage map alone, (xs, ts, p) -> f, with the same operations as f in
     :func:`_stage_pipeline` (so the two give the same f to the bit): a rollout simulates
     with it stage after stage and linearises the stages afterwards, four at a time."""
-    x_scale = ocp.w_scale[ocp.x_index[0]]
-    t_scale = float(ocp.w_scale[ocp.u_index[0, U.torque_mod]])
     hz = ocp.settings.horizon
     substep = substep_function(ocp.model, hz.integration_step_s, ocp.settings.integrator)
     xs, ts, p = ca.SX.sym("xs", X.size), ca.SX.sym("ts"), ca.SX.sym("p", P.size)
     z = ca.SX.sym("z", X.size + U.size)
     x, u = z[:X.size], z[X.size:]
-    first = ca.Function("tc_map_first", [xs, ts, p], [ca.vertcat(xs * x_scale, ts * t_scale,
-                                                                 0.0, 0.0)])
+    first = ca.Function("tc_map_first", [xs, ts, p], [_scaled_start(ocp, xs, ts)])
     middle = ca.Function("tc_map_middle", [z, xs, ts, p], [ca.vertcat(substep(x, u, p), u)])
-    last = ca.Function("tc_map_last", [z, xs, ts, p], [x * (1.0 / x_scale)])
+    last = ca.Function("tc_map_last", [z, xs, ts, p], [_scaled_end(ocp, x)])
     return StagePipeline(first, middle, substep_count(hz.step_s, hz.integration_step_s), last)
-
-
-def _composed(pipe: StagePipeline, name: str) -> ca.Function:
-    """``pipe`` as one MX Function calling its SX functions in sequence, so generated code
-    holds each once (the substep is called, not inlined once per substep: 2.60 against
-    2.85 us per stage for tc_stage at the simulation preset, and the experiment preset's 25
-    substeps would be 37 000 inlined operations per stage)."""
-    xs, ts, p = ca.MX.sym("xs", X.size), ca.MX.sym("ts"), ca.MX.sym("p", P.size)
-    z = pipe.first(xs, ts, p)
-    for _ in range(pipe.repeats):
-        z = pipe.middle(z, xs, ts, p)
-    out = pipe.last(z, xs, ts, p)
-    return ca.Function(name, [xs, ts, p], list(out) if isinstance(out, tuple) else [out])
-
-
-def _functions(ocp: TractionOcp) -> list[ca.Function]:
-    """The C step's generated functions: tc_stage (xs, ts, p) -> (f, df/dxs, df/dts, e,
-    de/dxs), the scaled stage map, its slip errors and their Jacobians; tc_stage_next, the
-    map alone. The C step calls them stage by stage, and tc_stage's lane code four stages
-    at once."""
-    return [_composed(_stage_pipeline(ocp), "tc_stage"), _composed(_map_pipeline(ocp), "tc_stage_next")]
 
 
 def _casadi_dir() -> Path:
@@ -177,8 +167,13 @@ class FastRtiSolver:
         d = ocp.dims
         casadi_dir = _casadi_dir()
         name = f"traction_fast_rti_n{d.n}"
-        sources = {f"{name}_casadi.c": generate_source(_functions(ocp), f"{name}_casadi"),
-                   f"{name}_lanes.c": lane_pipeline_source(_stage_pipeline(ocp), "tc_stage4")}
+        # tc_stage: the scaled stage map, its slip errors and their Jacobians, (xs, ts, p)
+        # -> (f, df/dxs, df/dts, e, de/dxs), stage by stage or four at once (tc_stage4);
+        # tc_stage_next: the map alone
+        stage = _stage_pipeline(ocp)
+        functions = [stage.composed("tc_stage"), _map_pipeline(ocp).composed("tc_stage_next")]
+        sources = {f"{name}_casadi.c": generate_source(functions, f"{name}_casadi"),
+                   f"{name}_lanes.c": lane_pipeline_source(stage, "tc_stage4")}
         for file_name in _C_SOURCES:
             sources[file_name] = Path(__file__).with_name(file_name).read_text(encoding="utf-8")
         # -O3 and direct calls inside the library; no flag that changes IEEE arithmetic

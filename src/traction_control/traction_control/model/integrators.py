@@ -149,7 +149,8 @@ def stage_sensitivities(m: InternalModelParams, ts: float, h: float,
     form than pushing every direction through it. The
     returned Function is MX calling one SX substep function ``round(ts / h)`` times, so
     generated code holds that substep once (it runs about 6-10 % faster than the same
-    operations inlined five times; the fast RTI expands it nevertheless, for its lane code).
+    operations inlined five times). The fast RTI composes its stage from
+    :func:`substep_chain` the same way, for its scalar and its lane code.
 
     Raises:
         ConfigError: if ``ts`` is not a whole multiple of ``h``.
