@@ -13,6 +13,10 @@
  * Condensing (cqp_condense, in the preparation): the states are eliminated with
  * dx_k = Phi_k dx_0 + Gam_k du + h_k, which gives the dense n x n Hessian H, the gradient
  * g0 + M dx_0, and each soft row as a0 + P dx_0 + c' du. None of it depends on dx_0.
+ * H and M are sums over the stages of products of the weighted states' rows of Gam and
+ * Phi; they are formed once at the end, from those rows kept for every stage, in tiles
+ * of H held in vector registers (the same sums, in the same order, as one rank-one
+ * update per stage and state, which kept H in memory and was a third of the condensing).
  *
  * Solving (cqp_solve, in the feedback): the objective is convex, piecewise quadratic
  * and once differentiable; it is minimised over the box by a projected Newton method
@@ -22,8 +26,8 @@
  * the Newton step is exact, so it ends after a few iterations at the QP's solution to
  * round-off, warm or cold.
  *
- * The inputs are column-major; inside, Gam and the Cholesky factor are kept row by row
- * (contiguous inner loops). Dimensions are set at run time.
+ * The inputs are column-major; inside, Gam, Phi and the Cholesky factor are kept row by
+ * row (contiguous inner loops). Dimensions are set at run time.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -33,23 +37,31 @@ typedef struct cqp {
     int n, nx, ng, nrow;     /* nrow = n * ng soft rows, row i = k * ng + j */
     int with_x0;             /* condensed with the dx_0 terms (M, P) */
     double *qd, *w;          /* state weights (nx), row weights (ng) */
-    double *phi, *gam, *h, *phi2, *gam2, *h2;   /* propagation work; gam: nx rows of n */
+    /* propagation: nx rows of width ld, [Gam_i (n, padded to ngam) | Phi_i (nx)] */
+    int ld, ngam;
+    double *ext, *ext2, *h, *h2;
+    /* the weighted cost rows of every stage k >= 1 (nq per stage), unweighted and
+     * weighted, width ld, zero beyond the stage's valid Gam entries */
+    int nq, ncost, *cost_state;
+    double *cost_rows, *cost_wrows, *gram;  /* gram: the Gram matrix's columns, ld x ld */
     double *H, *g0, *M;      /* condensed cost: H (n x n), g0 (n), M (n x nx) */
     double *c, *p, *a0;      /* soft rows: c (n per row, nonzero below its stage), P (nx per row) */
     double *s;               /* s_k kept apart from g0: the feedback may change it */
     /* solve work */
     double *a, *g, *du, *grad, *dir, *trial, *hs, *row_val, *trial_rows, *inv_diag, *cf;
+    double *hd, *trial_hd;   /* H du at du and at the trial point */
     int *free_idx;
 } cqp_t;
 
 void cqp_free(cqp_t *q) {
     if (!q) return;
-    double *arrays[] = {q->qd, q->w, q->phi, q->gam, q->h, q->phi2, q->gam2, q->h2, q->H,
+    double *arrays[] = {q->qd, q->w, q->ext, q->ext2, q->h, q->h2, q->cost_rows,
+                        q->cost_wrows, q->gram, q->H,
                         q->g0, q->M, q->c, q->p, q->a0, q->s, q->a, q->g, q->du,
                         q->grad, q->dir, q->trial, q->hs, q->row_val, q->trial_rows,
-                        q->inv_diag, q->cf};
+                        q->inv_diag, q->cf, q->hd, q->trial_hd};
     for (size_t i = 0; i < sizeof(arrays) / sizeof(arrays[0]); ++i) free(arrays[i]);
-    free(q->free_idx);
+    free(q->free_idx); free(q->cost_state);
     free(q);
 }
 
@@ -59,17 +71,33 @@ static double *zeros(size_t count, int *ok) {
     return v;
 }
 
-/* qd: state weights (nx); w: soft-row weights (ng). NULL on allocation failure. */
+#define TILE_C 8  /* Gram tile: columns (broadcast) */
+#define TILE_R 4  /* Gram tile: rows (one vector) */
+
+static int round_up(int v, int to) { return (v + to - 1) / to * to; }
+
+#define MAX_NX 64  /* the terms of a row of A or C, on the stack */
+
+/* qd: state weights (nx); w: soft-row weights (ng). NULL on allocation failure or
+ * nx > MAX_NX. */
 cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w) {
+    if (nx > MAX_NX) return NULL;
     cqp_t *q = calloc(1, sizeof(cqp_t));
     if (!q) return NULL;
     int ok = 1;
     q->n = n; q->nx = nx; q->ng = ng; q->nrow = n * ng;
-    size_t sn = n, sx = nx, sr = q->nrow;
+    q->ngam = round_up(n, TILE_C);
+    q->ld = q->ngam + round_up(nx, TILE_C);
+    q->cost_state = calloc(nx > 0 ? nx : 1, sizeof(int));
+    for (int i = 0; i < nx; ++i) if (qd[i] != 0.0) q->cost_state[q->nq++] = i;
+    q->ncost = q->nq * (n > 1 ? n - 1 : 0);
+    size_t sn = n, sx = nx, sr = q->nrow, ld = q->ld;
     q->qd = zeros(sx, &ok); q->w = zeros(ng, &ok);
-    q->phi = zeros(sx * sx, &ok); q->phi2 = zeros(sx * sx, &ok);
-    q->gam = zeros(sx * sn, &ok); q->gam2 = zeros(sx * sn, &ok);
+    q->ext = zeros(sx * ld, &ok); q->ext2 = zeros(sx * ld, &ok);
     q->h = zeros(sx, &ok); q->h2 = zeros(sx, &ok);
+    q->cost_rows = zeros((size_t)q->ncost * ld, &ok);
+    q->cost_wrows = zeros((size_t)q->ncost * ld, &ok);
+    q->gram = zeros(ld * ld, &ok);
     q->H = zeros(sn * sn, &ok); q->g0 = zeros(sn, &ok); q->M = zeros(sn * sx, &ok);
     q->c = zeros(sr * sn, &ok); q->p = zeros(sr * sx, &ok); q->a0 = zeros(sr, &ok);
     q->s = zeros(sn, &ok);
@@ -77,8 +105,9 @@ cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w) {
     q->grad = zeros(sn, &ok); q->dir = zeros(sn, &ok); q->trial = zeros(sn, &ok);
     q->hs = zeros(sn * sn, &ok); q->row_val = zeros(sr, &ok);
     q->trial_rows = zeros(sr, &ok); q->inv_diag = zeros(sn, &ok); q->cf = zeros(sn, &ok);
+    q->hd = zeros(sn, &ok); q->trial_hd = zeros(sn, &ok);
     q->free_idx = calloc(sn > 0 ? sn : 1, sizeof(int));
-    if (!ok || !q->free_idx) { cqp_free(q); return NULL; }
+    if (!ok || !q->free_idx || !q->cost_state) { cqp_free(q); return NULL; }
     memcpy(q->qd, qd, sx * sizeof(double));
     memcpy(q->w, w, ng * sizeof(double));
     return q;
@@ -103,91 +132,165 @@ static double dot(int len, const double *x, const double *y) {
     return (s0 + s1) + (s2 + s3);
 }
 
+/* Four doubles, loaded and stored unaligned. GCC compiles them to AVX where the CPU has
+ * it (the clones below) and to pairs of SSE2 operations otherwise: the same IEEE
+ * operations either way (no FMA), so both give the same bits. */
+typedef double v4 __attribute__((vector_size(32), aligned(8)));
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define TC_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define TC_CLONES
+#endif
+
+/* out[0..len) = sum_{t < nt} a[t] x[t][0..len), summed in t's order (nt >= 1): one pass
+ * for the terms of a sparse row, as the axpys of each term one after the other would sum
+ * them. */
+TC_CLONES static void combine(int len, int nt, const double *a, const double *const *x,
+                              double *out) {
+    int j = 0;
+    for (; j + 4 <= len; j += 4) {
+        v4 v = a[0] * *(const v4 *)(x[0] + j);
+        for (int t = 1; t < nt; ++t) v += a[t] * *(const v4 *)(x[t] + j);
+        *(v4 *)(out + j) = v;
+    }
+    for (; j < len; ++j) {
+        double v = a[0] * x[0][j];
+        for (int t = 1; t < nt; ++t) v += a[t] * x[t][j];
+        out[j] = v;
+    }
+}
+
+/* The upper triangle of G' W G over the columns [c0, c0 + TILE_C) x rows [l0, l0 + TILE_R)
+ * (gram is column-major with leading dimension ld): the sum over the cost rows
+ * r0..rows-1, in their order, of (w_r G_r[c]) G_r[l]. wrows holds w_r G_r. */
+TC_CLONES static void gram_tile(const cqp_t *q, int r0, int c0, int l0) {
+    int ld = q->ld;
+    v4 acc[TILE_C];
+    for (int c = 0; c < TILE_C; ++c) acc[c] = (v4){0.0, 0.0, 0.0, 0.0};
+    for (int r = r0; r < q->ncost; ++r) {
+        const double *row = q->cost_rows + (size_t)r * ld, *wrow = q->cost_wrows + (size_t)r * ld;
+        v4 gl = *(const v4 *)(row + l0);
+        for (int c = 0; c < TILE_C; ++c) acc[c] += wrow[c0 + c] * gl;
+    }
+    for (int c = 0; c < TILE_C; ++c) *(v4 *)(q->gram + (size_t)(c0 + c) * ld + l0) = acc[c];
+}
+
 /* Condense. A: n blocks nx x nx; b, f, qv: n blocks of nx; r, s: n; e: n blocks of ng;
- * C: n blocks ng x nx. Gam is kept as nx rows of n (row i: state i's response to each
- * du_j, nonzero for j < k at stage k), so every update is a contiguous axpy, and the
- * structural zeros of A_k and C_k are skipped. with_x0 = 0 leaves out the terms in dx_0
- * (Phi, M, P: about 40 % of the work) for a feedback that will have dx_0 = 0, as when
- * the linearisation starts at the state itself; cqp_solve then refuses any other dx_0. */
+ * C: n blocks ng x nx. The propagation keeps, for each state i, the row
+ * [Gam_i | Phi_i] (Gam_i: state i's response to each du_j, nonzero for j < k at stage k;
+ * Phi_i: to dx_0), so that a row of A (or of C) combines whole rows in one pass over their
+ * valid entries, skipping the structural zeros of A_k and C_k. The cost rows
+ * (the states with a weight, at every stage but the first) are kept and multiplied out
+ * once at the end, in tiles held in registers: H = Gam' diag(qd) Gam and M = Gam' diag(qd) Phi.
+ * with_x0 = 0 leaves out the terms in dx_0 (Phi, M, P) for a feedback that will have
+ * dx_0 = 0, as when the linearisation starts at the state itself; cqp_solve then refuses
+ * any other dx_0. */
 void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
                   const double *qv, const double *r, const double *s, const double *e,
                   const double *C, int with_x0) {
-    int n = q->n, nx = q->nx, ng = q->ng;
+    int n = q->n, nx = q->nx, ng = q->ng, ld = q->ld, ngam = q->ngam;
     q->with_x0 = with_x0;
     double *H = q->H, *M = q->M;
-    memset(H, 0, (size_t)n * n * sizeof(double));
     memset(q->g0, 0, (size_t)n * sizeof(double));
-    memset(M, 0, (size_t)n * nx * sizeof(double));
     memset(q->c, 0, (size_t)q->nrow * n * sizeof(double));
-    memset(q->phi, 0, (size_t)nx * nx * sizeof(double));
+    memset(q->ext, 0, (size_t)nx * ld * sizeof(double));
     memset(q->h, 0, (size_t)nx * sizeof(double));
-    for (int i = 0; i < nx; ++i) q->phi[i * nx + i] = 1.0;
+    for (int i = 0; i < nx; ++i) q->ext[(size_t)i * ld + ngam + i] = 1.0;  /* Phi = I */
+    int nphi = with_x0 ? nx : 0;
+    double coef[MAX_NX];
+    const double *terms[MAX_NX];
+    double *cost_row = q->cost_rows, *cost_wrow = q->cost_wrows;
     for (int k = 0; k < n; ++k) {
-        const double *gam = q->gam;  /* rows i * n, first k entries valid */
+        const double *ext = q->ext;  /* rows i * ld: Gam's first k entries valid, then Phi */
         for (int i = 0; i < nx && k > 0; ++i) {  /* stage 0's cost does not depend on du */
             double wq = q->qd[i], lin = wq * q->h[i] + qv[k * nx + i];
-            const double *gi = gam + (size_t)i * n;
+            const double *gi = ext + (size_t)i * ld;
             if (lin != 0.0) axpy(k, lin, gi, q->g0);
             if (wq == 0.0) continue;
-            /* H += wq gi gi' (upper triangle, column j holds rows 0..j) */
-            for (int j = 0; j < k; ++j)
-                if (gi[j] != 0.0) axpy(j + 1, wq * gi[j], gi, H + (size_t)j * n);
-            for (int m = 0; m < nx && with_x0; ++m) {
-                double coef = wq * q->phi[m * nx + i];
-                if (coef != 0.0) axpy(k, coef, gi, M + (size_t)m * n);
-            }
+            memset(cost_row, 0, (size_t)ld * sizeof(double));
+            memcpy(cost_row, gi, (size_t)k * sizeof(double));
+            memcpy(cost_row + ngam, gi + ngam, (size_t)nphi * sizeof(double));
+            for (int j = 0; j < ld; ++j) cost_wrow[j] = wq * cost_row[j];
+            cost_row += ld;
+            cost_wrow += ld;
         }
         const double *Ck = C + (size_t)k * ng * nx;
         for (int i = 0; i < ng; ++i) {
-            int row = k * ng + i;
-            double *crow = q->c + (size_t)row * n, *prow = q->p + (size_t)row * nx;
+            int row = k * ng + i, nt = 0;
             double a0 = e[k * ng + i];
             for (int m = 0; m < nx; ++m) {
                 double cm = Ck[m * ng + i];
                 if (cm == 0.0) continue;
                 a0 += cm * q->h[m];
-                axpy(k, cm, gam + (size_t)m * n, crow);
+                coef[nt] = cm;
+                terms[nt++] = ext + (size_t)m * ld;
             }
             q->a0[row] = a0;
-            for (int l = 0; l < nx && with_x0; ++l) {
-                double v = 0.0;
-                for (int m = 0; m < nx; ++m) v += Ck[m * ng + i] * q->phi[l * nx + m];
-                prow[l] = v;
-            }
+            double *prow = q->p + (size_t)row * nx;
+            if (!nt) { memset(prow, 0, (size_t)nx * sizeof(double)); continue; }
+            combine(k, nt, coef, terms, q->c + (size_t)row * n);
+            if (!with_x0) continue;
+            double ptmp[MAX_NX];
+            for (int t = 0; t < nt; ++t) terms[t] += ngam;
+            combine(nx, nt, coef, terms, ptmp);
+            memcpy(prow, ptmp, (size_t)nx * sizeof(double));
         }
         /* propagate: Gam <- A Gam + b e_k', Phi <- A Phi, h <- A h + f */
         const double *Ak = A + (size_t)k * nx * nx;
-        double *gam2 = q->gam2;
+        double *ext2 = q->ext2;
         for (int i = 0; i < nx; ++i) {
-            double *g2 = gam2 + (size_t)i * n;
-            memset(g2, 0, (size_t)k * sizeof(double));
+            double *row2 = ext2 + (size_t)i * ld;
+            int nt = 0;
             for (int m = 0; m < nx; ++m) {
                 double aim = Ak[m * nx + i];
-                if (aim != 0.0) axpy(k, aim, gam + (size_t)m * n, g2);
+                if (aim == 0.0) continue;
+                coef[nt] = aim;
+                terms[nt++] = ext + (size_t)m * ld;
             }
-            g2[k] = b[k * nx + i];
+            if (!nt) {
+                memset(row2, 0, (size_t)ld * sizeof(double));
+            } else {
+                combine(k, nt, coef, terms, row2);
+                if (with_x0) {
+                    for (int t = 0; t < nt; ++t) terms[t] += ngam;
+                    combine(nx, nt, coef, terms, row2 + ngam);
+                }
+            }
+            row2[k] = b[k * nx + i];
         }
-        for (int l = 0; l < nx && with_x0; ++l)
-            for (int i = 0; i < nx; ++i) {
-                double v = 0.0;
-                for (int m = 0; m < nx; ++m) v += Ak[m * nx + i] * q->phi[l * nx + m];
-                q->phi2[l * nx + i] = v;
-            }
         for (int i = 0; i < nx; ++i) {
             double v = f[k * nx + i];
             for (int m = 0; m < nx; ++m) v += Ak[m * nx + i] * q->h[m];
             q->h2[i] = v;
         }
         double *t;
-        t = q->gam; q->gam = q->gam2; q->gam2 = t;
-        t = q->phi; q->phi = q->phi2; q->phi2 = t;
+        t = q->ext; q->ext = q->ext2; q->ext2 = t;
         t = q->h; q->h = q->h2; q->h2 = t;
     }
+    /* H (upper triangle: column j, rows l <= j) and M from the cost rows; the row of
+     * stage k is zero in the columns j >= k, so a tile starts at the first row that can
+     * add to it */
+    int nq = q->nq;
+    for (int c0 = 0; c0 < ngam + (with_x0 ? ld - ngam : 0); c0 += TILE_C) {
+        int phi = c0 >= ngam;
+        for (int l0 = 0; l0 < n && (phi || l0 < c0 + TILE_C); l0 += TILE_R) {
+            int first_k = 1 + (phi ? l0 : (l0 > c0 ? l0 : c0));  /* rows of stages > that */
+            int r0 = (first_k - 1) * nq;
+            if (r0 < q->ncost) gram_tile(q, r0, c0, l0);
+            else
+                for (int c = 0; c < TILE_C; ++c)
+                    memset(q->gram + (size_t)(c0 + c) * ld + l0, 0, TILE_R * sizeof(double));
+        }
+    }
     for (int j = 0; j < n; ++j) {
-        H[j * n + j] += r[j];
-        for (int l = j + 1; l < n; ++l) H[j * n + l] = H[l * n + j];  /* lower from upper */
+        const double *col = q->gram + (size_t)j * ld;
+        for (int l = 0; l < j; ++l) H[j * n + l] = col[l];
+        H[j * n + j] = col[j] + r[j];
+        for (int l = j + 1; l < n; ++l) H[j * n + l] = q->gram[(size_t)l * ld + j];  /* lower from upper */
         q->s[j] = s[j];
     }
+    for (int m = 0; m < nx; ++m)
+        for (int j = 0; j < n; ++j) M[m * n + j] = with_x0 ? q->gram[(size_t)(ngam + m) * ld + j] : 0.0;
 }
 
 /* The input gradient s_k (the driver's request may change it after the condensing). */
@@ -202,11 +305,14 @@ static void row_values(const cqp_t *q, const double *du, double *out) {
     }
 }
 
-static double objective(const cqp_t *q, const double *du, double *vals) {
+/* The objective at du; vals receives the soft rows' values and hd the product H du. */
+static double objective(const cqp_t *q, const double *du, double *vals, double *hd) {
     int n = q->n;
     double f = 0.0;
-    for (int j = 0; j < n; ++j)  /* H is symmetric: its column j is its row j */
-        f += du[j] * (0.5 * dot(n, q->H + (size_t)j * n, du) + q->g[j]);
+    for (int j = 0; j < n; ++j) {  /* H is symmetric: its column j is its row j */
+        hd[j] = dot(n, q->H + (size_t)j * n, du);
+        f += du[j] * (0.5 * hd[j] + q->g[j]);
+    }
     row_values(q, du, vals);
     for (int row = 0; row < q->nrow; ++row)
         if (vals[row] < 0.0) f += 0.5 * q->w[row % q->ng] * vals[row] * vals[row];
@@ -268,12 +374,12 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
         q->du[j] = clamp(0.0, lb[j], ub[j]);
     }
     double scale = 1.0 + gmax;
-    double f = objective(q, q->du, q->row_val);
+    double f = objective(q, q->du, q->row_val, q->hd);
     int status = 1, iter = 0;
     double res = INFINITY;
     for (iter = 0; iter <= iter_max; ++iter) {
         /* gradient at du (row_val holds the rows' values at du) */
-        for (int j = 0; j < n; ++j) q->grad[j] = q->g[j] + dot(n, q->H + (size_t)j * n, q->du);
+        for (int j = 0; j < n; ++j) q->grad[j] = q->g[j] + q->hd[j];
         for (int row = 0; row < q->nrow; ++row) {
             double v = q->row_val[row];
             if (v >= 0.0) continue;
@@ -327,7 +433,7 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
                 q->trial[j] = clamp(q->du[j] + t * q->dir[j], lb[j], ub[j]);
                 slope += q->grad[j] * (q->trial[j] - q->du[j]);
             }
-            f_new = objective(q, q->trial, q->trial_rows);
+            f_new = objective(q, q->trial, q->trial_rows, q->trial_hd);
             if (f_new <= f + 1e-4 * slope) { accepted = 1; break; }
             t *= 0.5;
         }
@@ -335,6 +441,7 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
         memcpy(q->du, q->trial, (size_t)n * sizeof(double));
         f = f_new;
         double *t_rows = q->row_val; q->row_val = q->trial_rows; q->trial_rows = t_rows;
+        double *t_hd = q->hd; q->hd = q->trial_hd; q->trial_hd = t_hd;
     }
     memcpy(du_out, q->du, (size_t)n * sizeof(double));
     info[0] = status; info[1] = iter; info[2] = res;
