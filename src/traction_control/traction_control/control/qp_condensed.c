@@ -50,6 +50,11 @@ typedef struct cqp {
     /* solve work */
     double *a, *g, *du, *grad, *dir, *trial, *hs, *row_val, *trial_rows, *inv_diag, *cf;
     double *hd, *trial_hd;   /* H du at du and at the trial point */
+    /* generalised Hessian: hs (lower triangle, row by row, leading dimension ldh); the
+     * active soft rows restricted to the free variables, unweighted and weighted, with
+     * the free variables of their stage (act_na) */
+    int ldh, *act_na;
+    double *act, *wact;
     int *free_idx;
 } cqp_t;
 
@@ -59,9 +64,9 @@ void cqp_free(cqp_t *q) {
                         q->cost_wrows, q->gram, q->H,
                         q->g0, q->M, q->c, q->p, q->a0, q->s, q->a, q->g, q->du,
                         q->grad, q->dir, q->trial, q->hs, q->row_val, q->trial_rows,
-                        q->inv_diag, q->cf, q->hd, q->trial_hd};
+                        q->inv_diag, q->cf, q->hd, q->trial_hd, q->act, q->wact};
     for (size_t i = 0; i < sizeof(arrays) / sizeof(arrays[0]); ++i) free(arrays[i]);
-    free(q->free_idx); free(q->cost_state);
+    free(q->free_idx); free(q->cost_state); free(q->act_na);
     free(q);
 }
 
@@ -103,11 +108,15 @@ cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w) {
     q->s = zeros(sn, &ok);
     q->a = zeros(sr, &ok); q->g = zeros(sn, &ok); q->du = zeros(sn, &ok);
     q->grad = zeros(sn, &ok); q->dir = zeros(sn, &ok); q->trial = zeros(sn, &ok);
-    q->hs = zeros(sn * sn, &ok); q->row_val = zeros(sr, &ok);
+    q->ldh = round_up(n, TILE_C);
+    size_t ldh = q->ldh;
+    q->hs = zeros(ldh * ldh, &ok); q->row_val = zeros(sr, &ok);
+    q->act = zeros(sr * ldh, &ok); q->wact = zeros(sr * ldh, &ok);
+    q->act_na = calloc(sr > 0 ? sr : 1, sizeof(int));
     q->trial_rows = zeros(sr, &ok); q->inv_diag = zeros(sn, &ok); q->cf = zeros(sn, &ok);
     q->hd = zeros(sn, &ok); q->trial_hd = zeros(sn, &ok);
     q->free_idx = calloc(sn > 0 ? sn : 1, sizeof(int));
-    if (!ok || !q->free_idx || !q->cost_state) { cqp_free(q); return NULL; }
+    if (!ok || !q->free_idx || !q->cost_state || !q->act_na) { cqp_free(q); return NULL; }
     memcpy(q->qd, qd, sx * sizeof(double));
     memcpy(q->w, w, ng * sizeof(double));
     return q;
@@ -320,27 +329,83 @@ static double objective(const cqp_t *q, const double *du, double *vals, double *
 }
 
 /* In-place Cholesky of the m x m matrix held row by row (lower triangle: row i, columns
- * 0..i); inv_diag receives 1 / L_ii. Returns 0 if the matrix is not positive definite. */
-static int cholesky(double *L, int m, double *inv_diag) {
-    for (int i = 0; i < m; ++i) {
-        double *li = L + (size_t)i * m;
-        for (int j = 0; j < i; ++j)
-            li[j] = (li[j] - dot(j, li, L + (size_t)j * m)) * inv_diag[j];
-        double d = li[i] - dot(i, li, li);
+ * 0..i; leading dimension ld); inv_diag receives 1 / L_ii. Returns 0 if the matrix is not
+ * positive definite. Column by column: L_ij = (A_ij - L_i,<j . L_j,<j) / L_jj, whose dot
+ * products for the rows i > j do not wait on each other (row by row, each waited on the
+ * one before it; the operations are the same). */
+static int cholesky(double *L, int m, int ld, double *inv_diag) {
+    for (int j = 0; j < m; ++j) {
+        double *lj = L + (size_t)j * ld;
+        double d = lj[j] - dot(j, lj, lj);
         if (!(d > 0.0) || !isfinite(d)) return 0;
-        li[i] = sqrt(d);
-        inv_diag[i] = 1.0 / li[i];
+        lj[j] = sqrt(d);
+        double inv = inv_diag[j] = 1.0 / lj[j];
+        for (int i = j + 1; i < m; ++i) {
+            double *li = L + (size_t)i * ld;
+            li[j] = (li[j] - dot(j, li, lj)) * inv;
+        }
     }
     return 1;
 }
 
-static void cholesky_solve(const double *L, int m, const double *inv_diag, double *x) {
+static void cholesky_solve(const double *L, int m, int ld, const double *inv_diag, double *x) {
     for (int i = 0; i < m; ++i)
-        x[i] = (x[i] - dot(i, L + (size_t)i * m, x)) * inv_diag[i];
+        x[i] = (x[i] - dot(i, L + (size_t)i * ld, x)) * inv_diag[i];
     for (int i = m - 1; i >= 0; --i) {
         x[i] *= inv_diag[i];
-        axpy(i, -x[i], L + (size_t)i * m, x);
+        axpy(i, -x[i], L + (size_t)i * ld, x);
     }
+}
+
+/* Rows [a0, a0 + TILE_C) x columns [b0, b0 + TILE_R) of hs plus the rank-one terms
+ * (w c_a) c_b of the active rows t0..nact-1, in their order. */
+TC_CLONES static void hessian_tile(cqp_t *q, int t0, int nact, int a0, int b0) {
+    int ld = q->ldh;
+    v4 acc[TILE_C];
+    for (int c = 0; c < TILE_C; ++c) acc[c] = *(const v4 *)(q->hs + (size_t)(a0 + c) * ld + b0);
+    for (int t = t0; t < nact; ++t) {
+        v4 cb = *(const v4 *)(q->act + (size_t)t * ld + b0);
+        const double *wrow = q->wact + (size_t)t * ld;
+        for (int c = 0; c < TILE_C; ++c) acc[c] += wrow[a0 + c] * cb;
+    }
+    for (int c = 0; c < TILE_C; ++c) *(v4 *)(q->hs + (size_t)(a0 + c) * ld + b0) = acc[c];
+}
+
+/* The generalised Hessian on the nf free variables (free_idx) in hs: H restricted to
+ * them, plus w c c' of every active soft row (value < 0) restricted to them; the lower
+ * triangle, row by row. A row of stage k involves the free variables below k (act_na of
+ * them; nondecreasing from row to row), so a tile starts at the first row that reaches it. */
+static void generalised_hessian(cqp_t *q, int nf) {
+    int n = q->n, ng = q->ng, ld = q->ldh, nact = 0;
+    for (int a = 0; a < nf; ++a) {
+        const double *hcol = q->H + (size_t)q->free_idx[a] * n;
+        double *hrow = q->hs + (size_t)a * ld;
+        for (int b2 = 0; b2 <= a; ++b2) hrow[b2] = hcol[q->free_idx[b2]];
+    }
+    for (int row = 0; row < q->nrow; ++row) {
+        if (q->row_val[row] >= 0.0) continue;
+        int k = row / ng, na = 0;
+        const double *crow = q->c + (size_t)row * n;
+        double *cf = q->act + (size_t)nact * ld, *wcf = q->wact + (size_t)nact * ld;
+        double wr = q->w[row % ng];
+        while (na < nf && q->free_idx[na] < k) {
+            cf[na] = crow[q->free_idx[na]];
+            wcf[na] = wr * cf[na];
+            ++na;
+        }
+        if (!na) continue;
+        memset(cf + na, 0, (size_t)(ld - na) * sizeof(double));
+        memset(wcf + na, 0, (size_t)(ld - na) * sizeof(double));
+        q->act_na[nact++] = na;
+    }
+    int t0 = 0;
+    for (int a0 = 0; a0 < nf; a0 += TILE_C)
+        for (int b0 = 0; b0 < nf && b0 < a0 + TILE_C; b0 += TILE_R) {
+            int reach = a0 > b0 ? a0 : b0;  /* rows with act_na <= reach add nothing here */
+            t0 = 0;
+            while (t0 < nact && q->act_na[t0] <= reach) ++t0;
+            if (t0 < nact) hessian_tile(q, t0, nact, a0, b0);
+        }
 }
 
 #define EPS_ACTIVE 1e-6  /* Bertsekas' epsilon of the active set (scaled du); 1e-3 measured worse */
@@ -406,23 +471,10 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
             q->dir[j] = at_lb ? lb[j] - q->du[j] : (at_ub ? ub[j] - q->du[j] : 0.0);
             if (!at_lb && !at_ub) q->free_idx[nf++] = j;
         }
-        /* generalised Hessian on the free variables, row by row (lower triangle) */
-        for (int a = 0; a < nf; ++a) {
-            const double *hcol = q->H + (size_t)q->free_idx[a] * n;
-            for (int b2 = 0; b2 <= a; ++b2) q->hs[a * nf + b2] = hcol[q->free_idx[b2]];
-        }
-        for (int row = 0; row < q->nrow; ++row) {
-            if (q->row_val[row] >= 0.0) continue;
-            int k = row / ng, na = 0;
-            const double *crow = q->c + (size_t)row * n;
-            while (na < nf && q->free_idx[na] < k) { q->cf[na] = crow[q->free_idx[na]]; ++na; }
-            double wr = q->w[row % ng];
-            for (int a = 0; a < na; ++a)
-                if (q->cf[a] != 0.0) axpy(a + 1, wr * q->cf[a], q->cf, q->hs + (size_t)a * nf);
-        }
-        if (!cholesky(q->hs, nf, q->inv_diag)) { status = 2; break; }
+        generalised_hessian(q, nf);
+        if (!cholesky(q->hs, nf, q->ldh, q->inv_diag)) { status = 2; break; }
         for (int a = 0; a < nf; ++a) q->trial[a] = -q->grad[q->free_idx[a]];
-        cholesky_solve(q->hs, nf, q->inv_diag, q->trial);
+        cholesky_solve(q->hs, nf, q->ldh, q->inv_diag, q->trial);
         for (int a = 0; a < nf; ++a) q->dir[q->free_idx[a]] = q->trial[a];
         /* Armijo along the projected path */
         double t = 1.0, f_new = f;
