@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Mapping
 
 import numpy as np
 
@@ -42,10 +42,14 @@ class Trace:
 
     def append(self, **values: float) -> None:
         """Add one row; every column of :data:`COLUMNS` must be given."""
-        missing = set(COLUMNS) - set(values)
-        if missing:
-            raise TractionError(f"trace row misses {sorted(missing)}")
-        self._rows.append(tuple(float(values[c]) for c in COLUMNS))
+        self.add(values)
+
+    def add(self, row: Mapping[str, float]) -> None:
+        """Add one row from a mapping of every column of :data:`COLUMNS` to its value."""
+        try:
+            self._rows.append(tuple([float(row[c]) for c in COLUMNS]))
+        except KeyError:
+            raise TractionError(f"trace row misses {sorted(set(COLUMNS) - set(row))}") from None
         self._arrays = None
 
     def __len__(self) -> int:

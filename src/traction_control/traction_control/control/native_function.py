@@ -65,6 +65,9 @@ class NativeFunction:
         self._out_shapes = [template.size_out(i) for i in range(template.n_out())]
         self._inputs = [np.zeros(r * c) for r, c in self._in_shapes]
         self._outputs = [np.zeros(r * c) for r, c in self._out_shapes]
+        # vectors and scalars go into their buffers as they are (their column-major order is
+        # their order); only matrices are reordered
+        self._vector_in = [min(shape) == 1 for shape in self._in_shapes]
         self._arg = (DOUBLE_P * n_arg)(*(double_pointer(b) for b in self._inputs))
         self._res = (DOUBLE_P * n_res)(*(double_pointer(b) for b in self._outputs))
         self._iw = (_CASADI_INT * n_iw)()
@@ -80,10 +83,12 @@ class NativeFunction:
         if len(args) != len(self._inputs):
             raise SolverError(f"{self.name}: {len(args)} arguments for {len(self._inputs)} "
                               "inputs")
-        for buffer, shape, value in zip(self._inputs, self._in_shapes, args):
-            flat = np.asarray(value, dtype=float).reshape(-1, order="F")  # CasADi's order
-            if flat.size != buffer.size:
-                raise SolverError(f"{self.name}: an argument of {flat.size} values for an "
+        for buffer, shape, vector, value in zip(self._inputs, self._in_shapes, self._vector_in,
+                                                args):
+            flat = (value if vector and np.ndim(value) <= 1
+                    else np.asarray(value, dtype=float).reshape(-1, order="F"))  # CasADi's order
+            if np.size(flat) != buffer.size:
+                raise SolverError(f"{self.name}: an argument of {np.size(flat)} values for an "
                                   f"input of shape {shape}")
             buffer[:] = flat
         if self._function(*self._pointers, 0) != 0:

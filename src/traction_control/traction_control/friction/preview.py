@@ -85,8 +85,9 @@ class PreviewSampler:
             distances = np.full(self.t_fut.shape, float(position_m))
             mu = np.repeat(mu_now[:, None], self.t_fut.size, axis=1)
         fz = np.asarray(fz_n, dtype=float).reshape(2, 1)
-        sigma_ref = self.reference(mu, fz)
-        sigma_ref_now = self.reference(mu_now, fz[:, 0])
+        # eq. (18) along the horizon and now in one call: now is the last column
+        sigma = self.reference(np.concatenate((mu, mu_now[:, None]), axis=1), fz)
+        sigma_ref, sigma_ref_now = sigma[:, :-1], sigma[:, -1]
         return FrictionPreview(distances_m=distances, mu=mu, sigma_ref=sigma_ref, mu_now=mu_now,
                                sigma_ref_now=sigma_ref_now, dt_delay=float(dt_delay),
                                dx_delay=float(dx_delay), preview=preview)

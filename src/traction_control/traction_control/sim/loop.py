@@ -99,7 +99,7 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         out = stack.step(sample, torque_driver)
         if on_step is not None:
             on_step(out)
-        trace.append(**trace_row(plant, out, reference))
+        trace.add(trace_row(plant, out, reference))
         plant.advance(out.command.torque_mod, substeps)
         if progress is not None:
             progress((k + 1) / steps)

@@ -66,16 +66,21 @@ class Sensors:
     def __init__(self, settings: SensorSettings, seed: int) -> None:
         self.settings = settings
         self.rng = np.random.default_rng(seed)
+        self._noise_std = np.array([settings.wheel_speed.noise_std_radps] * 4
+                                   + [settings.accelerometer.noise_std_mps2,
+                                      settings.motor_torque.noise_std_nm])
 
     def sample(self, plant: Plant) -> SensorSample:
         """Read the sensors at the plant's current time."""
         s = self.settings
         out = plant.outputs()
-        omega = plant.omega + self.rng.normal(0.0, s.wheel_speed.noise_std_radps, 4)
+        # one draw of six standard normals, scaled: the same numbers as drawing the four
+        # wheels, the accelerometer and the torque one call after the other
+        noise = self.rng.standard_normal(6) * self._noise_std
+        omega = plant.omega + noise[:4]
         if s.wheel_speed.resolution_radps > 0.0:
             omega = np.round(omega / s.wheel_speed.resolution_radps) * s.wheel_speed.resolution_radps
-        accel = out.accel_mps2 + s.accelerometer.bias_mps2 + self.rng.normal(
-            0.0, s.accelerometer.noise_std_mps2)
-        torque = out.motor_torque_nm + self.rng.normal(0.0, s.motor_torque.noise_std_nm)
+        accel = out.accel_mps2 + s.accelerometer.bias_mps2 + noise[4]
+        torque = out.motor_torque_nm + noise[5]
         return SensorSample(time_s=plant.time_s, omega=omega, accel_mps2=float(accel),
                             motor_torque_nm=float(torque))
