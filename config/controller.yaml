@@ -24,6 +24,7 @@ solver:
   qp_solver: condensed          # fast: condensed (projected Newton on the torque QP, default) or hpipm; see README
   preparation: shift            # fast: shift (classic split: at the shifted plan, right after the command, default) or rollout (linearise at the warm start simulated from x_in, once it is known); see README, Solvers
   background_preparation: true  # fast, shift: that preparation runs in a native worker thread while the command goes out
+  stage_lanes: fast             # fast: the stages linearised four per call on AVX2 lanes, fast (shared reciprocals, libmvec's sin/cos/atan: equal to rounding, default) or exact (to the bit), or off (one at a time); see README, Solvers
   qp_iter_max: 50               # fast: QP iterations at most (Newton steps, or HPIPM interior-point iterations)
   qp_tol: 1.0e-6                # fast: QP tolerance (condensed: relative projected gradient; HPIPM: residuals)
   qp_block_stages: 2            # fast, hpipm: OCP stages condensed into one QP stage by HPIPM (1: none); 2 measured fastest, see README

@@ -56,3 +56,7 @@ def test_bad_controller_value_is_named(tmp_path: Path) -> None:
     path = _edited(tmp_path, "controller.yaml", "kind: fast", "kind: magic")
     with pytest.raises(ConfigError, match="solver.kind='magic'"):
         load_controller_settings(path)
+    path = _edited(tmp_path, "controller.yaml", "stage_lanes: fast", "stage_lanes: turbo")
+    with pytest.raises(ConfigError, match=r"solver.stage_lanes='turbo': expected one of \('fast', "
+                       r"'exact', 'off'\)"):
+        load_controller_settings(path)

@@ -1,8 +1,10 @@
-"""Four-lane generated code (lane_codegen): equal to CasADi's scalar code to the bit."""
+"""Four-lane generated code (lane_codegen): equal to CasADi's scalar code to the bit
+(exact mode), or to rounding (fast mode: shared reciprocals, libmvec)."""
 
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
 import os
 
 import casadi as ca
@@ -11,11 +13,12 @@ import pytest
 
 from traction_control.control.codegen import compiled_library, compiler, generate_source
 from traction_control.control.fast_rti import FastRtiSolver
-from traction_control.control.lane_codegen import (LANES, StagePipeline, lane_pipeline_source,
-                                                   lane_source)
+from traction_control.control.lane_codegen import (EXACT, LANES, LaneMode, StagePipeline,
+                                                   lane_pipeline_source, lane_source)
 from traction_control.control.native_function import DOUBLE_P, NativeFunction
 from traction_control.control.nmpc import make_model
 from traction_control.control.ocp import TractionOcp
+from traction_control.errors import SolverError
 from traction_control.model.internal import U
 
 
@@ -28,13 +31,20 @@ def _every_operation() -> ca.Function:
                                        ca.horzcat(x[:2], x[1:])])
 
 
-def _lanes_library(fun: ca.Function, tmp_path, monkeypatch, lanes_code: str | None = None):
+FAST_MODES = [LaneMode(exact=False), LaneMode(exact=False, vector_math=True)]
+
+
+def _lanes_library(fun: ca.Function, tmp_path, monkeypatch, lanes_code: str | None = None,
+                   mode: LaneMode = EXACT):
     if compiler() is None:
         pytest.skip("no C compiler")
+    if mode.vector_math and ctypes.util.find_library("mvec") is None:
+        pytest.skip("no libmvec")
     monkeypatch.setenv("TRACTION_CACHE_DIR", str(tmp_path))
     sources = {"scalar.c": generate_source([fun], "scalar"),
-               "lanes.c": lanes_code or lane_source(fun, f"{fun.name()}4")}
-    library, _ = compiled_library(sources, "lanes_test", compiler(), ["-lm"])
+               "lanes.c": lanes_code or lane_source(fun, f"{fun.name()}4", mode)}
+    flags = ["-lmvec", "-lm"] if mode.vector_math else ["-lm"]
+    library, _ = compiled_library(sources, "lanes_test", compiler(), flags)
     return library
 
 
@@ -70,6 +80,29 @@ def test_lanes_equal_the_scalar_generated_code_to_the_bit(tmp_path, monkeypatch)
                 np.testing.assert_array_equal(out[:, lane], np.ravel(value, order="F"))
 
 
+@pytest.mark.parametrize("mode", FAST_MODES, ids=["reciprocals", "reciprocals+libmvec"])
+def test_fast_lanes_equal_the_scalar_code_to_rounding(tmp_path, monkeypatch, mode) -> None:
+    """Divisions by one value share its reciprocal (the source has fewer divisions), and
+    the results stay within rounding of the scalar code."""
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y")
+    shared = ca.sin(x[0]) / x[2] + ca.atan(x[1]) / x[2] - x[0] / ca.cos(x[1] + y) * y
+    norm = x[1] * x[1] + 1.0
+    fun = ca.Function("fastops", [x, y], [ca.vertcat(shared, y / norm, x[0] / norm),
+                                          ca.sqrt(x[0] * x[0] + 1.0) / x[2]])
+    code = lane_source(fun, "fastops4", mode)
+    assert code.count(" / w") < lane_source(fun, "fastops4").count(" / w")
+    library = _lanes_library(fun, tmp_path, monkeypatch, code, mode)
+    scalar = NativeFunction(library, fun)
+    rng = np.random.default_rng(11)
+    for _ in range(25):
+        inputs = [[rng.uniform(-3.0, 3.0, 3), rng.uniform(-3.0, 3.0, 1)] for _ in range(LANES)]
+        lanes = _call_lanes(library, fun, inputs)
+        for lane in range(LANES):
+            for out, value in zip(lanes, scalar(*inputs[lane])):
+                np.testing.assert_allclose(out[:, lane], np.ravel(value, order="F"),
+                                           rtol=1e-13, atol=1e-13)
+
+
 @pytest.mark.parametrize("repeats", [0, 1, 4, 5])
 def test_a_pipeline_on_lanes_equals_casadis_mx_composition(tmp_path, monkeypatch, repeats) -> None:
     x, y = ca.SX.sym("x", 2), ca.SX.sym("y")
@@ -102,6 +135,12 @@ def test_a_pipeline_whose_sizes_disagree_is_refused() -> None:
         lane_pipeline_source(pipe, "bad4")
 
 
+def test_an_unknown_lane_mode_is_refused(setup) -> None:
+    ocp = TractionOcp(make_model(setup.vehicle, setup.controller), setup.controller)
+    with pytest.raises(SolverError, match=r"lanes=True: expected one of \('fast', 'exact', 'off'\)"):
+        FastRtiSolver(ocp, lanes=True)  # type: ignore[arg-type]
+
+
 def test_unsupported_operations_are_named() -> None:
     x = ca.SX.sym("x")
     with pytest.raises(ValueError, match="OP_EXP.*'bad'"):
@@ -110,17 +149,20 @@ def test_unsupported_operations_are_named() -> None:
 
 @pytest.mark.parametrize("preset_fixture", ["setup_experiment", "setup"])
 @pytest.mark.parametrize("preparation", ["shift", "rollout"])
+@pytest.mark.parametrize("mode", ["exact", "fast"])
 def test_preparation_on_lanes_equals_one_stage_at_a_time(request, preset_fixture,
-                                                         preparation) -> None:
+                                                         preparation, mode) -> None:
     """N = 10 and N = 50 (the last group of four stages is partly beyond the horizon); the
     split's preparation at the shifted plan, and a full step with its rollout (simulated
-    with the map alone, then linearised on lanes)."""
+    with the map alone, then linearised on lanes): exact lanes give the same step to the
+    bit, fast lanes to rounding."""
     setup = request.getfixturevalue(preset_fixture)
     ocp = TractionOcp(make_model(setup.vehicle, setup.controller), setup.controller)
-    solvers = [FastRtiSolver(ocp, torque_damping=50.0, lanes=on) for on in (False, True)]
+    solvers = [FastRtiSolver(ocp, torque_damping=50.0, lanes=on) for on in ("off", mode)]
     if solvers[1].lanes != LANES:
         pytest.skip("this CPU has no AVX2")
-    assert solvers[0].lanes == 1
+    assert solvers[0].lanes == 1 and solvers[0].lane_mode == "off"
+    assert solvers[1].lane_mode.startswith(mode)
     n = ocp.dims.n
     rng = np.random.default_rng(5)
     x_in = np.array([150.0, 10.0, 10.0, 0.3, 0.3, 0.001, 0.0]) * (1 + 0.1 * rng.standard_normal(7))
@@ -139,5 +181,8 @@ def test_preparation_on_lanes_equals_one_stage_at_a_time(request, preset_fixture
             results.append(solver.solve(ocp.pack_params(x_in, 212.0, stage), lbw, ubw,
                                         ocp.join(xs, us)))
     assert all(r.success for r in results)
-    np.testing.assert_array_equal(results[0].w, results[1].w)
+    if mode == "exact":
+        np.testing.assert_array_equal(results[0].w, results[1].w)
+    else:
+        np.testing.assert_allclose(results[1].w, results[0].w, rtol=1e-10, atol=1e-12)
     assert np.ptp(ocp.split(results[0].w)[1][:, U.torque_mod]) > 1.0  # a real plan

@@ -89,6 +89,7 @@ def _solver_entry(preset: str, solver: str, preparation: str, qp_solver: str, mi
         entry["prepare_ms"] = _stats([r.prepare_s for r in log])
         entry["feedback_ms"] = _stats([r.feedback_s for r in log])
         entry["stage_lanes"] = controller.solver.lanes  # 4: linearised on AVX2 lanes
+        entry["stage_lane_mode"] = controller.solver.lane_mode
     return entry
 
 

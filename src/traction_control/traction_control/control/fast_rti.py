@@ -30,6 +30,7 @@ HPIPM/BLASFEO headers, and cached by a hash like every generated function.
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
 import os
 import time
 from pathlib import Path
@@ -38,7 +39,8 @@ import casadi as ca
 import numpy as np
 
 from traction_control.control.codegen import compiled_library, compiler, generate_source
-from traction_control.control.lane_codegen import StagePipeline, lane_pipeline_source
+from traction_control.control.lane_codegen import LaneMode, StagePipeline, lane_pipeline_source
+from traction_control.control.settings import STAGE_LANES
 from traction_control.control.native_function import DOUBLE_P, double_pointer
 from traction_control.control.ocp import TractionOcp
 from traction_control.control.solution import SolveResult
@@ -116,6 +118,14 @@ def _map_pipeline(ocp: TractionOcp) -> StagePipeline:
     return StagePipeline(first, middle, substep_count(hz.step_s, hz.integration_step_s), last)
 
 
+def _lane_mode(lanes: str) -> LaneMode:
+    """The lane code's mode for a ``lanes`` setting (``off`` builds the exact code, unused;
+    libmvec is used where the C library has it)."""
+    if lanes != "fast":
+        return LaneMode()
+    return LaneMode(exact=False, vector_math=ctypes.util.find_library("mvec") is not None)
+
+
 def _casadi_dir() -> Path:
     return Path(ca.__file__).parent
 
@@ -142,14 +152,17 @@ class FastRtiSolver:
         block_stages: stages of the OCP condensed into one stage of the QP that HPIPM
             solves (its partial condensing; 1: not condensed).
         background: run :meth:`prepare_next` in the C step's worker thread.
-        lanes: linearise four stages per call of the stage function when the CPU has
-            AVX2 (:mod:`~traction_control.control.lane_codegen`; equal to the one-stage
-            code to the bit; a rollout first simulates the stages one by one with the map
-            alone). The attribute ``lanes`` says what runs: 4, or 1 (off, or no AVX2).
+        lanes: ``fast``, ``exact`` or ``off``: linearise four stages per call of the stage
+            function when the CPU has AVX2 (:mod:`~traction_control.control.lane_codegen`;
+            ``exact``: equal to the one-stage code to the bit; ``fast``: to rounding, with
+            shared reciprocals and libmvec's sin/cos/atan where glibc has it; a rollout first
+            simulates the stages one by one with the map alone), or one at a time. The
+            attribute ``lanes`` says what runs: 4, or 1 (off, or no AVX2); ``lane_mode``
+            the mode (``fast, libmvec``, ``fast``, ``exact`` or ``off``).
 
     Raises:
-        SolverError: without a C compiler (the fast solver exists only compiled) or if
-            the build fails.
+        SolverError: without a C compiler (the fast solver exists only compiled), if
+            the build fails, or for an unknown ``lanes``.
     """
 
     name = "fast"
@@ -158,7 +171,9 @@ class FastRtiSolver:
     def __init__(self, ocp: TractionOcp, *, qp_solver: str = "condensed",
                  hpipm_mode: str = "speed", torque_damping: float = 0.0,
                  iter_max: int = 50, tol: float = 1e-6, mu0: float = 0.0,
-                 block_stages: int = 1, background: bool = False, lanes: bool = True) -> None:
+                 block_stages: int = 1, background: bool = False, lanes: str = "fast") -> None:
+        if lanes not in STAGE_LANES:
+            raise SolverError(f"lanes={lanes!r}: expected one of {STAGE_LANES}")
         cc = compiler()
         if cc is None:
             raise SolverError("the fast RTI solver needs a C compiler ($CC, gcc or cc); "
@@ -172,13 +187,15 @@ class FastRtiSolver:
         # tc_stage_next: the map alone
         stage = _stage_pipeline(ocp)
         functions = [stage.composed("tc_stage"), _map_pipeline(ocp).composed("tc_stage_next")]
+        mode = _lane_mode(lanes)
         sources = {f"{name}_casadi.c": generate_source(functions, f"{name}_casadi"),
-                   f"{name}_lanes.c": lane_pipeline_source(stage, "tc_stage4")}
+                   f"{name}_lanes.c": lane_pipeline_source(stage, "tc_stage4", mode)}
         for file_name in _C_SOURCES:
             sources[file_name] = Path(__file__).with_name(file_name).read_text(encoding="utf-8")
         # -O3 and direct calls inside the library; no flag that changes IEEE arithmetic
         flags = [f"-I{casadi_dir / 'include'}", f"-L{casadi_dir}", "-lhpipm", "-lblasfeo",
-                 f"-Wl,-rpath,{casadi_dir}", "-lm", "-pthread", "-O3", "-fno-semantic-interposition"]
+                 f"-Wl,-rpath,{casadi_dir}", *(["-lmvec"] if mode.vector_math else []), "-lm",
+                 "-pthread", "-O3", "-fno-semantic-interposition"]
         self.library_path, self.origin = compiled_library(sources, name, cc, flags)
         lib = ctypes.CDLL(str(self.library_path), mode=os.RTLD_LOCAL)
         lib.rti_create.restype = ctypes.c_void_p
@@ -211,10 +228,13 @@ class FastRtiSolver:
         self._handle = lib.rti_create(d.n, double_pointer(weights), double_pointer(scales),
                                       float(torque_damping), QP_SOLVERS[qp_solver],
                                       HPIPM_MODES[hpipm_mode], int(iter_max), float(tol),
-                                      float(mu0), qp_blocks(d.n, block_stages), int(lanes))
+                                      float(mu0), qp_blocks(d.n, block_stages),
+                                      int(lanes != "off"))
         if not self._handle:
             raise SolverError("rti_create failed (out of memory)")
         self.lanes = int(lib.rti_lanes(self._handle))
+        self.lane_mode = ("off" if self.lanes == 1 else
+                          "exact" if mode.exact else "fast, libmvec" if mode.vector_math else "fast")
         self._x = np.zeros((d.n + 1, X.size))
         self._t = np.zeros(d.n)
         self._eps = np.zeros((d.n, 2))

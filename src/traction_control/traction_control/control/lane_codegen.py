@@ -5,14 +5,24 @@ RTI's preparation evaluates the stage function at N independent points (the stag
 the shifted plan), so four of them can share each instruction of a 256-bit vector unit.
 :func:`lane_source` walks the function's instruction list (``instruction_id``,
 ``instruction_input``, ``instruction_output``, ``instruction_constant``) and writes each
-operation once, on a GCC vector of four doubles:
+operation once, on a GCC vector of four doubles. Two modes:
+
+``exact`` (equal to the scalar code to the bit):
 
 - ``+ - * /`` and the square root are the vector unit's, which IEEE 754 rounds exactly
   like the scalar ones; there is no fused multiply-add (the function is compiled for
-  ``avx2`` without ``fma``) and nothing is reordered, so the result equals the scalar
-  code's to the bit.
-- ``sin``, ``cos``, ``atan`` call the C library's scalar functions lane by lane, for the
-  same reason (a vector maths library rounds differently).
+  ``avx2`` without ``fma``) and nothing is reordered.
+- ``sin``, ``cos``, ``atan`` call the C library's scalar functions lane by lane (a vector
+  maths library rounds differently).
+
+``fast`` (equal to the scalar code to rounding, about 1e-15 relative):
+
+- divisions by one value (the same slot, not rewritten in between) share one
+  reciprocal, ``a / b`` becoming ``a * (1 / b)``: a vector division costs as much as
+  several multiplications, and the fast RTI's substep has 218 divisions by 54 distinct
+  values;
+- with ``vector_math``, ``sin``, ``cos`` and ``atan`` of four lanes are one call of
+  glibc's vector maths library (libmvec, ``_ZGVdN4v_*``, within 4 ulp; link ``-lmvec``).
 
 Memory layout, for ``arg[i]`` and ``res[i]`` alike: the nonzeros of input (output) ``i``
 of the four lanes interleaved, nonzero-major: element ``nz`` of lane ``l`` is at
@@ -46,15 +56,39 @@ _HEADER = """\
 #include <immintrin.h>
 typedef double tc_lanes_t __attribute__((vector_size(32)));
 #define TC_LANES_ATTR __attribute__((target("avx2")))
-#define TC_LANES_FN(f) static inline TC_LANES_ATTR __attribute__((always_inline)) \\
+#define TC_LANES_INLINE static inline TC_LANES_ATTR __attribute__((always_inline))
+"""
+_LANE_BY_LANE = """\
+#define TC_LANES_FN(f) TC_LANES_INLINE \\
     tc_lanes_t tc_lanes_##f(tc_lanes_t x) { return (tc_lanes_t){f(x[0]), f(x[1]), f(x[2]), f(x[3])}; }
+"""
+_VECTOR_MATH = """\
+#define TC_LANES_FN(f) __m256d _ZGVdN4v_##f(__m256d); TC_LANES_INLINE \\
+    tc_lanes_t tc_lanes_##f(tc_lanes_t x) { return (tc_lanes_t)_ZGVdN4v_##f((__m256d)x); }
+"""
+_FUNCTIONS = """\
 TC_LANES_FN(sin)
 TC_LANES_FN(cos)
 TC_LANES_FN(atan)
-static inline TC_LANES_ATTR __attribute__((always_inline)) tc_lanes_t tc_lanes_sqrt(tc_lanes_t x) {
-    return (tc_lanes_t)_mm256_sqrt_pd((__m256d)x);
-}
+TC_LANES_INLINE tc_lanes_t tc_lanes_sqrt(tc_lanes_t x) { return (tc_lanes_t)_mm256_sqrt_pd((__m256d)x); }
 """
+
+
+@dataclasses.dataclass(frozen=True)
+class LaneMode:
+    """How the lanes compute: ``exact`` (to the bit as the scalar code), or not exact,
+    with shared reciprocals and, with ``vector_math``, libmvec's sin/cos/atan (see the
+    module's description)."""
+
+    exact: bool = True
+    vector_math: bool = False
+
+    def header(self) -> str:
+        math = _VECTOR_MATH if self.vector_math and not self.exact else _LANE_BY_LANE
+        return _HEADER + math + _FUNCTIONS
+
+
+EXACT = LaneMode()
 
 
 def _constant(value: float) -> str:
@@ -67,10 +101,36 @@ def _constant(value: float) -> str:
     return "(tc_lanes_t){" + ", ".join([text] * LANES) + "}"
 
 
-def _statement(fun: ca.Function, k: int) -> str:
+def _shared_denominators(fun: ca.Function) -> dict[int, int]:
+    """For each division by a value that other divisions divide by too (the same work
+    slot, not rewritten in between): instruction -> the number of that value's
+    reciprocal."""
+    version: dict[int, int] = {}
+    divisions: dict[tuple[int, int], list[int]] = {}
+    for k in range(fun.n_instructions()):
+        op = fun.instruction_id(k)
+        if op == ca.OP_DIV:
+            slot = fun.instruction_input(k)[1]
+            divisions.setdefault((slot, version.get(slot, 0)), []).append(k)
+        if op != ca.OP_OUTPUT:
+            slot = fun.instruction_output(k)[0]
+            version[slot] = version.get(slot, 0) + 1
+    shared = [ks for ks in divisions.values() if len(ks) > 1]
+    return {k: number for number, ks in enumerate(shared) for k in ks}
+
+
+def _statement(fun: ca.Function, k: int, reciprocals: dict[int, int] | None = None,
+               first_use: set[int] | None = None) -> str:
     op = fun.instruction_id(k)
     ins = fun.instruction_input(k)
     out = fun.instruction_output(k)
+    if op == ca.OP_DIV and reciprocals and k in reciprocals:
+        r = f"r{reciprocals[k]}"
+        assert first_use is not None
+        if reciprocals[k] not in first_use:  # the first division by it computes it
+            first_use.add(reciprocals[k])
+            return f"{r} = {_constant(1.0)} / w{ins[1]}; w{out[0]} = w{ins[0]} * {r};"
+        return f"w{out[0]} = w{ins[0]} * {r};"
     if op == ca.OP_INPUT:  # a NULL input is zero, as in CasADi's generated code
         return (f"if (arg[{ins[0]}]) memcpy(&w{out[0]}, arg[{ins[0]}] + {LANES * ins[1]}, "
                 f"sizeof(tc_lanes_t)); else w{out[0]} = {_constant(0.0)};")
@@ -128,20 +188,27 @@ class StagePipeline:
         return ca.Function(name, inputs, list(out) if isinstance(out, tuple) else [out])
 
 
-def _body(fun: ca.Function, name: str, storage: str) -> list[str]:
+def _body(fun: ca.Function, name: str, storage: str, mode: LaneMode) -> list[str]:
     if not fun.is_a("SXFunction"):
         fun = fun.expand()
+    reciprocals = {} if mode.exact else _shared_denominators(fun)
     slots = [f"    tc_lanes_t {', '.join(f'w{j}' for j in range(fun.sz_w()))};"] if fun.sz_w() else []
+    count = len(set(reciprocals.values()))
+    if count:
+        slots.append(f"    tc_lanes_t {', '.join(f'r{j}' for j in range(count))};")
+    first_use: set[int] = set()
     return [f"{storage}TC_LANES_ATTR int {name}(const double **arg, double **res) {{", *slots,
-            *(f"    {_statement(fun, k)}" for k in range(fun.n_instructions())),
+            *(f"    {_statement(fun, k, reciprocals, first_use)}"
+              for k in range(fun.n_instructions())),
             "    return 0;", "}"]
 
 
-def _wrap(name: str, comment: str, code: list[str]) -> str:
+def _wrap(name: str, comment: str, code: list[str], mode: LaneMode) -> str:
+    kind = "exact" if mode.exact else ("fast, libmvec" if mode.vector_math else "fast")
     return "\n".join([
-        f"/* {name}: {comment} on {LANES} lanes, generated by "
+        f"/* {name}: {comment} on {LANES} lanes ({kind}), generated by "
         "traction_control.control.lane_codegen */",
-        _HEADER,
+        mode.header(),
         f"int {name}_supported(void) {{ return __builtin_cpu_supports(\"avx2\"); }}",
         *code,
         "#else",
@@ -152,17 +219,17 @@ def _wrap(name: str, comment: str, code: list[str]) -> str:
     ])
 
 
-def lane_source(fun: ca.Function, name: str) -> str:
+def lane_source(fun: ca.Function, name: str, mode: LaneMode = EXACT) -> str:
     """The C source of ``fun`` (an SX Function, or one that expands to SX) on four
     lanes, as described in the module's docstring.
 
     Raises:
         ValueError: if ``fun`` uses an operation this generator does not write.
     """
-    return _wrap(name, fun.name(), _body(fun, name, ""))
+    return _wrap(name, fun.name(), _body(fun, name, "", mode), mode)
 
 
-def lane_pipeline_source(pipe: StagePipeline, name: str) -> str:
+def lane_pipeline_source(pipe: StagePipeline, name: str, mode: LaneMode = EXACT) -> str:
     """The C source of ``pipe`` on four lanes: ``NAME(arg, res)`` with the pipeline's
     inputs and ``last``'s outputs, laid out as in :func:`lane_source`.
 
@@ -190,8 +257,8 @@ def lane_pipeline_source(pipe: StagePipeline, name: str) -> str:
         f"    return {name}_last(la, res);",
         "}",
     ]
-    code = [*_body(pipe.first, f"{name}_first", "static "),
-            *_body(pipe.middle, f"{name}_middle", "static "),
-            *_body(pipe.last, f"{name}_last", "static "), *driver]
+    code = [*_body(pipe.first, f"{name}_first", "static ", mode),
+            *_body(pipe.middle, f"{name}_middle", "static ", mode),
+            *_body(pipe.last, f"{name}_last", "static ", mode), *driver]
     return _wrap(name, f"{pipe.first.name()}, {pipe.middle.name()} x {pipe.repeats}, "
-                 f"{pipe.last.name()}", code)
+                 f"{pipe.last.name()}", code, mode)

@@ -61,7 +61,7 @@ def make_solver(ocp: TractionOcp, settings: ControllerSettings):  # type: ignore
                                  iter_max=cfg.qp_iter_max, tol=cfg.qp_tol,
                                  block_stages=cfg.qp_block_stages,
                                  background=cfg.preparation == "shift"
-                                 and cfg.background_preparation)
+                                 and cfg.background_preparation, lanes=cfg.stage_lanes)
         print("traction_control: solver 'fast' needs a C compiler; using 'rti' (CasADi's "
               "virtual machine), same iteration, slower", file=sys.stderr)
     if cfg.kind in ("rti", "fast"):

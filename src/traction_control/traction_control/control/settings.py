@@ -14,6 +14,7 @@ CONFIGURATIONS = ("passive", "nmpc", "preview", "preview-nocomp")
 PRESETS = ("experiment", "simulation")
 SOLVERS = ("fast", "rti", "ipopt")
 PREPARATIONS = ("rollout", "shift")
+STAGE_LANES = ("fast", "exact", "off")
 
 
 @register
@@ -86,6 +87,13 @@ class SolverSettings:
     within ``split_max_state_deviation`` nominal magnitudes (the OCP's scaling, largest
     over the states) of the state the plan predicted; otherwise that step linearises
     afresh with a rollout from x_in.
+
+    ``stage_lanes`` (fast): how the preparation linearises the N stages. ``fast``
+    (default): four per call on AVX2 lanes, divisions by one value sharing its reciprocal
+    and sin/cos/atan from glibc's vector maths library where it is installed: equal to the
+    one-stage code to rounding (about 1e-15 relative). ``exact``: four per call, equal to
+    the one-stage code to the bit. ``off``: one at a time. Without AVX2 both lane modes run
+    one at a time.
     """
 
     rti_iterations: int = bounded(1, 100, "SQP iterations per step of rti")
@@ -102,6 +110,7 @@ class SolverSettings:
     qp_solver: str = "condensed"
     preparation: str = "shift"
     background_preparation: bool = True
+    stage_lanes: str = "fast"
     kind: str = "fast"
 
 
@@ -160,6 +169,9 @@ def load_controller_settings(path: Path | None = None, *, preset: str | None = N
     if solver_cfg.hpipm_mode not in ("speed_abs", "speed", "balance", "robust"):
         raise ConfigError(f"{where}: solver.hpipm_mode={solver_cfg.hpipm_mode!r}: expected "
                           "speed_abs, speed, balance or robust")
+    if solver_cfg.stage_lanes not in STAGE_LANES:
+        raise ConfigError(f"{where}: solver.stage_lanes={solver_cfg.stage_lanes!r}: expected "
+                          f"one of {STAGE_LANES}")
     if solver_cfg.qp_solver not in ("condensed", "hpipm"):
         raise ConfigError(f"{where}: solver.qp_solver={solver_cfg.qp_solver!r}: expected "
                           "condensed or hpipm")
