@@ -127,8 +127,10 @@ static void axpy(int len, double a, const double *x, double *y) {
     for (int j = 0; j < len; ++j) y[j] += a * x[j];
 }
 
-/* four partial sums: a sum in one accumulator waits on each addition's latency */
-static double dot(int len, const double *x, const double *y) {
+/* four partial sums: a sum in one accumulator waits on each addition's latency (inlined
+ * everywhere, so that the AVX2 clones below do not call SSE code) */
+static inline __attribute__((always_inline)) double dot(int len, const double *x,
+                                                        const double *y) {
     double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
     int j = 0;
     for (; j + 4 <= len; j += 4) {
@@ -143,7 +145,10 @@ static double dot(int len, const double *x, const double *y) {
 
 /* Four doubles, loaded and stored unaligned. GCC compiles them to AVX where the CPU has
  * it (the clones below) and to pairs of SSE2 operations otherwise: the same IEEE
- * operations either way (no FMA), so both give the same bits. */
+ * operations either way (no FMA), so both give the same bits. The condensing and the
+ * solve are cloned as a whole, and what they call inside is inlined or cloned too: AVX
+ * code that calls SSE code in a loop ran at half speed here (a Cholesky factor of 49
+ * rows: 3.8 us all in AVX, 16.9 us with an SSE dot product called from the AVX loop). */
 typedef double v4 __attribute__((vector_size(32), aligned(8)));
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 #define TC_CLONES __attribute__((target_clones("avx2", "default")))
@@ -151,11 +156,38 @@ typedef double v4 __attribute__((vector_size(32), aligned(8)));
 #define TC_CLONES
 #endif
 
+/* out[r] = dot(len, x + r ld, y) for the four rows r < 4: the same sums as dot() (lane l
+ * of a row's accumulator is dot's partial sum s_l), sharing the loads of y. */
+static inline __attribute__((always_inline)) void dot4(int len, const double *x, int ld,
+                                                       const double *y, double *out) {
+    const double *x0 = x, *x1 = x0 + ld, *x2 = x1 + ld, *x3 = x2 + ld;
+    v4 a0 = {0.0, 0.0, 0.0, 0.0}, a1 = a0, a2 = a0, a3 = a0;
+    int j = 0;
+    for (; j + 4 <= len; j += 4) {
+        v4 yj = *(const v4 *)(y + j);
+        a0 += *(const v4 *)(x0 + j) * yj;
+        a1 += *(const v4 *)(x1 + j) * yj;
+        a2 += *(const v4 *)(x2 + j) * yj;
+        a3 += *(const v4 *)(x3 + j) * yj;
+    }
+    double s0 = a0[0], s1 = a1[0], s2 = a2[0], s3 = a3[0];
+    for (; j < len; ++j) {
+        s0 += x0[j] * y[j];
+        s1 += x1[j] * y[j];
+        s2 += x2[j] * y[j];
+        s3 += x3[j] * y[j];
+    }
+    out[0] = (s0 + a0[1]) + (a0[2] + a0[3]);
+    out[1] = (s1 + a1[1]) + (a1[2] + a1[3]);
+    out[2] = (s2 + a2[1]) + (a2[2] + a2[3]);
+    out[3] = (s3 + a3[1]) + (a3[2] + a3[3]);
+}
+
 /* out[0..len) = sum_{t < nt} a[t] x[t][0..len), summed in t's order (nt >= 1): one pass
  * for the terms of a sparse row, as the axpys of each term one after the other would sum
  * them. */
-TC_CLONES static void combine(int len, int nt, const double *a, const double *const *x,
-                              double *out) {
+static inline __attribute__((always_inline)) void combine_terms(
+        int len, int nt, const double *a, const double *const *x, double *out) {
     int j = 0;
     for (; j + 4 <= len; j += 4) {
         v4 v = a[0] * *(const v4 *)(x[0] + j);
@@ -166,6 +198,18 @@ TC_CLONES static void combine(int len, int nt, const double *a, const double *co
         double v = a[0] * x[0][j];
         for (int t = 1; t < nt; ++t) v += a[t] * x[t][j];
         out[j] = v;
+    }
+}
+
+/* (the common term counts with the count a constant: the terms' loop unrolled) */
+TC_CLONES static void combine(int len, int nt, const double *a, const double *const *x,
+                              double *out) {
+    switch (nt) {
+        case 1: combine_terms(len, 1, a, x, out); break;
+        case 2: combine_terms(len, 2, a, x, out); break;
+        case 3: combine_terms(len, 3, a, x, out); break;
+        case 4: combine_terms(len, 4, a, x, out); break;
+        default: combine_terms(len, nt, a, x, out);
     }
 }
 
@@ -194,7 +238,7 @@ TC_CLONES static void gram_tile(const cqp_t *q, int r0, int c0, int l0) {
  * with_x0 = 0 leaves out the terms in dx_0 (Phi, M, P) for a feedback that will have
  * dx_0 = 0, as when the linearisation starts at the state itself; cqp_solve then refuses
  * any other dx_0. */
-void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
+TC_CLONES void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
                   const double *qv, const double *r, const double *s, const double *e,
                   const double *C, int with_x0) {
     int n = q->n, nx = q->nx, ng = q->ng, ld = q->ld, ngam = q->ngam;
@@ -216,10 +260,10 @@ void cqp_condense(cqp_t *q, const double *A, const double *b, const double *f,
             const double *gi = ext + (size_t)i * ld;
             if (lin != 0.0) axpy(k, lin, gi, q->g0);
             if (wq == 0.0) continue;
-            memset(cost_row, 0, (size_t)ld * sizeof(double));
-            memcpy(cost_row, gi, (size_t)k * sizeof(double));
-            memcpy(cost_row + ngam, gi + ngam, (size_t)nphi * sizeof(double));
-            for (int j = 0; j < ld; ++j) cost_wrow[j] = wq * cost_row[j];
+            /* columns k..ngam-1 of this stage's rows stay zero from cqp_create; Phi's are
+             * read only with the dx_0 terms */
+            for (int j = 0; j < k; ++j) cost_wrow[j] = wq * (cost_row[j] = gi[j]);
+            for (int j = ngam; j < ngam + nphi; ++j) cost_wrow[j] = wq * (cost_row[j] = gi[j]);
             cost_row += ld;
             cost_wrow += ld;
         }
@@ -314,14 +358,19 @@ static void row_values(const cqp_t *q, const double *du, double *out) {
     }
 }
 
+/* hd = H du (H symmetric, so that its column j, contiguous, is its row j) */
+TC_CLONES static void hessian_times(const cqp_t *q, const double *du, double *hd) {
+    int n = q->n, j = 0;
+    for (; j + 4 <= n; j += 4) dot4(n, q->H + (size_t)j * n, n, du, hd + j);
+    for (; j < n; ++j) hd[j] = dot(n, q->H + (size_t)j * n, du);
+}
+
 /* The objective at du; vals receives the soft rows' values and hd the product H du. */
 static double objective(const cqp_t *q, const double *du, double *vals, double *hd) {
     int n = q->n;
     double f = 0.0;
-    for (int j = 0; j < n; ++j) {  /* H is symmetric: its column j is its row j */
-        hd[j] = dot(n, q->H + (size_t)j * n, du);
-        f += du[j] * (0.5 * hd[j] + q->g[j]);
-    }
+    hessian_times(q, du, hd);
+    for (int j = 0; j < n; ++j) f += du[j] * (0.5 * hd[j] + q->g[j]);
     row_values(q, du, vals);
     for (int row = 0; row < q->nrow; ++row)
         if (vals[row] < 0.0) f += 0.5 * q->w[row % q->ng] * vals[row] * vals[row];
@@ -333,14 +382,23 @@ static double objective(const cqp_t *q, const double *du, double *vals, double *
  * positive definite. Column by column: L_ij = (A_ij - L_i,<j . L_j,<j) / L_jj, whose dot
  * products for the rows i > j do not wait on each other (row by row, each waited on the
  * one before it; the operations are the same). */
-static int cholesky(double *L, int m, int ld, double *inv_diag) {
+TC_CLONES static int cholesky(double *L, int m, int ld, double *inv_diag) {
     for (int j = 0; j < m; ++j) {
         double *lj = L + (size_t)j * ld;
         double d = lj[j] - dot(j, lj, lj);
         if (!(d > 0.0) || !isfinite(d)) return 0;
         lj[j] = sqrt(d);
         double inv = inv_diag[j] = 1.0 / lj[j];
-        for (int i = j + 1; i < m; ++i) {
+        int i = j + 1;
+        for (; i + 4 <= m; i += 4) {  /* four rows share the loads of row j */
+            double s[4];
+            dot4(j, L + (size_t)i * ld, ld, lj, s);
+            for (int r = 0; r < 4; ++r) {
+                double *li = L + (size_t)(i + r) * ld;
+                li[j] = (li[j] - s[r]) * inv;
+            }
+        }
+        for (; i < m; ++i) {
             double *li = L + (size_t)i * ld;
             li[j] = (li[j] - dot(j, li, lj)) * inv;
         }
@@ -380,7 +438,10 @@ static void generalised_hessian(cqp_t *q, int nf) {
     for (int a = 0; a < nf; ++a) {
         const double *hcol = q->H + (size_t)q->free_idx[a] * n;
         double *hrow = q->hs + (size_t)a * ld;
-        for (int b2 = 0; b2 <= a; ++b2) hrow[b2] = hcol[q->free_idx[b2]];
+        if (nf == n)  /* every variable free (the usual case): free_idx is the identity */
+            memcpy(hrow, hcol, (size_t)(a + 1) * sizeof(double));
+        else
+            for (int b2 = 0; b2 <= a; ++b2) hrow[b2] = hcol[q->free_idx[b2]];
     }
     for (int row = 0; row < q->nrow; ++row) {
         if (q->row_val[row] >= 0.0) continue;
@@ -416,7 +477,7 @@ static double clamp(double v, double lo, double hi) { return v < lo ? lo : (v > 
  * du (n) receives the solution. info: [status, iterations, projected-gradient norm].
  * Status 0 converged, 1 iteration limit, 2 Hessian not positive definite, 3 line search
  * failed, 4 not finite, 5 dx0 != 0 after a condensing without the dx_0 terms. */
-int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
+TC_CLONES int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
               int iter_max, double tol, double *du_out, double *info) {
     int n = q->n, nx = q->nx, ng = q->ng;
     if (!q->with_x0) {
