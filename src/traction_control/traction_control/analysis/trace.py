@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -43,6 +43,13 @@ class Trace:
     def append(self, **values: float) -> None:
         """Add one row; every column of :data:`COLUMNS` must be given."""
         self.add(values)
+
+    def add_values(self, values: Sequence[float]) -> None:
+        """Add one row from its values in the order of :data:`COLUMNS`."""
+        if len(values) != len(COLUMNS):
+            raise TractionError(f"trace row of {len(values)} values for {len(COLUMNS)} columns")
+        self._rows.append(tuple(map(float, values)))
+        self._arrays = None
 
     def add(self, row: Mapping[str, float]) -> None:
         """Add one row from a mapping of every column of :data:`COLUMNS` to its value."""

@@ -65,9 +65,11 @@ class NativeFunction:
         self._out_shapes = [template.size_out(i) for i in range(template.n_out())]
         self._inputs = [np.zeros(r * c) for r, c in self._in_shapes]
         self._outputs = [np.zeros(r * c) for r, c in self._out_shapes]
-        # vectors and scalars go into their buffers as they are (their column-major order is
-        # their order); only matrices are reordered
+        # vectors and scalars go into and come out of their buffers as they are (their
+        # column-major order is their order); only matrices are reordered
         self._vector_in = [min(shape) == 1 for shape in self._in_shapes]
+        self._out_plan = [(buffer, shape, min(shape) == 1)
+                          for buffer, shape in zip(self._outputs, self._out_shapes)]
         self._arg = (DOUBLE_P * n_arg)(*(double_pointer(b) for b in self._inputs))
         self._res = (DOUBLE_P * n_res)(*(double_pointer(b) for b in self._outputs))
         self._iw = (_CASADI_INT * n_iw)()
@@ -85,6 +87,9 @@ class NativeFunction:
                               "inputs")
         for buffer, shape, vector, value in zip(self._inputs, self._in_shapes, self._vector_in,
                                                 args):
+            if vector and type(value) is float and buffer.size == 1:
+                buffer[0] = value
+                continue
             flat = (value if vector and np.ndim(value) <= 1
                     else np.asarray(value, dtype=float).reshape(-1, order="F"))  # CasADi's order
             if np.size(flat) != buffer.size:
@@ -93,7 +98,8 @@ class NativeFunction:
             buffer[:] = flat
         if self._function(*self._pointers, 0) != 0:
             raise SolverError(f"{self.name}: the generated function failed")
-        out = tuple(buffer.reshape(shape, order="F").copy()
-                    for buffer, shape in zip(self._outputs, self._out_shapes))
+        out = tuple([buffer.copy().reshape(shape) if vector
+                     else buffer.reshape(shape, order="F").copy()
+                     for buffer, shape, vector in self._out_plan])
         return out[0] if len(out) == 1 else out
 

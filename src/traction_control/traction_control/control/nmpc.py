@@ -248,8 +248,9 @@ class TractionController:
         step with the preview shifted by one node (constant speed, as eq. 20 assumes)."""
         xs_next, us_next = shift_trajectory(xs, us, xs[1])
         params_next = np.concatenate((stage_params[1:], stage_params[-1:]))
+        # min(max(T, 0), limit): np.clip's result, without its Python wrapper
         self.solver.prepare_next(limit, params_next, xs_next,
-                                 np.clip(us_next[:, U.torque_mod], 0.0, limit))
+                                 np.minimum(np.maximum(us_next[:, U.torque_mod], 0.0), limit))
 
     def _fallback_torque(self, limit: float, state: VehicleState, preview: FrictionPreview) -> float:
         """Safe output after a failed solve (then clamped to [0, T_driver] by the gate).

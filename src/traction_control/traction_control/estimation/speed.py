@@ -98,7 +98,7 @@ class SpeedEstimator:
             return None
         s = self.settings
         dt = 0.0 if self._last_time is None else sample.time_s - self._last_time
-        omega_fl, omega_fr, omega_rl, omega_rr = (float(w) for w in sample.omega)
+        omega_fl, omega_fr, omega_rl, omega_rr = np.asarray(sample.omega, dtype=float).tolist()
         accel_meas = float(sample.accel_mps2)
         speed_before = self.speed_mps
         if dt > 0.0:  # predict: x <- F x + [dt a, 0], P <- F P F' + Q with F = [[1, -dt], [0, 1]]

@@ -38,4 +38,4 @@ class VehicleState:
 
     def is_finite(self) -> bool:
         """True when every field is a finite number."""
-        return all(math.isfinite(v) for v in vars(self).values())  # astuple deep-copies: slow
+        return all(map(math.isfinite, vars(self).values()))  # astuple deep-copies: slow

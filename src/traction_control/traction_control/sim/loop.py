@@ -11,7 +11,9 @@ import dataclasses
 from typing import Callable
 
 
-from traction_control.analysis.trace import Trace
+import numpy as np
+
+from traction_control.analysis.trace import COLUMNS, Trace
 from traction_control.control.command import MODES
 from traction_control.control.nmpc import TractionController
 from traction_control.control.reference_slip import ReferenceSlipMap
@@ -37,31 +39,30 @@ class RunResult:
     scenario: Scenario
 
 
-def trace_row(plant: Plant, out: StackOutput, reference: ReferenceSlipMap) -> dict[str, float]:
-    """One trace row from the plant's truth and the stack's step."""
+def trace_values(plant: Plant, out: StackOutput, reference: ReferenceSlipMap) -> tuple[float, ...]:
+    """One trace row from the plant's truth and the stack's step, in the order of
+    :data:`~traction_control.analysis.trace.COLUMNS` (see :func:`trace_row`)."""
     po = plant.outputs()
+    radius = plant.radius_m
     omega = plant.omega
-    slip = true_slip_ratio(omega, plant.speed_mps, plant.radius_m)
-    sref = reference(po.mu[:2], po.fz_n[:2])
+    slip = true_slip_ratio(omega, plant.speed_mps, radius).tolist()
+    sref = reference(po.mu[:2], po.fz_n[:2]).tolist()
+    w_fl, w_fr, w_rl, w_rr = omega.tolist()
+    mu_fl, mu_fr = po.mu[:2].tolist()
+    fz_fl, fz_fr = po.fz_n[:2].tolist()
+    ctrl_fl, ctrl_fr = np.asarray(out.preview.sigma_ref_now, dtype=float).tolist()
     cmd = out.command
-    return {
-        "time_s": plant.time_s, "torque_driver_nm": cmd.torque_driver,
-        "torque_mod_nm": cmd.torque_mod, "torque_actual_nm": po.motor_torque_nm,
-        "speed_mps": plant.speed_mps, "speed_est_mps": out.state.speed_mps,
-        "position_m": plant.position_m, "position_est_m": out.state.position_m,
-        "accel_mps2": po.accel_mps2,
-        "omega_fl_radps": omega[0], "omega_fr_radps": omega[1],
-        "omega_rl_radps": omega[2], "omega_rr_radps": omega[3],
-        "wheel_speed_fl_mps": omega[0] * plant.radius_m,
-        "wheel_speed_fr_mps": omega[1] * plant.radius_m,
-        "slip_fl": slip[0], "slip_fr": slip[1], "sigma_ref_fl": sref[0], "sigma_ref_fr": sref[1],
-        "ctrl_sigma_ref_fl": out.preview.sigma_ref_now[0],
-        "ctrl_sigma_ref_fr": out.preview.sigma_ref_now[1],
-        "mu_fl": po.mu[0], "mu_fr": po.mu[1], "fz_fl_n": po.fz_n[0], "fz_fr_n": po.fz_n[1],
-        "mode": MODES.index(cmd.mode),
-        "solver_ok": {"ok": 1, "failed": 0}.get(cmd.solver_status, -1),
-        "solve_ms": cmd.solve_time_s * 1e3,
-    }
+    return (plant.time_s, cmd.torque_driver, cmd.torque_mod, po.motor_torque_nm,
+            plant.speed_mps, out.state.speed_mps, plant.position_m, out.state.position_m,
+            po.accel_mps2, w_fl, w_fr, w_rl, w_rr, w_fl * radius, w_fr * radius,
+            slip[0], slip[1], sref[0], sref[1], ctrl_fl, ctrl_fr, mu_fl, mu_fr, fz_fl, fz_fr,
+            MODES.index(cmd.mode), {"ok": 1, "failed": 0}.get(cmd.solver_status, -1),
+            cmd.solve_time_s * 1e3)
+
+
+def trace_row(plant: Plant, out: StackOutput, reference: ReferenceSlipMap) -> dict[str, float]:
+    """One trace row from the plant's truth and the stack's step, by column name."""
+    return dict(zip(COLUMNS, trace_values(plant, out, reference)))
 
 
 def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, scenario: Scenario,
@@ -99,7 +100,7 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         out = stack.step(sample, torque_driver)
         if on_step is not None:
             on_step(out)
-        trace.add(trace_row(plant, out, reference))
+        trace.add_values(trace_values(plant, out, reference))
         plant.advance(out.command.torque_mod, substeps)
         if progress is not None:
             progress((k + 1) / steps)
