@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+import math
 
 import numpy as np
 
@@ -42,8 +43,10 @@ class PredictedState:
 
     def is_finite(self) -> bool:
         """True when every number is finite."""
-        return bool(np.isfinite(self.x_phys).all() and np.isfinite(self.e_int_increment).all()
-                    and np.isfinite(self.dt_delay) and np.isfinite(self.dx_delay))
+        # a few numbers: math.isfinite on Python floats costs less than NumPy's reductions
+        return (all(map(math.isfinite, np.ravel(self.x_phys).tolist()))
+                and all(map(math.isfinite, np.ravel(self.e_int_increment).tolist()))
+                and math.isfinite(self.dt_delay) and math.isfinite(self.dx_delay))
 
 
 def current_state_vector(state: VehicleState) -> np.ndarray:

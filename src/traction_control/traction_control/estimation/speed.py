@@ -59,8 +59,9 @@ class SensorSample:
 
     def is_finite(self) -> bool:
         """True when every number is finite."""
-        return bool(np.isfinite(self.omega).all() and math.isfinite(self.accel_mps2)
-                    and math.isfinite(self.motor_torque_nm) and math.isfinite(self.time_s))
+        return (all(map(math.isfinite, np.ravel(self.omega).tolist()))
+                and math.isfinite(self.accel_mps2) and math.isfinite(self.motor_torque_nm)
+                and math.isfinite(self.time_s))
 
 
 class SpeedEstimator:
