@@ -72,15 +72,20 @@ class PreviewSampler:
                 (e.g. the on-board estimate); default: the map at S.
         """
         speed = max(float(speed_mps), 0.0)
-        if mu_now is None:
-            mu_now = fmap.sample(position_m)[:, 0]
-        mu_now = np.where(np.isnan(mu_now), self.fallback_mu, mu_now)
         if preview:
             dx_delay = speed * dt_delay  # (21)
             distances = position_m + speed * self.t_fut + dx_delay  # (20) + shift of (19)
-            mu = fmap.sample(distances)  # (19)
+            if mu_now is None:  # mu under the wheels now, in the same lookup
+                both = fmap.sample(np.concatenate(((float(position_m),), distances)))
+                mu_now, mu = both[:, 0], both[:, 1:]
+            else:
+                mu = fmap.sample(distances)  # (19)
+            mu_now = np.where(np.isnan(mu_now), self.fallback_mu, mu_now)
             mu = np.where(np.isnan(mu), mu_now[:, None], mu)
         else:
+            if mu_now is None:
+                mu_now = fmap.sample(position_m)[:, 0]
+            mu_now = np.where(np.isnan(mu_now), self.fallback_mu, mu_now)
             dt_delay, dx_delay = 0.0, 0.0
             distances = np.full(self.t_fut.shape, float(position_m))
             mu = np.repeat(mu_now[:, None], self.t_fut.size, axis=1)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import itertools
 from typing import Any
 
 import casadi as ca
@@ -240,13 +241,12 @@ class Plant:
             for _ in range(substeps):
                 self.step(torque_command_nm)
             return
-        inputs = np.zeros(substeps)
-        for i in range(substeps):
-            if self._delay_steps:
-                inputs[i] = self._queue[0]
-                self._queue.append(float(torque_command_nm))
-            else:
-                inputs[i] = float(torque_command_nm)
+        command = float(torque_command_nm)
+        # what step() would take from the delay queue, substep by substep: its oldest
+        # entries, then the command once the queue has passed it on
+        held = list(itertools.islice(self._queue, substeps)) if self._delay_steps else []
+        self._queue.extend([command] * (substeps if self._delay_steps else 0))
+        inputs = np.array(held + [command] * (substeps - len(held)))
         states = np.asarray(self._fn[f"plant_steps_{substeps}"](self.y, inputs, mu))
         self.y = states[:, -1].copy()
         self._torque_input = float(inputs[substeps - 1])
