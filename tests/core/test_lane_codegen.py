@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import os
 
 import casadi as ca
@@ -63,21 +64,26 @@ def _call_lanes(library, fun: ca.Function, inputs: list[list[np.ndarray]]) -> li
     return outs
 
 
+def _check_against_scalar(library, fun: ca.Function, seed: int, compare) -> None:
+    """25 x LANES random (x in [-3, 3]^3, y in [-3, 3]) inputs: compare(lane, scalar) for
+    every output of every lane."""
+    scalar = NativeFunction(library, fun)
+    rng = np.random.default_rng(seed)
+    for _ in range(25):
+        inputs = [[rng.uniform(-3.0, 3.0, 3), rng.uniform(-3.0, 3.0, 1)] for _ in range(LANES)]
+        lanes = _call_lanes(library, fun, inputs)
+        for lane in range(LANES):
+            for out, value in zip(lanes, scalar(*inputs[lane])):
+                compare(out[:, lane], np.ravel(value, order="F"))
+
+
 def test_lanes_equal_the_scalar_generated_code_to_the_bit(tmp_path, monkeypatch) -> None:
     fun = _every_operation()
     used = {fun.instruction_id(k) for k in range(fun.n_instructions())}
     assert {ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_DIV, ca.OP_NEG, ca.OP_TWICE, ca.OP_SQ,
             ca.OP_INV, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS, ca.OP_ATAN} <= used
     library = _lanes_library(fun, tmp_path, monkeypatch)
-    scalar = NativeFunction(library, fun)
-    rng = np.random.default_rng(3)
-    for _ in range(25):
-        inputs = [[rng.uniform(-3.0, 3.0, 3), rng.uniform(-3.0, 3.0, 1)] for _ in range(LANES)]
-        lanes = _call_lanes(library, fun, inputs)
-        for lane in range(LANES):
-            expected = scalar(*inputs[lane])
-            for out, value in zip(lanes, expected):
-                np.testing.assert_array_equal(out[:, lane], np.ravel(value, order="F"))
+    _check_against_scalar(library, fun, 3, np.testing.assert_array_equal)
 
 
 @pytest.mark.parametrize("mode", FAST_MODES, ids=["reciprocals", "reciprocals+libmvec"])
@@ -92,15 +98,8 @@ def test_fast_lanes_equal_the_scalar_code_to_rounding(tmp_path, monkeypatch, mod
     code = lane_source(fun, "fastops4", mode)
     assert code.count(" / w") < lane_source(fun, "fastops4").count(" / w")
     library = _lanes_library(fun, tmp_path, monkeypatch, code, mode)
-    scalar = NativeFunction(library, fun)
-    rng = np.random.default_rng(11)
-    for _ in range(25):
-        inputs = [[rng.uniform(-3.0, 3.0, 3), rng.uniform(-3.0, 3.0, 1)] for _ in range(LANES)]
-        lanes = _call_lanes(library, fun, inputs)
-        for lane in range(LANES):
-            for out, value in zip(lanes, scalar(*inputs[lane])):
-                np.testing.assert_allclose(out[:, lane], np.ravel(value, order="F"),
-                                           rtol=1e-13, atol=1e-13)
+    _check_against_scalar(library, fun, 11, functools.partial(np.testing.assert_allclose,
+                                                              rtol=1e-13, atol=1e-13))
 
 
 @pytest.mark.parametrize("repeats", [0, 1, 4, 5])
