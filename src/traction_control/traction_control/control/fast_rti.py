@@ -105,8 +105,9 @@ def _stage_pipeline(ocp: TractionOcp) -> StagePipeline:
 
 def _map_pipeline(ocp: TractionOcp) -> StagePipeline:
     """The scaled stage map alone, (xs, ts, p) -> f, with the same operations as f in
-    :func:`_stage_pipeline` (so the two give the same f to the bit): a rollout simulates
-    with it stage after stage and linearises the stages afterwards, four at a time."""
+    :func:`_stage_pipeline` (so that the two, and the exact lanes, give the same f to the
+    bit; the fast lanes to rounding): a rollout simulates with it stage after stage and
+    linearises the stages afterwards, four at a time."""
     hz = ocp.settings.horizon
     substep = substep_function(ocp.model, hz.integration_step_s, ocp.settings.integrator)
     xs, ts, p = ca.SX.sym("xs", X.size), ca.SX.sym("ts"), ca.SX.sym("p", P.size)

@@ -21,8 +21,9 @@
  * `rollout` set, the preparation first simulates X from X[0] with U (a trajectory
  * without dynamics gaps), stage after stage. With `lanes` set on a CPU with AVX2 the
  * stages are linearised four at a time by `tc_stage4` (lane_codegen.py: the same
- * instructions on vectors of four, equal to `tc_stage` to the bit), after the rollout, if
- * any, has simulated them one after the other with the map alone (`tc_stage_next`).
+ * instructions on vectors of four, equal to `tc_stage` to the bit in its exact mode and to
+ * rounding in its fast one), after the rollout, if any, has simulated them one after the
+ * other with the map alone (`tc_stage_next`).
  *
  * With `blocks` = N2 in 1..N-1, the QP of N stages is partially condensed into N2 stages
  * (HPIPM's part_cond: the matrices in the preparation, the right-hand sides again in the
@@ -427,7 +428,8 @@ static int prepare_stages(rti_t *r, double t_driver, const double *p, double *X,
     r->prepared = 0;
     to_scaled(r, X, U);
     if (r->lanes) {
-        /* a rollout simulates first, with the map alone (the same f, to the bit); then
+        /* a rollout simulates first, with the map alone (the same f as tc_stage and the
+         * exact lanes to the bit, as the fast lanes to rounding); then
          * stages k..k+3 at once (the last group repeats stage n-1) */
         for (int k = 0; k < n && rollout; ++k) {
             r->cas_arg[0] = r->xs + k * NX; r->cas_arg[1] = r->us + k; r->cas_arg[2] = p + k * NP;
