@@ -1,5 +1,5 @@
-"""The classic split: its preparation in the C step's worker thread gives the same numbers
-as in the caller's thread, its failures are seen, a forked child starts its own worker; a
+"""The classic split: its preparation (and, while the worker polls, its feedback) in the C
+step's worker thread gives the same numbers as in the caller's thread, its failures are seen, a forked child starts its own worker; a
 controller never uses a preparation left over from another run, nor one whose plan
 mispredicted the state."""
 
@@ -56,10 +56,14 @@ def _steps(solver, ocp, count=6):
 
 
 def test_background_preparation_gives_the_same_steps_bit_for_bit(ocp) -> None:
+    """Also the feedbacks the polling worker ran (steps less than 1 ms apart: from the
+    second post on it polls for its next job, and takes the feedback)."""
     inline, _ = _steps(FastRtiSolver(ocp), ocp)
-    background, prepare_s = _steps(FastRtiSolver(ocp, background=True), ocp)
+    solver = FastRtiSolver(ocp, background=True)
+    background, prepare_s = _steps(solver, ocp)
     assert all(np.array_equal(a, b) for a, b in zip(inline, background))
     assert all(0.0 < t < 1.0 for t in prepare_s)  # the worker's time, measured
+    assert solver.worker_feedbacks >= 3
 
 
 def test_a_background_preparation_that_is_not_finite_is_not_prepared(ocp) -> None:
@@ -103,6 +107,8 @@ def test_at_a_graphs_pace_the_worker_takes_no_cpu_between_preparations(ocp) -> N
         prepare_s += solver.last_prepare_s
     extra = solver.worker_cpu_s - cpu - prepare_s
     assert extra < 0.2e-3 * posts, f"{extra * 1e3:.2f} ms of worker CPU beyond the preparations"
+    solver.solve_prepared(X_IN, 212.0)
+    assert solver.worker_feedbacks == 0  # a sleeping worker is not woken for a feedback
 
 
 def test_a_forked_child_starts_its_own_worker(ocp) -> None:

@@ -214,6 +214,8 @@ class FastRtiSolver:
                                           DOUBLE_P]
         lib.rti_prepare_wait.restype = ctypes.c_int
         lib.rti_prepare_wait.argtypes = [ctypes.c_void_p, DOUBLE_P]
+        lib.rti_worker_feedbacks.restype = ctypes.c_long
+        lib.rti_worker_feedbacks.argtypes = [ctypes.c_void_p]
         lib.rti_worker_cpu_s.restype = ctypes.c_double
         lib.rti_worker_cpu_s.argtypes = [ctypes.c_void_p]
         lib.rti_feedback.restype = ctypes.c_int
@@ -346,6 +348,13 @@ class FastRtiSolver:
             self._prepared = self._lib.rti_prepare_wait(self._handle,
                                                         self._ptrs["_prepare_s"]) == 0
             self.last_prepare_s = float(self._prepare_s[0]) + self._post_s
+
+    @property
+    def worker_feedbacks(self) -> int:
+        """Feedbacks run by the background worker so far: those that found it polling for
+        its next job (a loop faster than real time), where its CPU holds the prepared QP
+        in cache. The numbers are the caller's own, bit for bit."""
+        return int(self._lib.rti_worker_feedbacks(self._handle))
 
     @property
     def worker_cpu_s(self) -> float:

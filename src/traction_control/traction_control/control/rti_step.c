@@ -41,7 +41,8 @@
  * waiting for the job polls for up to POLL_S, and the worker, once done, polls for the
  * next post for up to POLL_S when the last two posts came less than POLL_S apart (a loop
  * running faster than real time); at a control rate of a few milliseconds or slower it
- * sleeps at once and takes no CPU between the steps.
+ * sleeps at once and takes no CPU between the steps. A feedback that finds the worker
+ * polling is handed to it (rti_feedback).
  *
  * All arrays are column-major, physical units at the interface; the QP works in the
  * scaled variables x / x_scale, T / t_scale, eps / eps_scale.
@@ -80,6 +81,8 @@ int cqp_solve(cqp_t *q, const double *dx0, const double *lb, const double *ub,
 
 #define NX 7
 #define POLL_S 1e-3
+#define JOB_PREPARE 1
+#define JOB_FEEDBACK 2
 #if defined(__x86_64__) || defined(__i386__)
 #define CPU_RELAX() _mm_pause()
 #else
@@ -147,13 +150,19 @@ typedef struct {
     pthread_mutex_t lock;
     pthread_cond_t cond;
     pid_t worker_pid;  /* the process whose worker runs (0: none started) */
-    int job, quit;
+    int job, quit;           /* job: 0 none, JOB_PREPARE or JOB_FEEDBACK */
+    int worker_polling;      /* the worker is polling for the next job (not asleep) */
     double job_t_driver;
     const double *job_p, *job_u;
     double *job_x;
     double prepare_s;  /* wall time of the last background preparation [s] */
     double last_post_s;  /* monotonic time of the last post [s] */
     int poll_next;  /* the last two posts came less than POLL_S apart */
+    /* a feedback handed to the polling worker: its arguments and its status */
+    const double *fb_x_in;
+    double fb_t_driver, *fb_X, *fb_U, *fb_eps, *fb_info;
+    int fb_status;
+    long worker_feedbacks;   /* feedbacks the worker ran */
 } rti_t;
 
 static void *xmalloc(size_t size) {
@@ -176,13 +185,17 @@ static int has_worker(rti_t *r) {
     return 0;
 }
 
-/* Poll for up to POLL_S until the job flag is `job` or the worker is told to quit
- * (the lock is not held; the caller then checks again under it). */
+/* Poll for up to POLL_S until the job flag is `job` (any job for -1) or the worker is told
+ * to quit (the lock is not held; the caller then checks again under it). */
 static void poll_job(rti_t *r, int job) {
     double until = monotonic_s() + POLL_S;
-    while (__atomic_load_n(&r->job, __ATOMIC_ACQUIRE) != job
-           && !__atomic_load_n(&r->quit, __ATOMIC_ACQUIRE) && monotonic_s() < until)
+    for (;;) {
+        int now = __atomic_load_n(&r->job, __ATOMIC_ACQUIRE);
+        if ((job < 0 ? now != 0 : now == job) || __atomic_load_n(&r->quit, __ATOMIC_ACQUIRE)
+            || monotonic_s() >= until)
+            return;
         CPU_RELAX();
+    }
 }
 
 /* Block until no background preparation is posted or running. */
@@ -511,21 +524,34 @@ int rti_prepare(rti_t *r, double t_driver, const double *p, double *X, const dou
     return prepare_stages(r, t_driver, p, X, U, rollout);
 }
 
+static int feedback_now(rti_t *r, const double *x_in, double t_driver, double *X, double *U,
+                        double *eps, double *info);
+
 static void *worker_main(void *arg) {
     rti_t *r = arg;
     int poll = 0;
     for (;;) {
-        if (poll) poll_job(r, 1);
+        if (poll) poll_job(r, -1);
+        __atomic_store_n(&r->worker_polling, 0, __ATOMIC_RELEASE);
         pthread_mutex_lock(&r->lock);
         while (!r->job && !r->quit) pthread_cond_wait(&r->cond, &r->lock);
         if (r->quit) break;
+        int kind = r->job;
         pthread_mutex_unlock(&r->lock);
         double start = monotonic_s();
-        prepare_stages(r, r->job_t_driver, r->job_p, r->job_x, r->job_u, 0);  /* sets prepared */
+        int status = 0;
+        if (kind == JOB_PREPARE)
+            prepare_stages(r, r->job_t_driver, r->job_p, r->job_x, r->job_u, 0);  /* sets prepared */
+        else
+            status = feedback_now(r, r->fb_x_in, r->fb_t_driver, r->fb_X, r->fb_U, r->fb_eps,
+                                  r->fb_info);
         double elapsed = monotonic_s() - start;
         pthread_mutex_lock(&r->lock);
-        r->prepare_s = elapsed;
+        if (kind == JOB_PREPARE) r->prepare_s = elapsed;
+        else { r->fb_status = status; ++r->worker_feedbacks; }
         poll = r->poll_next;
+        /* set before the job is seen done, so that a caller waiting for it knows */
+        __atomic_store_n(&r->worker_polling, poll, __ATOMIC_RELEASE);
         __atomic_store_n(&r->job, 0, __ATOMIC_RELEASE);
         pthread_cond_broadcast(&r->cond);
         pthread_mutex_unlock(&r->lock);
@@ -542,7 +568,7 @@ int rti_prepare_start(rti_t *r, double t_driver, const double *p, double *X, con
     if (!r->worker_pid) {
         if (pthread_mutex_init(&r->lock, NULL)) return -1;
         if (pthread_cond_init(&r->cond, NULL)) { pthread_mutex_destroy(&r->lock); return -1; }
-        r->job = r->quit = 0;
+        r->job = r->quit = r->worker_polling = 0;
         r->last_post_s = 0.0;
         r->poll_next = 0;
         if (pthread_create(&r->worker, NULL, worker_main, r)) {
@@ -558,11 +584,14 @@ int rti_prepare_start(rti_t *r, double t_driver, const double *p, double *X, con
     r->last_post_s = now;
     r->prepared = 0;
     r->job_t_driver = t_driver; r->job_p = p; r->job_x = X; r->job_u = U;
-    __atomic_store_n(&r->job, 1, __ATOMIC_RELEASE);
+    __atomic_store_n(&r->job, JOB_PREPARE, __ATOMIC_RELEASE);
     pthread_cond_broadcast(&r->cond);
     pthread_mutex_unlock(&r->lock);
     return 0;
 }
+
+/* Feedbacks handed to the worker so far. */
+long rti_worker_feedbacks(const rti_t *r) { return r->worker_feedbacks; }
 
 /* CPU time the worker thread has used so far [s] (0 before it started). */
 double rti_worker_cpu_s(rti_t *r) {
@@ -620,12 +649,32 @@ static int condensed_feedback(rti_t *r, const double *dx0, double *X, double *U,
  * place (physical). eps receives the slacks
  * (2 per stage, physical), info = [hpipm status, iterations, max stationarity res].
  * Returns the HPIPM status (0 success), 10 if not prepared, 11 if the step is not
- * finite. */
+ * finite.
+ * When the worker that prepared the QP is polling for its next job (a loop faster than
+ * real time, see the top), the feedback is handed to it and waited for: the worker's CPU
+ * holds the condensed QP in its caches, which the caller's would read from the other CPU
+ * (about 90 kB). The same code either way, so the same numbers. */
 int rti_feedback(rti_t *r, const double *x_in, double t_driver, double *X, double *U,
                  double *eps, double *info) {
-    int n = r->n;
     wait_job(r);
     if (!r->prepared) return 10;
+    if (has_worker(r) && __atomic_load_n(&r->worker_polling, __ATOMIC_ACQUIRE)) {
+        pthread_mutex_lock(&r->lock);
+        r->fb_x_in = x_in; r->fb_t_driver = t_driver;
+        r->fb_X = X; r->fb_U = U; r->fb_eps = eps; r->fb_info = info;
+        __atomic_store_n(&r->job, JOB_FEEDBACK, __ATOMIC_RELEASE);
+        pthread_cond_broadcast(&r->cond);
+        pthread_mutex_unlock(&r->lock);
+        wait_job(r);
+        return r->fb_status;
+    }
+    return feedback_now(r, x_in, t_driver, X, U, eps, info);
+}
+
+/* rti_feedback's work, in whichever thread runs it. */
+static int feedback_now(rti_t *r, const double *x_in, double t_driver, double *X, double *U,
+                        double *eps, double *info) {
+    int n = r->n;
     if (t_driver != r->t_driver_s * r->t_scale) {
         /* the driver's request changed since the preparation: bound and cost follow it */
         r->t_driver_s = t_driver / r->t_scale;
