@@ -227,6 +227,8 @@ def test_topology_names_every_node_and_matches_are_consistent() -> None:
     assert matches["state_estimator"]["pub /vehicle/state"] == 4
     assert matches["nmpc_controller"]["sub /traction/predicted_state"] == 1
     assert markdown_table().count("\n") == len(GRAPH) + 1
+    readme = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")
+    assert markdown_table() in readme  # the README's topic table is the topology's
 
 
 def _setup_nodes(repo: Path) -> list[str]:

@@ -75,7 +75,7 @@ GRAPH = (
     Topic(topics.V2X_FRICTION_MAP, "traction_msgs/msg/FrictionMap", (),
           ("friction_map_server",), "reliable, transient local, depth 1", "external"),
     Topic(topics.GROUND_TRUTH, "traction_msgs/msg/GroundTruth", ("plant_simulator",), (),
-          "reliable, keep last 10 (realtime: 1)", "step"),
+          "reliable, keep last 1000 (for the recorder)", "step"),
     Topic(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", NODES, (),
           "reliable, depth 50", "diagnostics"),
 )

@@ -121,7 +121,7 @@ class PlantSimulator(Node):
             self.create_publisher(PowertrainState, topics.POWERTRAIN_STATE, sensor_qos))
         self.driver_pub = self.diag.endpoint(
             self.create_publisher(DriverRequest, topics.DRIVER_REQUEST, control))
-        self.truth_pub = self.create_publisher(GroundTruth, topics.GROUND_TRUTH, control)
+        self.truth_pub = self.create_publisher(GroundTruth, topics.GROUND_TRUTH, qos.RECORDED)
         self.diag.endpoint(self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND,
                                                     self.on_command, control))
         self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,

@@ -30,6 +30,14 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+RECORDED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+"""Streams that exist for the recorder (the plant's ground truth): a deep history, so that
+a recorder that falls behind for a while catches up without losing a sample. (With the
+control chain's depth of 10, a reliable writer drops what the recorder has not yet
+acknowledged once it is 10 samples behind: seen once, 300 of 440 ground-truth samples
+recorded in a lockstep demo while the test suite loaded both CPUs.)"""
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                    reliability=ReliabilityPolicy.BEST_EFFORT,
                    durability=DurabilityPolicy.VOLATILE)
