@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -42,21 +42,17 @@ class Trace:
 
     def append(self, **values: float) -> None:
         """Add one row; every column of :data:`COLUMNS` must be given."""
-        self.add(values)
+        try:
+            self._rows.append(tuple([float(values[c]) for c in COLUMNS]))
+        except KeyError:
+            raise TractionError(f"trace row misses {sorted(set(COLUMNS) - set(values))}") from None
+        self._arrays = None
 
     def add_values(self, values: Sequence[float]) -> None:
         """Add one row from its values in the order of :data:`COLUMNS`."""
         if len(values) != len(COLUMNS):
             raise TractionError(f"trace row of {len(values)} values for {len(COLUMNS)} columns")
         self._rows.append(tuple(map(float, values)))
-        self._arrays = None
-
-    def add(self, row: Mapping[str, float]) -> None:
-        """Add one row from a mapping of every column of :data:`COLUMNS` to its value."""
-        try:
-            self._rows.append(tuple([float(row[c]) for c in COLUMNS]))
-        except KeyError:
-            raise TractionError(f"trace row misses {sorted(set(COLUMNS) - set(row))}") from None
         self._arrays = None
 
     def __len__(self) -> int:

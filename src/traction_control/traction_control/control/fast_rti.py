@@ -236,8 +236,7 @@ class FastRtiSolver:
         if not self._handle:
             raise SolverError("rti_create failed (out of memory)")
         self.lanes = int(lib.rti_lanes(self._handle))
-        self.lane_mode = ("off" if self.lanes == 1 else
-                          "exact" if mode.exact else "fast, libmvec" if mode.vector_math else "fast")
+        self.lane_mode = "off" if self.lanes == 1 else mode.name
         self._x = np.zeros((d.n + 1, X.size))
         self._t = np.zeros(d.n)
         self._eps = np.zeros((d.n, 2))

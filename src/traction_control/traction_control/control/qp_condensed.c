@@ -42,13 +42,13 @@ typedef struct cqp {
     double *ext, *ext2, *h, *h2;
     /* the weighted cost rows of every stage k >= 1 (nq per stage), unweighted and
      * weighted, width ld, zero beyond the stage's valid Gam entries */
-    int nq, ncost, *cost_state;
+    int nq, ncost;
     double *cost_rows, *cost_wrows, *gram;  /* gram: the Gram matrix's columns, ld x ld */
     double *H, *g0, *M;      /* condensed cost: H (n x n), g0 (n), M (n x nx) */
     double *c, *p, *a0;      /* soft rows: c (n per row, nonzero below its stage), P (nx per row) */
     double *s;               /* s_k kept apart from g0: the feedback may change it */
     /* solve work */
-    double *a, *g, *du, *grad, *dir, *trial, *hs, *row_val, *trial_rows, *inv_diag, *cf;
+    double *a, *g, *du, *grad, *dir, *trial, *hs, *row_val, *trial_rows, *inv_diag;
     double *hd, *trial_hd;   /* H du at du and at the trial point */
     /* generalised Hessian: hs (lower triangle, row by row, leading dimension ldh); the
      * active soft rows restricted to the free variables, unweighted and weighted, with
@@ -64,9 +64,9 @@ void cqp_free(cqp_t *q) {
                         q->cost_wrows, q->gram, q->H,
                         q->g0, q->M, q->c, q->p, q->a0, q->s, q->a, q->g, q->du,
                         q->grad, q->dir, q->trial, q->hs, q->row_val, q->trial_rows,
-                        q->inv_diag, q->cf, q->hd, q->trial_hd, q->act, q->wact};
+                        q->inv_diag, q->hd, q->trial_hd, q->act, q->wact};
     for (size_t i = 0; i < sizeof(arrays) / sizeof(arrays[0]); ++i) free(arrays[i]);
-    free(q->free_idx); free(q->cost_state); free(q->act_na);
+    free(q->free_idx); free(q->act_na);
     free(q);
 }
 
@@ -93,8 +93,7 @@ cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w) {
     q->n = n; q->nx = nx; q->ng = ng; q->nrow = n * ng;
     q->ngam = round_up(n, TILE_C);
     q->ld = q->ngam + round_up(nx, TILE_C);
-    q->cost_state = calloc(nx > 0 ? nx : 1, sizeof(int));
-    for (int i = 0; i < nx; ++i) if (qd[i] != 0.0) q->cost_state[q->nq++] = i;
+    for (int i = 0; i < nx; ++i) q->nq += qd[i] != 0.0;
     q->ncost = q->nq * (n > 1 ? n - 1 : 0);
     size_t sn = n, sx = nx, sr = q->nrow, ld = q->ld;
     q->qd = zeros(sx, &ok); q->w = zeros(ng, &ok);
@@ -113,10 +112,10 @@ cqp_t *cqp_create(int n, int nx, int ng, const double *qd, const double *w) {
     q->hs = zeros(ldh * ldh, &ok); q->row_val = zeros(sr, &ok);
     q->act = zeros(sr * ldh, &ok); q->wact = zeros(sr * ldh, &ok);
     q->act_na = calloc(sr > 0 ? sr : 1, sizeof(int));
-    q->trial_rows = zeros(sr, &ok); q->inv_diag = zeros(sn, &ok); q->cf = zeros(sn, &ok);
+    q->trial_rows = zeros(sr, &ok); q->inv_diag = zeros(sn, &ok);
     q->hd = zeros(sn, &ok); q->trial_hd = zeros(sn, &ok);
     q->free_idx = calloc(sn > 0 ? sn : 1, sizeof(int));
-    if (!ok || !q->free_idx || !q->cost_state || !q->act_na) { cqp_free(q); return NULL; }
+    if (!ok || !q->free_idx || !q->act_na) { cqp_free(q); return NULL; }
     memcpy(q->qd, qd, sx * sizeof(double));
     memcpy(q->w, w, ng * sizeof(double));
     return q;
@@ -213,19 +212,46 @@ TC_CLONES static void combine(int len, int nt, const double *a, const double *co
     }
 }
 
-/* The upper triangle of G' W G over the columns [c0, c0 + TILE_C) x rows [l0, l0 + TILE_R)
- * (gram is column-major with leading dimension ld): the sum over the cost rows
- * r0..rows-1, in their order, of (w_r G_r[c]) G_r[l]. wrows holds w_r G_r. */
-TC_CLONES static void gram_tile(const cqp_t *q, int r0, int c0, int l0) {
-    int ld = q->ld;
+/* out[(c0 + c) * ld + l0 + l] for c < TILE_C, l < TILE_R (TILE_R contiguous values per
+ * c) plus the rank-one terms (wrow_r[c0 + c]) row_r[l0 + l] of rows r0..r1-1, in their
+ * order; rows and wrows hold one row per ld values. The Gram matrix of the condensing
+ * and the generalised Hessian of the solve both add up this way. */
+TC_CLONES static void rank_tile(double *out, const double *rows, const double *wrows, int ld,
+                                int r0, int r1, int c0, int l0) {
     v4 acc[TILE_C];
-    for (int c = 0; c < TILE_C; ++c) acc[c] = (v4){0.0, 0.0, 0.0, 0.0};
-    for (int r = r0; r < q->ncost; ++r) {
-        const double *row = q->cost_rows + (size_t)r * ld, *wrow = q->cost_wrows + (size_t)r * ld;
-        v4 gl = *(const v4 *)(row + l0);
+    for (int c = 0; c < TILE_C; ++c) acc[c] = *(const v4 *)(out + (size_t)(c0 + c) * ld + l0);
+    for (int r = r0; r < r1; ++r) {
+        v4 gl = *(const v4 *)(rows + (size_t)r * ld + l0);
+        const double *wrow = wrows + (size_t)r * ld;
         for (int c = 0; c < TILE_C; ++c) acc[c] += wrow[c0 + c] * gl;
     }
-    for (int c = 0; c < TILE_C; ++c) *(v4 *)(q->gram + (size_t)(c0 + c) * ld + l0) = acc[c];
+    for (int c = 0; c < TILE_C; ++c) *(v4 *)(out + (size_t)(c0 + c) * ld + l0) = acc[c];
+}
+
+/* The nonzero entries of a row of a column-major block (entry m at col[m * stride]) as
+ * terms of a combination of the rows of ext: coef[t] and terms[t] = ext + m * ld, and
+ * index[t] = m. Returns their number. */
+static int nonzero_terms(const double *col, int stride, int count, const double *ext, int ld,
+                         double *coef, const double **terms, int *index) {
+    int nt = 0;
+    for (int m = 0; m < count; ++m) {
+        double v = col[m * stride];
+        if (v == 0.0) continue;
+        coef[nt] = v;
+        index[nt] = m;
+        terms[nt++] = ext + (size_t)m * ld;
+    }
+    return nt;
+}
+
+/* The rows of [Gam | Phi] named by terms combined with coef: gam[0..k) and, with the dx_0
+ * terms, phi[0..nx) (terms is advanced to the Phi part). */
+static void combine_ext(int k, int nx, int ngam, int with_x0, int nt, const double *coef,
+                        const double **terms, double *gam, double *phi) {
+    combine(k, nt, coef, terms, gam);
+    if (!with_x0) return;
+    for (int t = 0; t < nt; ++t) terms[t] += ngam;
+    combine(nx, nt, coef, terms, phi);
 }
 
 /* Condense. A: n blocks nx x nx; b, f, qv: n blocks of nx; r, s: n; e: n blocks of ng;
@@ -252,6 +278,7 @@ TC_CLONES void cqp_condense(cqp_t *q, const double *A, const double *b, const do
     int nphi = with_x0 ? nx : 0;
     double coef[MAX_NX];
     const double *terms[MAX_NX];
+    int index[MAX_NX];
     double *cost_row = q->cost_rows, *cost_wrow = q->cost_wrows;
     for (int k = 0; k < n; ++k) {
         const double *ext = q->ext;  /* rows i * ld: Gam's first k entries valid, then Phi */
@@ -269,46 +296,23 @@ TC_CLONES void cqp_condense(cqp_t *q, const double *A, const double *b, const do
         }
         const double *Ck = C + (size_t)k * ng * nx;
         for (int i = 0; i < ng; ++i) {
-            int row = k * ng + i, nt = 0;
+            int row = k * ng + i;
+            int nt = nonzero_terms(Ck + i, ng, nx, ext, ld, coef, terms, index);
             double a0 = e[k * ng + i];
-            for (int m = 0; m < nx; ++m) {
-                double cm = Ck[m * ng + i];
-                if (cm == 0.0) continue;
-                a0 += cm * q->h[m];
-                coef[nt] = cm;
-                terms[nt++] = ext + (size_t)m * ld;
-            }
+            for (int t = 0; t < nt; ++t) a0 += coef[t] * q->h[index[t]];
             q->a0[row] = a0;
             double *prow = q->p + (size_t)row * nx;
             if (!nt) { memset(prow, 0, (size_t)nx * sizeof(double)); continue; }
-            combine(k, nt, coef, terms, q->c + (size_t)row * n);
-            if (!with_x0) continue;
-            double ptmp[MAX_NX];
-            for (int t = 0; t < nt; ++t) terms[t] += ngam;
-            combine(nx, nt, coef, terms, ptmp);
-            memcpy(prow, ptmp, (size_t)nx * sizeof(double));
+            combine_ext(k, nx, ngam, with_x0, nt, coef, terms, q->c + (size_t)row * n, prow);
         }
         /* propagate: Gam <- A Gam + b e_k', Phi <- A Phi, h <- A h + f */
         const double *Ak = A + (size_t)k * nx * nx;
         double *ext2 = q->ext2;
         for (int i = 0; i < nx; ++i) {
             double *row2 = ext2 + (size_t)i * ld;
-            int nt = 0;
-            for (int m = 0; m < nx; ++m) {
-                double aim = Ak[m * nx + i];
-                if (aim == 0.0) continue;
-                coef[nt] = aim;
-                terms[nt++] = ext + (size_t)m * ld;
-            }
-            if (!nt) {
-                memset(row2, 0, (size_t)ld * sizeof(double));
-            } else {
-                combine(k, nt, coef, terms, row2);
-                if (with_x0) {
-                    for (int t = 0; t < nt; ++t) terms[t] += ngam;
-                    combine(nx, nt, coef, terms, row2 + ngam);
-                }
-            }
+            int nt = nonzero_terms(Ak + i, nx, nx, ext, ld, coef, terms, index);
+            if (!nt) memset(row2, 0, (size_t)ld * sizeof(double));
+            else combine_ext(k, nx, ngam, with_x0, nt, coef, terms, row2, row2 + ngam);
             row2[k] = b[k * nx + i];
         }
         for (int i = 0; i < nx; ++i) {
@@ -329,10 +333,10 @@ TC_CLONES void cqp_condense(cqp_t *q, const double *A, const double *b, const do
         for (int l0 = 0; l0 < n && (phi || l0 < c0 + TILE_C); l0 += TILE_R) {
             int first_k = 1 + (phi ? l0 : (l0 > c0 ? l0 : c0));  /* rows of stages > that */
             int r0 = (first_k - 1) * nq;
-            if (r0 < q->ncost) gram_tile(q, r0, c0, l0);
-            else
-                for (int c = 0; c < TILE_C; ++c)
-                    memset(q->gram + (size_t)(c0 + c) * ld + l0, 0, TILE_R * sizeof(double));
+            for (int c = 0; c < TILE_C; ++c)
+                memset(q->gram + (size_t)(c0 + c) * ld + l0, 0, TILE_R * sizeof(double));
+            rank_tile(q->gram, q->cost_rows, q->cost_wrows, ld, r0 < q->ncost ? r0 : q->ncost,
+                      q->ncost, c0, l0);
         }
     }
     for (int j = 0; j < n; ++j) {
@@ -415,20 +419,6 @@ static void cholesky_solve(const double *L, int m, int ld, const double *inv_dia
     }
 }
 
-/* Rows [a0, a0 + TILE_C) x columns [b0, b0 + TILE_R) of hs plus the rank-one terms
- * (w c_a) c_b of the active rows t0..nact-1, in their order. */
-TC_CLONES static void hessian_tile(cqp_t *q, int t0, int nact, int a0, int b0) {
-    int ld = q->ldh;
-    v4 acc[TILE_C];
-    for (int c = 0; c < TILE_C; ++c) acc[c] = *(const v4 *)(q->hs + (size_t)(a0 + c) * ld + b0);
-    for (int t = t0; t < nact; ++t) {
-        v4 cb = *(const v4 *)(q->act + (size_t)t * ld + b0);
-        const double *wrow = q->wact + (size_t)t * ld;
-        for (int c = 0; c < TILE_C; ++c) acc[c] += wrow[a0 + c] * cb;
-    }
-    for (int c = 0; c < TILE_C; ++c) *(v4 *)(q->hs + (size_t)(a0 + c) * ld + b0) = acc[c];
-}
-
 /* The generalised Hessian on the nf free variables (free_idx) in hs: H restricted to
  * them, plus w c c' of every active soft row (value < 0) restricted to them; the lower
  * triangle, row by row. A row of stage k involves the free variables below k (act_na of
@@ -459,13 +449,12 @@ static void generalised_hessian(cqp_t *q, int nf) {
         memset(wcf + na, 0, (size_t)(ld - na) * sizeof(double));
         q->act_na[nact++] = na;
     }
-    int t0 = 0;
     for (int a0 = 0; a0 < nf; a0 += TILE_C)
         for (int b0 = 0; b0 < nf && b0 < a0 + TILE_C; b0 += TILE_R) {
             int reach = a0 > b0 ? a0 : b0;  /* rows with act_na <= reach add nothing here */
-            t0 = 0;
+            int t0 = 0;
             while (t0 < nact && q->act_na[t0] <= reach) ++t0;
-            if (t0 < nact) hessian_tile(q, t0, nact, a0, b0);
+            if (t0 < nact) rank_tile(q->hs, q->act, q->wact, ld, t0, nact, a0, b0);
         }
 }
 

@@ -207,6 +207,12 @@ static void wait_job(rti_t *r) {
     pthread_mutex_unlock(&r->lock);
 }
 
+/* Post a job to the worker (its arguments are set; the lock is held). */
+static void post_job(rti_t *r, int kind) {
+    __atomic_store_n(&r->job, kind, __ATOMIC_RELEASE);
+    pthread_cond_broadcast(&r->cond);
+}
+
 static void stop_worker(rti_t *r) {
     if (!has_worker(r)) return;
     wait_job(r);
@@ -584,8 +590,7 @@ int rti_prepare_start(rti_t *r, double t_driver, const double *p, double *X, con
     r->last_post_s = now;
     r->prepared = 0;
     r->job_t_driver = t_driver; r->job_p = p; r->job_x = X; r->job_u = U;
-    __atomic_store_n(&r->job, JOB_PREPARE, __ATOMIC_RELEASE);
-    pthread_cond_broadcast(&r->cond);
+    post_job(r, JOB_PREPARE);
     pthread_mutex_unlock(&r->lock);
     return 0;
 }
@@ -662,8 +667,7 @@ int rti_feedback(rti_t *r, const double *x_in, double t_driver, double *X, doubl
         pthread_mutex_lock(&r->lock);
         r->fb_x_in = x_in; r->fb_t_driver = t_driver;
         r->fb_X = X; r->fb_U = U; r->fb_eps = eps; r->fb_info = info;
-        __atomic_store_n(&r->job, JOB_FEEDBACK, __ATOMIC_RELEASE);
-        pthread_cond_broadcast(&r->cond);
+        post_job(r, JOB_FEEDBACK);
         pthread_mutex_unlock(&r->lock);
         wait_job(r);
         return r->fb_status;

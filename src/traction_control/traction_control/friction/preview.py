@@ -72,6 +72,7 @@ class PreviewSampler:
                 (e.g. the on-board estimate); default: the map at S.
         """
         speed = max(float(speed_mps), 0.0)
+        mu = None
         if preview:
             dx_delay = speed * dt_delay  # (21)
             distances = position_m + speed * self.t_fut + dx_delay  # (20) + shift of (19)
@@ -80,15 +81,14 @@ class PreviewSampler:
                 mu_now, mu = both[:, 0], both[:, 1:]
             else:
                 mu = fmap.sample(distances)  # (19)
-            mu_now = np.where(np.isnan(mu_now), self.fallback_mu, mu_now)
-            mu = np.where(np.isnan(mu), mu_now[:, None], mu)
         else:
-            if mu_now is None:
-                mu_now = fmap.sample(position_m)[:, 0]
-            mu_now = np.where(np.isnan(mu_now), self.fallback_mu, mu_now)
             dt_delay, dx_delay = 0.0, 0.0
             distances = np.full(self.t_fut.shape, float(position_m))
-            mu = np.repeat(mu_now[:, None], self.t_fut.size, axis=1)
+            if mu_now is None:
+                mu_now = fmap.sample(position_m)[:, 0]
+        mu_now = np.where(np.isnan(mu_now), self.fallback_mu, mu_now)
+        mu = (np.repeat(mu_now[:, None], self.t_fut.size, axis=1) if mu is None
+              else np.where(np.isnan(mu), mu_now[:, None], mu))
         fz = np.asarray(fz_n, dtype=float).reshape(2, 1)
         # eq. (18) along the horizon and now in one call: now is the last column
         sigma = self.reference(np.concatenate((mu, mu_now[:, None]), axis=1), fz)
