@@ -36,6 +36,20 @@ def test_stale_map_and_lost_link_refuse_the_preview() -> None:
     assert not stale.preview_ok and "stale" in stale.reason
 
 
+def test_the_merged_map_is_kept_until_a_source_changes() -> None:
+    arb = FrictionArbiter(DEFAULT_SETTINGS, FILE, v2x_expected=True)
+    arb.set_v2x_map(V2X, now_s=0.0)
+    first, again = arb.arbitrate(0.1, 5.0, 1.0), arb.arbitrate(0.2, 6.0, 1.0)
+    assert again.friction_map is first.friction_map                # not merged again
+    newer = FrictionMap([FrictionSegment(10.0, 20.0, 0.5, 0.4, source="v2x")])
+    arb.set_v2x_map(newer, now_s=0.3)
+    assert arb.arbitrate(0.3, 5.0, 1.0).friction_map.sample(15.0)[:, 0].tolist() == [0.5, 0.4]
+    down = arb.arbitrate(0.3 + DEFAULT_SETTINGS.link_timeout_s + 0.1, 5.0, 1.0)
+    assert down.friction_map.sample(15.0)[0, 0] == 1.0              # the file map alone
+    arb.heard_from_link(2.0)
+    assert arb.arbitrate(2.0, 5.0, 1.0).friction_map.sample(15.0)[0, 0] == 0.5  # fresh again
+
+
 def test_wheels_that_contradict_the_map_refuse_it_ahead() -> None:
     arb = FrictionArbiter(DEFAULT_SETTINGS, FILE)
     arb.observe(1.0, 12.0, (0.3, 0.3), (0.9, 0.9))                  # map says 1.0 here

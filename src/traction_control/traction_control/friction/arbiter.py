@@ -90,6 +90,9 @@ class FrictionArbiter:
         self._distrust: list[tuple[float, float]] = []  # contradicted road [start, end)
         self._estimate: tuple[float, np.ndarray] | None = None  # (time, mu left/right)
         self.contradictions = 0
+        # the last merge and what it was made of: (file map, V2X map or None, map); the maps
+        # are immutable, so it stands until a source is replaced or the V2X map goes stale
+        self._merge: tuple[FrictionMap | None, FrictionMap | None, FrictionMap] | None = None
 
     # ---------------------------------------------------------------- inputs
     def set_v2x_map(self, fmap: FrictionMap, now_s: float) -> None:
@@ -135,11 +138,19 @@ class FrictionArbiter:
                 and now_s - self._v2x_received_s <= self.settings.map_validity_s)
 
     def _merged(self, now_s: float) -> FrictionMap:
+        """The file map with the V2X map laid over it while that is fresh (made again only
+        when one of them changes: rebuilding it took 30 % of the map server's CPU)."""
+        v2x = self._v2x if self.v2x_fresh(now_s) else None
+        if self._merge is not None and self._merge[0] is self.file_map \
+                and self._merge[1] is v2x:
+            return self._merge[2]
         base = list(self.file_map.segments) if self.file_map else []
         default = self.file_map.default_mu if self.file_map else math.nan
-        if not self.v2x_fresh(now_s):
-            return FrictionMap(base, default_mu=default)
-        return overlay(FrictionMap(base, default_mu=default), self._v2x)
+        merged = FrictionMap(base, default_mu=default)
+        if v2x is not None:
+            merged = overlay(merged, v2x)
+        self._merge = (self.file_map, v2x, merged)
+        return merged
 
     def arbitrate(self, now_s: float, position_m: float, reach_m: float) -> Arbitration:
         """The map, preview permission and mu now for the stretch [S, S + reach_m]."""
