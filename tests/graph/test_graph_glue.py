@@ -86,10 +86,11 @@ def test_state_preview_prediction_and_command_cross_the_edge_unchanged(setup, sc
     assert (back_preview.dt_delay, back_preview.dx_delay, back_preview.preview) == \
         (preview.dt_delay, preview.dx_delay, True)
     assert np.any(preview.mu[0] < 1.0) and preview.mu[0, 0] == 1.0  # the step is ahead
-    assert convert.preview_problem(msg, hz.horizon_steps + 1) == ""
-    assert "points" in convert.preview_problem(msg, hz.horizon_steps + 2)
+    checked, problem = convert.checked_preview(msg, hz.horizon_steps + 1)
+    assert problem == "" and _same(checked.mu, preview.mu)
+    assert "points" in convert.checked_preview(msg, hz.horizon_steps + 2)[1]
     msg.mu_right[3] = math.nan
-    assert convert.preview_problem(msg, hz.horizon_steps + 1) == "non-finite value"
+    assert convert.checked_preview(msg, hz.horizon_steps + 1) == (None, "non-finite value")
 
     from traction_control.control.nmpc import make_model
     predictor = DelayPredictor(make_model(vehicle, setup.controller), 0.02,

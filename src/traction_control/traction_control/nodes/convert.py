@@ -193,20 +193,20 @@ def friction_preview(msg: FrictionPreviewMsg) -> FrictionPreview:
         preview=msg.mode == FrictionPreviewMsg.MODE_PREVIEW)
 
 
-def preview_problem(msg: FrictionPreviewMsg, points: int) -> str:
-    """Why a preview message cannot be used ('' when it can).
+def checked_preview(msg: FrictionPreviewMsg, points: int) -> tuple[FrictionPreview | None, str]:
+    """The preview from its message and '', or None and why it cannot be used.
 
     Args:
         points: N + 1, the number of horizon points every array must have.
     """
     arrays = (msg.distance, msg.mu_left, msg.mu_right, msg.sigma_ref_left, msg.sigma_ref_right)
     if any(len(a) != points for a in arrays):
-        return f"arrays of {[len(a) for a in arrays]} points, expected {points}"
+        return None, f"arrays of {[len(a) for a in arrays]} points, expected {points}"
     preview = friction_preview(msg)
     now = np.concatenate([preview.mu_now, preview.sigma_ref_now, preview.distances_m])
     if not (is_finite_preview(preview) and np.isfinite(now).all()):
-        return "non-finite value"
-    return ""
+        return None, "non-finite value"
+    return preview, ""
 
 
 # ------------------------------------------------------------------------------ prediction

@@ -116,12 +116,12 @@ class NmpcController(Node):
     def on_preview(self, msg: FrictionPreview) -> None:
         """A friction preview (joined with its state)."""
         self.diag.tick(topics.FRICTION_PREVIEW)
-        problem = convert.preview_problem(msg, self.points)
-        if problem:
+        preview, problem = convert.checked_preview(msg, self.points)
+        if preview is None:
             self.diag.reject(topics.FRICTION_PREVIEW, problem)
             return
         self.watch.received("preview")
-        self.offer("preview", msg.source_stamp, convert.friction_preview(msg))
+        self.offer("preview", msg.source_stamp, preview)
 
     def on_predicted(self, msg: PredictedState) -> None:
         """A delay-compensated state (joined with its state)."""
