@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
-
-from traction_control.analysis.bench import GOALS, check_goals, format_table, host_steal_s
+from traction_control.analysis.bench import GOALS, check_goals, format_table
 
 
 def _entry(median: float, peak: float, rmse: float) -> dict:
@@ -54,7 +52,9 @@ def test_a_goal_not_measured_is_said_so_and_the_table_shows_every_goal() -> None
 def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured() -> None:
     bench = _bench(0.25, 100)
     bench["realtime_low_latency"] = dict(bench["realtime"], deadline_misses=7,
-                                         host_steal_ms=40.0, peak_slip_fr=0.0516)
+                                         host_steal_ms=40.0, peak_slip_fr=0.0516,
+                                         misses_near_host_steal=3,
+                                         on_time_near_host_steal_share=0.024)
     bench["realtime_composed_low_latency"] = {"refused": "refused: no permission"}
     bench["cpu_wakeup_latency_system_us"] = 2000000000
     bench["wakeup"] = {"pause_ms": 1.0, "samples": 2000, "busy_us": 5.0, "sleep_us": 84.0,
@@ -70,7 +70,8 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
     assert f"lockstep, composed, {low}: not measured (refused: no device)" in table
     assert any(line.startswith(f"realtime graph, simulation preset {low} (200 Hz)")
                and line.endswith("deadline misses 7 of 12000 in 60 s, peak slip 0.052 "
-                                 "(host steal 40 ms)")
+                                 "(host steal 40 ms); 3 of the misses with host steal within "
+                                 "20 ms (on-time ticks: 2.4 %)")
                for line in table)
     assert (f"realtime graph, simulation preset, composed, {low}: not measured "
             "(refused: no permission)") in table
@@ -80,11 +81,3 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
     # the goal is checked on the graph as the machine comes, not on the low-latency runs
     misses = next(g for g in bench["goals"] if g["goal"] == "realtime.deadline_misses")
     assert misses["measured"] == 100
-
-
-def test_host_steal_time_is_read_from_proc_stat_in_seconds() -> None:
-    with open("/proc/stat", encoding="ascii") as stream:
-        jiffies = int(stream.readline().split()[8])
-    steal = host_steal_s()
-    assert steal is not None and steal >= jiffies / os.sysconf("SC_CLK_TCK")
-    assert steal <= host_steal_s()  # it only grows

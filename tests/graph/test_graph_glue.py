@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import csv
+import json
 import os
 import dataclasses
 import math
@@ -21,7 +22,8 @@ from traction_control.errors import FrictionMapError
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import PreviewSampler
-from traction_control.graph.bench import wakeup_cost
+from traction_control.analysis.host_steal import StealSampler
+from traction_control.graph.bench import steal_at_misses, wakeup_cost
 from traction_control.graph.topology import (ALL_NODES, GRAPH, NODES, TOOLS, expected_matches,
                                              markdown_table)
 from traction_control.model.plant import Plant
@@ -211,10 +213,31 @@ def test_timing_stats_percentiles_and_deadlines(tmp_path: Path) -> None:
     rows = list(csv.DictReader((tmp_path / "timing.csv").open(encoding="utf-8")))
     assert len(rows) == 20  # one per sample, timed by when it went out (its tick)
     assert [float(r["tick_s"]) for r in rows] == pytest.approx(list(ticks - ticks[0]))
+    assert stats.first_published_s() == ticks[0]  # tick_s + this: the monotonic tick
     assert math.isnan(float(rows[0]["interval_ms"]))
     assert [float(r["interval_ms"]) for r in rows[1:4]] == pytest.approx([5.2, 4.8, 5.2])
     assert [r["on_time"] for r in rows[:5]] == ["0", "1", "1", "1", "0"]
     assert [float(r["latency_ms"]) for r in rows[:3]] == pytest.approx([1.0, 2.0, 3.0])
+
+
+def test_misses_are_matched_with_the_host_steal_around_their_tick(tmp_path: Path) -> None:
+    stats = TimingStats(0.005)
+    ticks = 100.0 + 0.005 * np.arange(20)
+    for k, tick in enumerate(ticks):
+        stats.published(k, float(tick))
+        stats.applied(k, on_time=k % 4 != 0)                     # misses at 0, 4, 8, 12, 16
+    stats.write_csv(tmp_path / "timing.csv")
+    (tmp_path / "run.json").write_text(json.dumps(
+        {"first_sample_monotonic_s": stats.first_published_s()}), encoding="utf-8")
+    sampler = StealSampler()                                     # filled by hand, not started
+    sampler.times_s = list(99.9 + 0.002 * np.arange(150))
+    sampler.steal_s = [5.0 + 0.01 * (t > 100.041) for t in sampler.times_s]  # 10 ms, 100.042
+    # ticks within 20 ms of the sample at 100.042: k = 5 .. 12 (misses 8 and 12)
+    assert steal_at_misses(sampler, tmp_path) == {"misses_near_host_steal": 2,
+                                                  "on_time_near_host_steal_share": 6 / 15}
+    assert steal_at_misses(StealSampler(), tmp_path) == {}      # nothing sampled
+    (tmp_path / "run.json").write_text("{}", encoding="utf-8")
+    assert steal_at_misses(sampler, tmp_path) == {}              # a run without the origin
 
 
 def test_topology_names_every_node_and_matches_are_consistent() -> None:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -177,6 +176,15 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
     return bench
 
 
+def _steal_at_misses(rt: dict[str, Any]) -> str:
+    """'; 5 of the misses with host steal within 20 ms (on-time ticks: 2.4 %)' or ''."""
+    near, share = rt.get("misses_near_host_steal"), rt.get("on_time_near_host_steal_share")
+    if near is None or share is None:
+        return ""
+    return (f"; {near} of the misses with host steal within 20 ms "
+            f"(on-time ticks: {100 * share:.1f} %)")
+
+
 def format_table(bench: dict[str, Any]) -> str:
     """A plain-text table of the benchmark."""
     lines = [f"{'preset':11s} {'solver':12s} {'step median':>11s} {'p99':>8s} {'max':>8s} "
@@ -230,7 +238,8 @@ def format_table(bench: dict[str, Any]) -> str:
                          + ("" if rt.get("peak_slip_fr") is None
                             else f", peak slip {rt['peak_slip_fr']:.3f}")
                          + ("" if rt.get("host_steal_ms") is None
-                            else f" (host steal {rt['host_steal_ms']:.0f} ms)"))
+                            else f" (host steal {rt['host_steal_ms']:.0f} ms)")
+                         + _steal_at_misses(rt))
     wake = bench.get("wakeup")
     if wake:
         low_us = wake.get("sleep_low_latency_us")
@@ -247,15 +256,3 @@ def format_table(bench: dict[str, Any]) -> str:
         lines.append(f"  {g['goal']:40s} {g['target']:>10s}  measured {g['measured']}  "
                      f"{g['note']}")
     return "\n".join(lines)
-
-
-def host_steal_s() -> float | None:
-    """CPU time the hypervisor has taken from this machine's CPUs since boot, summed over the
-    CPUs [s] (``steal`` of /proc/stat's ``cpu`` line); None where it cannot be read. Whole
-    milliseconds of it inside a 5 ms control period stall the graph whatever it does."""
-    try:
-        with open("/proc/stat", encoding="ascii") as stream:
-            fields = stream.readline().split()
-        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
-    except (OSError, IndexError, ValueError):
-        return None

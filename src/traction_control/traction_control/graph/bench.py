@@ -16,12 +16,15 @@
 ``wakeup`` is what a sleep costs the next message here (:func:`wakeup_cost`).
 
 Each realtime entry has ``host_steal_ms``: the CPU time the hypervisor took from this
-virtual machine during the run (from /proc/stat), which no setting of the graph avoids.
+virtual machine during the run (from /proc/stat), which no setting of the graph avoids;
+and ``misses_near_host_steal``: the deadline misses with steal accounted within 20 ms of
+their tick, with ``on_time_near_host_steal_share``, the same for the on-time ticks.
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
 import dataclasses
 import json
 import secrets
@@ -38,7 +41,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
-from traction_control.analysis.bench import host_steal_s
+from traction_control.analysis.host_steal import StealSampler, host_steal_s
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
                                           held_report, system_limit_us)
 from traction_control.graph.demo import run_configuration
@@ -109,19 +112,49 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
 
 def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
     """One graph run; with ``latency_us``, nmpc_controller holds that wake-up latency limit
-    (the summary gets ``refused`` with the reason when the request failed)."""
+    (the summary gets ``refused`` with the reason when the request failed). A realtime
+    run's misses are compared with the host's steal time around them
+    (:func:`steal_at_misses`)."""
     spec = with_cpu_wakeup_latency(spec, latency_us)
     steal_before = host_steal_s()
-    run = dict(run_configuration(spec, out))
+    with StealSampler() as sampler:
+        run = dict(run_configuration(spec, out))
     steal_after = host_steal_s()
     if steal_before is not None and steal_after is not None:
         run["host_steal_s"] = steal_after - steal_before
+    if spec.mode == "realtime":
+        run.update(steal_at_misses(sampler, out))
     if latency_us is not None:
         with open(out / "diagnostics.json", encoding="utf-8") as stream:
             held = json.load(stream).get("nmpc_controller", {}).get("cpu_wakeup_latency", "")
         if held != held_report(latency_us):
             run = {"refused": held or "no report from nmpc_controller"}
     return run
+
+
+STEAL_WINDOW_S = 0.02  # [s] either side of a tick: two of /proc/stat's 10 ms ticks
+
+
+def steal_at_misses(sampler: StealSampler, out: Path) -> dict[str, Any]:
+    """How many of a realtime run's deadline misses had host steal time accounted within
+    :data:`STEAL_WINDOW_S` of their tick (``misses_near_host_steal``), and the share of the
+    on-time ticks that had (``on_time_near_host_steal_share``, the base rate to compare
+    with); empty when the run left no timing or no steal was sampled."""
+    try:
+        with open(out / "run.json", encoding="utf-8") as stream:
+            first = float(json.load(stream)["first_sample_monotonic_s"])
+        with open(out / "timing.csv", encoding="utf-8", newline="") as stream:
+            rows = list(csv.DictReader(stream))
+    except (OSError, KeyError, ValueError):
+        return {}
+    if not rows or not sampler.times_s or not np.isfinite(first):
+        return {}
+    ticks = first + np.array([float(r["tick_s"]) for r in rows])
+    missed = np.array([r["on_time"] == "0" for r in rows])
+    stolen = np.nan_to_num(sampler.near(ticks, STEAL_WINDOW_S)) > 0.0
+    return {"misses_near_host_steal": int(np.count_nonzero(stolen & missed)),
+            "on_time_near_host_steal_share": float(np.mean(stolen[~missed]))
+            if np.any(~missed) else None}
 
 
 def _lockstep(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
@@ -148,6 +181,8 @@ def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:
             "jitter_ms_std": run.get("jitter_ms_std"),
             "deadline_misses": run.get("deadline_misses"),
             "deadline_ticks": run.get("deadline_ticks"),
+            "misses_near_host_steal": run.get("misses_near_host_steal"),
+            "on_time_near_host_steal_share": run.get("on_time_near_host_steal_share"),
             "duration_s": run.get("wall_time_s"),
             "rate_hz": 1.0 / Setup.load(preset=preset).controller.horizon.step_s,
             "peak_slip_fr": run.get("peak_slip_fr"),

@@ -186,7 +186,6 @@ class PlantSimulator(Node):
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         self.torque_driver = self.scenario.driver.torque_request(time_s, motor_speed, pt)
         self.sample_ns = convert.nanoseconds(convert.stamp(time_s))
-        truth = self.recorder.truth(self.sample_ns, plant)
         self.sequence += 1
         accel_std = self.sensors.settings.accelerometer.noise_std_mps2
         self.wheels_pub.publish(convert.wheel_speeds_msg(sample, self.sequence))
@@ -195,6 +194,9 @@ class PlantSimulator(Node):
         self.driver_pub.publish(convert.driver_msg(time_s, self.torque_driver,
                                                    self.scenario.driver.pedal_at(time_s),
                                                    self.sequence))
+        # the truth after the samples are out (the estimator works meanwhile); no reply
+        # can come before it is noted: callbacks run once this method has returned
+        truth = self.recorder.truth(self.sample_ns, plant)
         if self.truth_pub.get_subscription_count() > 0:  # volatile: unmatched, to nobody
             self.truth_pub.publish(ground_truth_msg(truth, convert.stamp(time_s), self.sequence))
             self.diag.tick(topics.GROUND_TRUTH)
@@ -279,7 +281,9 @@ class PlantSimulator(Node):
                         "realtime_factor": self.plant.time_s / wall if wall > 0 else math.nan,
                         "solver_failures": self.solver_failures,
                         **dict(self.diag.counters), **self.recorder.missing(),
-                        **({} if self.lockstep else self.timing.summary())}
+                        **({} if self.lockstep else {
+                            **self.timing.summary(),
+                            "first_sample_monotonic_s": self.timing.first_published_s()})}
         out = str(self.params["output_dir"])
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)

@@ -59,6 +59,11 @@ class TimingStats:
         else:
             self.misses += 1
 
+    def first_published_s(self) -> float:
+        """When the first sample went out (monotonic [s]; NaN before any): the origin of
+        ``tick_s`` in :meth:`write_csv` (the samples are kept in the order they went out)."""
+        return next(iter(self._published.values()), math.nan)
+
     def summary(self) -> dict[str, float | int]:
         """Percentiles [ms] and counts."""
         lat = np.fromiter(self.latency_by_stamp.values(), float) * 1e3
@@ -84,7 +89,7 @@ class TimingStats:
             writer.writerow(("tick_s", "interval_ms", "sample_time_s", "on_time", "latency_ms"))
             sent = [self._published.get(ns, math.nan) if ns is not None else math.nan
                     for ns, _ in self.closed]
-            start = next((t for t in sent if math.isfinite(t)), 0.0)
+            start = self.first_published_s() if self._published else 0.0
             previous = math.nan
             for (sample_ns, on_time), tick in zip(self.closed, sent):
                 latency = (math.nan if sample_ns is None   # stamp 0 is the first sample's
