@@ -61,12 +61,15 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
                        "sleep_low_latency_us": 9.25}
     bench["closed_loop"].update(lockstep_low_latency_realtime_factor=1.4,
                                 lockstep_low_latency_realtime_factors=[1.2, 1.4, 1.5],
+                                lockstep_low_latency_step_latency_ms={
+                                    "median": 2.25, "p99": 6.5, "max": 41.0},
                                 lockstep_composed_low_latency_realtime_factor=None,
                                 lockstep_composed_low_latency_refused="refused: no device")
     bench["goals"] = check_goals(bench)
     table = format_table(bench).splitlines()
     low = "with a 0 us CPU wake-up latency limit held by nmpc_controller"
-    assert f"lockstep ROS graph {low}: 1.40x real time (median of 1.20, 1.40, 1.50)" in table
+    assert (f"lockstep ROS graph {low}: 1.40x real time (median of 1.20, 1.40, 1.50); a "
+            "step's chain median 2.25 ms, p99 6.50 ms, max 41.0 ms") in table
     assert f"lockstep, composed, {low}: not measured (refused: no device)" in table
     assert any(line.startswith(f"realtime graph, simulation preset {low} (200 Hz)")
                and line.endswith("deadline misses 7 of 12000 in 60 s, peak slip 0.052 "

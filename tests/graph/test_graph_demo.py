@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 from pathlib import Path
+
+import pytest
 
 
 def test_demo_runs_the_graph_and_writes_results_and_report(venv_bin: Path, tmp_path: Path) -> None:
@@ -21,8 +24,15 @@ def test_demo_runs_the_graph_and_writes_results_and_report(venv_bin: Path, tmp_p
     assert metrics["configuration"] == "passive" and metrics["steps"] > 400
     assert metrics["peak_slip_fr"] > 0.7  # passive spins up on the low-friction boards
     assert metrics["realtime_factor"] > 0.0
+    # every step's chain timed: its sample out to its command in
+    timing = list(csv.DictReader((out / "passive" / "timing.csv").open(encoding="utf-8")))
+    assert len(timing) == metrics["steps"] and all(r["on_time"] == "1" for r in timing)
+    chain = sorted(float(r["latency_ms"]) for r in timing)
+    assert 0.0 < chain[0] and chain[-1] == pytest.approx(metrics["latency_ms_max"], abs=1e-3)
+    assert metrics["latency_ms_p50"] <= metrics["latency_ms_p99"] <= metrics["latency_ms_max"]
     report = (out / "report.md").read_text(encoding="utf-8")
     assert "ROS 2 node graph" in report and "## Timing of the graph (lockstep)" in report
+    assert f"| {metrics['latency_ms_p50']:.2f} / {metrics['latency_ms_p99']:.2f} / " in report
     assert (out / "fig3_compare.png").stat().st_size > 10_000
 
 

@@ -219,9 +219,13 @@ def format_table(bench: dict[str, Any]) -> str:
             lines.append(f"{what}: not measured ({cl[f'{key}_refused']})")
         elif cl.get(f"{key}_realtime_factor") is not None:
             each = cl.get(f"{key}_realtime_factors")
+            step = cl.get(f"{key}_step_latency_ms")
             lines.append(f"{what}: {cl[f'{key}_realtime_factor']:.2f}x real time"
                          + (f" (median of {', '.join(f'{f:.2f}' for f in each)})" if each
-                            else ""))
+                            else "")
+                         + ("" if not step else
+                            f"; a step's chain median {step['median']:.2f} ms, p99 "
+                            f"{step['p99']:.2f} ms, max {step['max']:.1f} ms"))
     for key, what in (("realtime", "simulation preset"), ("realtime_experiment",
                                                             "experiment preset"),
                       ("realtime_low_latency", f"simulation preset {low}"),

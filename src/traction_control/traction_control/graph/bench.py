@@ -3,8 +3,10 @@
 * lockstep: the step-mu scenario with the preview controller through the graph;
   simulated seconds per wall second from the plant's run summary, the median of
   :data:`LOCKSTEP_RUNS` runs (each run's in ``*_realtime_factors``: the graph's speed varies
-  from run to run on these machines far more than the solver's); the same with the four
-  stack nodes composed in one ``traction_stack`` process;
+  from run to run on these machines far more than the solver's), and the time a step's
+  chain takes, from its sample going out to its command (``*_step_latency_ms``: the runs'
+  median of medians and of p99s, and the largest); the same with the four stack nodes
+  composed in one ``traction_stack`` process;
 * realtime: the ``endurance-60s`` scenario (60 s, or ``realtime_s``) at the simulation
   preset (200 Hz) in wall-clock mode; sensor-to-command latency median and p99, jitter and deadline misses;
   the same at the experiment preset (40 Hz, the paper's ECU rate) as ``realtime_experiment``;
@@ -103,6 +105,7 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
         if mode == "lockstep":
             closed_loop[f"{key}_realtime_factor"] = runs[key].get("realtime_factor")
             closed_loop[f"{key}_realtime_factors"] = runs[key].get("realtime_factors")
+            closed_loop[f"{key}_step_latency_ms"] = runs[key].get("step_latency_ms")
             if "refused" in runs[key]:
                 closed_loop[f"{key}_refused"] = runs[key]["refused"]
         else:
@@ -167,9 +170,15 @@ def _lockstep(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, A
     factors = [r.get("realtime_factor") for r in runs]
     if any(f is None for f in factors):
         return runs[0]
-    return {**runs[0], "realtime_factor": float(np.median(factors)),
-            "realtime_factors": [float(f) for f in factors],
-            "wall_time_s": float(np.median([r["wall_time_s"] for r in runs]))}
+    out = {**runs[0], "realtime_factor": float(np.median(factors)),
+           "realtime_factors": [float(f) for f in factors],
+           "wall_time_s": float(np.median([r["wall_time_s"] for r in runs]))}
+    if all(r.get("latency_ms_p50") is not None for r in runs):
+        out["step_latency_ms"] = {
+            "median": float(np.median([r["latency_ms_p50"] for r in runs])),
+            "p99": float(np.median([r["latency_ms_p99"] for r in runs])),
+            "max": float(max(r["latency_ms_max"] for r in runs))}
+    return out
 
 
 def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:

@@ -161,12 +161,16 @@ def timing_section(results: dict[str, dict[str, Any]], mode: str) -> Iterator[st
     if mode == "lockstep":
         yield ("Lockstep: the plant publishes `/clock`, then waits for each step's command; "
                "simulated time advances only when the loop has closed. The realtime factor is "
-               "simulated time / wall time on this machine.")
+               "simulated time / wall time on this machine; a step's chain is the wall time "
+               "from publishing its sample to receiving its command.")
         yield ""
-        yield "| configuration | wall time [s] | realtime factor | solve median / max [ms] |"
-        yield "|---|---|---|---|"
+        yield ("| configuration | wall time [s] | realtime factor | a step's chain p50 / p99 / "
+               "max [ms] | solve median / max [ms] |")
+        yield "|---|---|---|---|---|"
         for name, m in results.items():
             yield (f"| {name} | {_f(m.get('wall_time_s'))} | {_f(m.get('realtime_factor'))} | "
+                   f"{_f(m.get('latency_ms_p50'))} / {_f(m.get('latency_ms_p99'))} / "
+                   f"{_f(m.get('latency_ms_max'))} | "
                    f"{_f(m.get('solve_ms_median'))} / {_f(m.get('solve_ms_max'))} |")
     else:
         yield ("Realtime: the plant integrates on a wall-clock timer at T_s with the latest "

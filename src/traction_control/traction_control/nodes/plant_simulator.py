@@ -14,8 +14,9 @@ held (zero-order hold). The plant owns the simulated time and publishes ``/clock
   come (a deadline miss). No command for ``command_timeout_s``: the driver's torque is
   applied (revert).
 
-At the end of the scenario it writes ``trace.csv`` and ``run.json`` (counters, timing) into
-``output_dir``.
+At the end of the scenario it writes ``trace.csv``, ``timing.csv`` (one row per sample:
+when it went out and how long its command took; in lockstep that is the step's chain) and
+``run.json`` (counters, timing) into ``output_dir``.
 """
 
 from __future__ import annotations
@@ -62,6 +63,9 @@ PARAMETERS = COMMON + (
     ParamSpec("duration_s", 0.0, "simulated time [s]; 0 = the scenario's", limits=(0.0, 3600.0)),
     ParamSpec("output_dir", "", "directory for trace.csv and run.json at the end; '' = none"),
 )
+
+
+LOCKSTEP_TIMING_KEYS = ("latency_ms_p50", "latency_ms_p99", "latency_ms_max")
 
 
 class PlantSimulator(Node):
@@ -247,6 +251,7 @@ class PlantSimulator(Node):
         if self.state == "running" \
                 and time.monotonic() - self.wait_started > self.params["lockstep_wait_s"]:
             self.diag.count("command_timeouts")
+            self.timing.applied(self.sample_ns, False)
             self.advance(self.revert())
 
     def realtime_tick(self) -> None:
@@ -281,15 +286,12 @@ class PlantSimulator(Node):
                         "realtime_factor": self.plant.time_s / wall if wall > 0 else math.nan,
                         "solver_failures": self.solver_failures,
                         **dict(self.diag.counters), **self.recorder.missing(),
-                        **({} if self.lockstep else {
-                            **self.timing.summary(),
-                            "first_sample_monotonic_s": self.timing.first_published_s()})}
+                        **self.timing_summary()}
         out = str(self.params["output_dir"])
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)
             self.recorder.trace().write_csv(Path(out) / "trace.csv")
-            if not self.lockstep:
-                self.timing.write_csv(Path(out) / "timing.csv")
+            self.timing.write_csv(Path(out) / "timing.csv")
             with open(Path(out) / "run.json", "w", encoding="utf-8") as stream:
                 json.dump(self.summary, stream, indent=2)
         self.diag.values["state"] = self.state
@@ -326,6 +328,7 @@ class PlantSimulator(Node):
         if self.state != "running" or stamp_ns != self.sample_ns:
             self.diag.count("commands_not_for_this_step")
             return
+        self.timing.applied(self.sample_ns, True)
         self.use_controller()
         self.advance(torque)
 
@@ -336,6 +339,15 @@ class PlantSimulator(Node):
     def on_preview(self, msg: FrictionPreview) -> None:
         """The preview, for the trace (the reference the controller used now)."""
         self.recorder.preview(convert.nanoseconds(msg.source_stamp), convert.friction_preview(msg))
+
+    def timing_summary(self) -> dict[str, Any]:
+        """The run's timing: latency percentiles (in lockstep: each step's chain, from its
+        sample going out to its command), and in realtime also jitter, deadline misses and
+        when the first sample went out (the origin of timing.csv's ``tick_s``)."""
+        summary = self.timing.summary()
+        if self.lockstep:  # no ticks: the plant waits for each command
+            return {k: summary[k] for k in LOCKSTEP_TIMING_KEYS}
+        return {**summary, "first_sample_monotonic_s": self.timing.first_published_s()}
 
     def report(self) -> dict[str, Any]:
         """Progress and timing for the diagnostics."""

@@ -5,6 +5,9 @@
 * jitter: deviation of the plant's tick intervals from T_s [ms];
 * deadline misses: ticks at which the command for the previous sample had not arrived, so
   the plant held an older command (or the driver's torque).
+
+In lockstep there are no ticks: the latency is each step's chain (its sample out, its
+command in), and a sample closed without its command is one whose wait ran out.
 """
 
 from __future__ import annotations
