@@ -23,7 +23,9 @@ from traction_control.estimation.speed import SpeedEstimator
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import PreviewSampler
 from traction_control.analysis.host_steal import StealSampler
+from traction_control.graph import bench as graph_bench
 from traction_control.graph.bench import steal_at_misses, wakeup_cost
+from traction_control.graph.session import GraphSpec
 from traction_control.graph.topology import (ALL_NODES, GRAPH, NODES, TOOLS, expected_matches,
                                              markdown_table)
 from traction_control.model.plant import Plant
@@ -238,6 +240,19 @@ def test_misses_are_matched_with_the_host_steal_around_their_tick(tmp_path: Path
     assert steal_at_misses(StealSampler(), tmp_path) == {}      # nothing sampled
     (tmp_path / "run.json").write_text("{}", encoding="utf-8")
     assert steal_at_misses(sampler, tmp_path) == {}              # a run without the origin
+
+
+def test_lockstep_runs_are_summarised_by_their_medians(monkeypatch: pytest.MonkeyPatch,
+                                                       tmp_path: Path) -> None:
+    runs = iter([{"realtime_factor": f, "wall_time_s": 2.2 / f, "latency_ms_p50": p50,
+                  "latency_ms_p99": p99, "latency_ms_max": top}
+                 for f, p50, p99, top in ((1.0, 3.0, 7.0, 12.0), (1.5, 2.0, 5.0, 30.0),
+                                          (1.2, 2.5, 6.0, 9.0))])
+    monkeypatch.setattr(graph_bench, "_run", lambda spec, out, latency: next(runs))
+    out = graph_bench._lockstep(GraphSpec("preview"), tmp_path, None)
+    assert out["realtime_factor"] == 1.2 and out["realtime_factors"] == [1.0, 1.5, 1.2]
+    assert out["wall_time_s"] == pytest.approx(2.2 / 1.2)
+    assert out["step_latency_ms"] == {"median": 2.5, "p99": 6.0, "max": 30.0}
 
 
 def test_topology_names_every_node_and_matches_are_consistent() -> None:
