@@ -120,7 +120,8 @@ def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
     (:func:`steal_at_misses`)."""
     spec = with_cpu_wakeup_latency(spec, latency_us)
     steal_before = host_steal_s()
-    with StealSampler() as sampler:
+    sampler = StealSampler()  # realtime runs only: a lockstep run has no ticks to match
+    with sampler if spec.mode == "realtime" else contextlib.nullcontext():
         run = dict(run_configuration(spec, out))
     steal_after = host_steal_s()
     if steal_before is not None and steal_after is not None:
