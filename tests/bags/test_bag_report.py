@@ -7,6 +7,8 @@ import subprocess
 import time
 from pathlib import Path
 
+from traction_control.nodes.plant_simulator import LOCKSTEP_TIMING_KEYS
+
 # The one label a report from a bag gives differently: who computed the metrics.
 NOT_IN_BAG = {"runner"}
 
@@ -47,7 +49,8 @@ def test_traction_demo_records_a_bag_per_configuration_next_to_its_report(
     assert report.returncode == 0, report.stderr
     metrics = json.loads((tmp_path / "from-bag" / "metrics.json").read_text())
     expected = json.loads((tmp_path / "passive" / "metrics.json").read_text())
-    timing = {"realtime_factor", "wall_time_s"}  # the plant's wall clock: not in a bag
+    # the plant's wall clock (the run's speed, each step's chain): not in a bag
+    timing = {"realtime_factor", "wall_time_s", *LOCKSTEP_TIMING_KEYS}
     assert set(expected) - set(metrics) == timing
     for key in set(expected) - timing - NOT_IN_BAG:
         assert metrics[key] == expected[key], key
