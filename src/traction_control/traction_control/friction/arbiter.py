@@ -164,8 +164,9 @@ class FrictionArbiter:
             reasons.append("V2X map stale")
         elif self.v2x_expected and self._v2x is None:
             reasons.append("no V2X map yet")
-        ahead = np.linspace(position_m, position_m + max(reach_m, 0.0), 16)
-        if any(a <= x < b for x in ahead for a, b in self._distrust):
+        if self._distrust and any(
+                a <= x < b for x in np.linspace(position_m, position_m + max(reach_m, 0.0), 16)
+                for a, b in self._distrust):
             reasons.append("map contradicted by the wheels")
         under = merged.sample(position_m)[:, 0]
         mu_now = np.where(np.isnan(under), s.unknown_mu, under)
