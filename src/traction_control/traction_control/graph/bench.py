@@ -26,7 +26,6 @@ their tick, with ``on_time_near_host_steal_share``, the same for the on-time tic
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
 import json
 import secrets
@@ -49,6 +48,7 @@ from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLa
 from traction_control.graph.demo import run_configuration
 from traction_control.graph.session import (GraphSpec, isolated_environment, join_environment,
                                             restore_environment, with_cpu_wakeup_latency)
+from traction_control.nodes.timing import read_ticks
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup
 
@@ -120,13 +120,14 @@ def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
     (:func:`steal_at_misses`)."""
     spec = with_cpu_wakeup_latency(spec, latency_us)
     steal_before = host_steal_s()
-    sampler = StealSampler()  # realtime runs only: a lockstep run has no ticks to match
-    with sampler if spec.mode == "realtime" else contextlib.nullcontext():
+    # realtime runs only: a lockstep run has no ticks to match the steal with
+    sampler = StealSampler() if spec.mode == "realtime" else None
+    with sampler or contextlib.nullcontext():
         run = dict(run_configuration(spec, out))
     steal_after = host_steal_s()
     if steal_before is not None and steal_after is not None:
         run["host_steal_s"] = steal_after - steal_before
-    if spec.mode == "realtime":
+    if sampler is not None:
         run.update(steal_at_misses(sampler, out))
     if latency_us is not None:
         with open(out / "diagnostics.json", encoding="utf-8") as stream:
@@ -147,14 +148,13 @@ def steal_at_misses(sampler: StealSampler, out: Path) -> dict[str, Any]:
     try:
         with open(out / "run.json", encoding="utf-8") as stream:
             first = float(json.load(stream)["first_sample_monotonic_s"])
-        with open(out / "timing.csv", encoding="utf-8", newline="") as stream:
-            rows = list(csv.DictReader(stream))
+        ticks, on_time = read_ticks(out / "timing.csv")
     except (OSError, KeyError, ValueError):
         return {}
-    if not rows or not sampler.times_s or not np.isfinite(first):
+    if not ticks.size or not sampler.times_s or not np.isfinite(first):
         return {}
-    ticks = first + np.array([float(r["tick_s"]) for r in rows])
-    missed = np.array([r["on_time"] == "0" for r in rows])
+    ticks = first + ticks
+    missed = ~on_time
     stolen = np.nan_to_num(sampler.near(ticks, STEAL_WINDOW_S)) > 0.0
     return {"misses_near_host_steal": int(np.count_nonzero(stolen & missed)),
             "on_time_near_host_steal_share": float(np.mean(stolen[~missed]))

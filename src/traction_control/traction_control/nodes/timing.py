@@ -101,3 +101,12 @@ class TimingStats:
                                  f"{(sample_ns or 0) * 1e-9:.6f}", int(on_time),
                                  f"{latency * 1e3:.3f}"))
                 previous = tick
+
+
+def read_ticks(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A ``timing.csv`` of :meth:`TimingStats.write_csv` read back: each sample's tick from
+    the first sample's [s] and whether its command came in time (bool)."""
+    with open(path, encoding="utf-8", newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    return (np.array([float(r["tick_s"]) for r in rows]),
+            np.array([r["on_time"] == "1" for r in rows], dtype=bool))
