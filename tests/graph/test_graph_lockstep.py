@@ -8,6 +8,7 @@ plant's time is taken to the nanosecond, as a stamp carries it).
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from pathlib import Path
@@ -17,10 +18,12 @@ import pytest
 import yaml
 
 from traction_control.analysis.metrics import compute_metrics
+from traction_control.analysis.trace import Trace
 from graph_probe import GraphProbe
 from traction_control.graph.session import GraphSession, GraphSpec
 from traction_control.graph.topology import NODES
 from traction_control.nodes import convert, topics
+from traction_control.nodes.timing import read_ticks
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
@@ -101,3 +104,33 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
     print(f"\n{configuration}{' delay 40 ms' if delayed else ''}: lockstep wall {wall_s:.2f} s "
           f"for {summary['sim_time_s']:.2f} s simulated, realtime factor "
           f"{summary['realtime_factor']:.2f}")
+
+
+def test_a_plant_stopped_before_the_end_writes_the_steps_it_ran(tmp_path: Path) -> None:
+    """Ctrl-C (the session's SIGINT) mid-run: trace.csv, timing.csv and run.json of the
+    samples so far, ``"state": "interrupted"``, and those rows are the in-process run's."""
+    spec = GraphSpec("nmpc", mode="lockstep", scenario="step-mu")
+    out = tmp_path / "graph"
+    with GraphSession(spec, out) as session:
+        session.wait_ready()
+        session.start()
+        session.wait_until(lambda s: s.step()[0] >= 100, 120.0, "100 lockstep steps")
+        assert not (out / "run.json").exists()
+    # the session has stopped every node (SIGINT first): the plant wrote what it had
+    summary = json.loads((out / "run.json").read_text(encoding="utf-8"))
+    trace = Trace.read_csv(out / "trace.csv")
+    ticks, on_time = read_ticks(out / "timing.csv")
+    published = summary["steps_published"]
+    assert summary["state"] == "interrupted"
+    assert 100 <= published < summary["steps"]
+    assert len(trace) == published
+    # the last sample may still wait for its command: not timed, and its row has none
+    waiting = summary["rows_without_command"]
+    assert waiting in (0, 1) and len(ticks) == published - waiting and on_time.all()
+    assert summary["sim_time_s"] == pytest.approx((published - 1) * summary["step_s"])
+    reference = run(Setup.load(), load_scenario("step-mu"), "nmpc").trace
+    done = published - waiting
+    for column in reference.arrays():
+        if column != "solve_ms":
+            np.testing.assert_array_equal(trace[column][:done], reference[column][:done],
+                                          err_msg=column)

@@ -175,7 +175,7 @@ class GraphSession:
     def launch(self) -> None:
         """Write the run's parameter file and start every node."""
         if self.out_dir.exists():
-            for stale in ("trace.csv", "run.json"):
+            for stale in ("trace.csv", "timing.csv", "run.json"):
                 (self.out_dir / stale).unlink(missing_ok=True)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         params = self.out_dir / "params.yaml"

@@ -16,7 +16,8 @@ held (zero-order hold). The plant owns the simulated time and publishes ``/clock
 
 At the end of the scenario it writes ``trace.csv``, ``timing.csv`` (one row per sample:
 when it went out and how long its command took; in lockstep that is the step's chain) and
-``run.json`` (counters, timing) into ``output_dir``.
+``run.json`` (counters, timing) into ``output_dir``; stopped before the end, it writes the
+same for the samples so far, with ``"state": "interrupted"``.
 """
 
 from __future__ import annotations
@@ -279,10 +280,27 @@ class PlantSimulator(Node):
         self.state = "finished"
         if not self.lockstep:
             self.tick_timer.cancel()
+        wall = self.write_outputs()
+        self.diag.values["state"] = self.state
+        self.diag.set_status(OK, f"finished {self.steps} steps in {wall:.2f} s")
+        self.diag.publish()
+
+    def destroy_node(self) -> None:
+        """Stopped (Ctrl-C, SIGTERM) before the scenario's end: write what was run so far,
+        ``"state": "interrupted"`` in run.json, then leave ROS."""
+        if self.state == "running":
+            self.state = "interrupted"
+            self.write_outputs()
+        super().destroy_node()
+
+    def write_outputs(self) -> float:
+        """Write trace.csv, timing.csv and run.json of the samples so far into
+        ``output_dir`` (nothing when it is empty); returns the wall time since start [s]."""
         wall = time.monotonic() - self.started_at
         self.summary = {"scenario": self.scenario.name, "mode": self.diag.values["mode"],
-                        "steps": self.steps, "step_s": self.step_s,
-                        "sim_time_s": self.plant.time_s, "wall_time_s": wall,
+                        "state": self.state, "steps": self.steps, "steps_published": self.k,
+                        "step_s": self.step_s, "sim_time_s": self.plant.time_s,
+                        "wall_time_s": wall,
                         "realtime_factor": self.plant.time_s / wall if wall > 0 else math.nan,
                         "solver_failures": self.solver_failures,
                         **dict(self.diag.counters), **self.recorder.missing(),
@@ -294,9 +312,7 @@ class PlantSimulator(Node):
             self.timing.write_csv(Path(out) / "timing.csv")
             with open(Path(out) / "run.json", "w", encoding="utf-8") as stream:
                 json.dump(self.summary, stream, indent=2)
-        self.diag.values["state"] = self.state
-        self.diag.set_status(OK, f"finished {self.steps} steps in {wall:.2f} s")
-        self.diag.publish()
+        return wall
 
     # ------------------------------------------------------------------ inputs
     def on_command(self, msg: TorqueCommand) -> None:
