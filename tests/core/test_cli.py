@@ -51,3 +51,22 @@ def test_malformed_scenario_exits_2_naming_the_field(tmp_path) -> None:
 def test_unknown_controller_is_refused() -> None:
     proc = _traction("sim", "--controller", "turbo", "--out", "x")
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
+
+
+@pytest.mark.parametrize("args,message", [
+    (["bench", "--out", "x", "--steps", "-3"], "argument --steps: '-3' must be a whole number >= 1"),
+    (["bench", "--out", "x", "--realtime-s", "0"],
+     "argument --realtime-s: '0' must be a finite number > 0"),
+    (["sweep", "--out", "x", "--workers", "0"], "argument --workers: '0' must be a whole number >= 1"),
+    (["fleet", "--out", "x", "--vehicles", "two"], "argument --vehicles: 'two' is not a whole number"),
+    (["replay", "bag", "--start", "-1"], "argument --start: '-1' must be a finite number >= 0"),
+    (["replay", "bag", "--rate", "inf"], "argument --rate: 'inf' must be a finite number > 0"),
+    (["record", "--out", "x", "--chunk-bytes", "0"],
+     "argument --chunk-bytes: '0' must be a whole number >= 1"),
+    (["cloud", "certs", "--days", "0"], "argument --days: '0' must be a whole number >= 1"),
+], ids=lambda a: " ".join(a) if isinstance(a, list) else "")
+def test_an_out_of_range_number_is_refused_before_any_work(args, message, tmp_path) -> None:
+    """Exit 2 with the option and the expected range named; nothing written."""
+    proc = _traction(*args, cwd=tmp_path)
+    assert proc.returncode == 2 and message in proc.stderr, proc.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from traction_control.argtypes import positive_float, positive_int
 from traction_control.control.settings import CONFIGURATIONS, PRESETS, SOLVERS
 from traction_control.cpu_latency import MAX_US
 from traction_control.errors import TractionError
@@ -141,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "preview-nocomp and preview, in parallel; write sweep.csv and figures.")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--scenario", default="step-mu", help="scenario name or YAML path")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--workers", type=positive_int, default=None, help="processes (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_common(p)
     p.set_defaults(func=_cmd_sweep)
@@ -183,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "map; drive K vehicles one after another through the scenario with the "
                        "preview controller; each fetches the signed map, drives, and uploads "
                        "what its wheels felt. Writes per-vehicle results and a peak-slip plot.")
-    p.add_argument("--vehicles", type=int, default=4, help="number of vehicles (>= 1)")
+    p.add_argument("--vehicles", type=positive_int, default=4, help="number of vehicles (>= 1)")
     p.add_argument("--scenario", default="step-mu", help="scenario name or YAML path")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -197,8 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "output (metrics, trace, timing, diagnostics, logs) is kept in "
                        "OUT/graph/.")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--steps", type=int, default=1000, help="control steps per solver and preset")
-    p.add_argument("--realtime-s", type=float, default=60.0, help="length of the realtime run")
+    p.add_argument("--steps", type=positive_int, default=1000, help="control steps per solver and preset")
+    p.add_argument("--realtime-s", type=positive_float, default=60.0, help="length of the realtime run")
     p.add_argument("--no-graph", action="store_true", help="skip the ROS graph figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_bench)

@@ -17,6 +17,7 @@ from typing import Any
 
 import yaml
 
+from traction_control.argtypes import non_negative_float, positive_float, positive_int
 from traction_control.bags.parts import PARTS
 from traction_control.bags.writer import DEFAULT_CHUNK_BYTES
 from traction_control.control.settings import CONFIGURATIONS
@@ -150,13 +151,6 @@ def _pairs(items: list[str] | None, option: str) -> list[tuple[str, str]]:
     return out
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError(f"{text}: expected a positive number")
-    return value
-
-
 def add_parsers(sub: Any) -> None:
     """Add ``record``, ``replay`` and ``report`` to the ``traction`` sub-parsers."""
     p = sub.add_parser("record", help="record the stack's topics into a rosbag2 bag (MCAP)",
@@ -168,13 +162,13 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--out", required=True, help="bag directory to create (must not exist)")
     p.add_argument("--topics", nargs="+", default=[], metavar="TOPIC",
                    help="topics to record (default: every topic of the graph)")
-    p.add_argument("--chunk-bytes", type=int, default=DEFAULT_CHUNK_BYTES,
+    p.add_argument("--chunk-bytes", type=positive_int, default=DEFAULT_CHUNK_BYTES,
                    help=f"MCAP chunk size [bytes] (default {DEFAULT_CHUNK_BYTES})")
-    p.add_argument("--chunk-period", type=_positive, default=0.5,
+    p.add_argument("--chunk-period", type=positive_float, default=0.5,
                    help="write a chunk at least this often [s] (default 0.5)")
     p.add_argument("--use-sim-time", action="store_true",
                    help="stamp messages with /clock time (as the stack in lockstep)")
-    p.add_argument("--duration", type=_positive, default=None,
+    p.add_argument("--duration", type=positive_float, default=None,
                    help="stop after this much wall time [s] (default: at Ctrl-C)")
     p.add_argument("--info", nargs="+", metavar="KEY=VALUE",
                    help="run information stored in the bag (e.g. configuration=preview "
@@ -190,12 +184,12 @@ def add_parsers(sub: Any) -> None:
                        "inputs sample by sample and compares its outputs with the recorded "
                        "ones (compare.md, compare.json, compare.png in --out).")
     p.add_argument("bag", help="bag directory (or .mcap file)")
-    p.add_argument("--rate", type=_positive, default=1.0, help="playback speed (default 1)")
+    p.add_argument("--rate", type=positive_float, default=1.0, help="playback speed (default 1)")
     p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
                    help="topics to publish (default: all in the bag)")
-    p.add_argument("--start", type=float, default=0.0, help="skip this much bag time [s]")
+    p.add_argument("--start", type=non_negative_float, default=0.0, help="skip this much bag time [s]")
     p.add_argument("--loop", action="store_true", help="start over at the end, until Ctrl-C")
-    p.add_argument("--delay", type=float, default=1.0,
+    p.add_argument("--delay", type=non_negative_float, default=1.0,
                    help="wait this long for subscribers before publishing [s] (default 1)")
     p.add_argument("--inputs-for", choices=sorted(PARTS), default=None, metavar="PART",
                    help=f"re-run a part of the graph on the bag's inputs: {sorted(PARTS)}")
@@ -210,7 +204,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--external", action="store_true",
                    help="--inputs-for: start nothing; feed the part's nodes already running "
                    "on ROS_DOMAIN_ID (lockstep, use_sim_time)")
-    p.add_argument("--step-timeout", type=_positive, default=10.0,
+    p.add_argument("--step-timeout", type=positive_float, default=10.0,
                    help="--inputs-for: wall time to wait for each step's outputs [s]")
     p.add_argument("--quiet", action="store_true", help="no progress or summary")
     p.set_defaults(func=_cmd_replay)

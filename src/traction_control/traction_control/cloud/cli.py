@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import signal
 import sys
 import threading
@@ -24,6 +23,7 @@ from typing import Any, Callable, Sequence
 
 import zenoh
 
+from traction_control.argtypes import positive_float, positive_int
 from traction_control.cloud import keys
 from traction_control.cloud.errors import CloudConfigError, CloudError
 from traction_control.cloud.fusion import FusionParams
@@ -48,16 +48,6 @@ def _zenoh_dir() -> Path:
 
 ZENOH_DIR = _zenoh_dir()
 """``config/zenoh`` beside the stack's configuration (:func:`traction_control.paths.config_dir`)."""
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return value
 
 
 def _identifier(text: str) -> str:
@@ -111,17 +101,17 @@ def _add_commands(sub: Any) -> None:
     serve.add_argument("--roads", type=_id_list, default=(),
                        help="comma-separated roads of this shard (default: every road)")
     defaults = FusionParams()
-    serve.add_argument("--cell-m", type=_positive, default=defaults.cell_m,
+    serve.add_argument("--cell-m", type=positive_float, default=defaults.cell_m,
                        help=f"cell length [m] (default {defaults.cell_m}; fixed per store)")
-    serve.add_argument("--half-life-s", type=_positive, default=defaults.half_life_s,
+    serve.add_argument("--half-life-s", type=positive_float, default=defaults.half_life_s,
                        help=f"evidence half-life [s] (default {defaults.half_life_s})")
-    serve.add_argument("--w-max", type=_positive, default=defaults.w_max,
+    serve.add_argument("--w-max", type=positive_float, default=defaults.w_max,
                        help=f"evidence weight cap [-] (default {defaults.w_max})")
     settings = ServiceSettings()
-    serve.add_argument("--max-observation-age-s", type=_positive,
+    serve.add_argument("--max-observation-age-s", type=positive_float,
                        default=settings.max_observation_age_s)
-    serve.add_argument("--max-clock-skew-s", type=_positive, default=settings.max_clock_skew_s)
-    serve.add_argument("--prune-period-s", type=_positive, default=settings.prune_period_s)
+    serve.add_argument("--max-clock-skew-s", type=positive_float, default=settings.max_clock_skew_s)
+    serve.add_argument("--prune-period-s", type=positive_float, default=settings.prune_period_s)
     serve.set_defaults(func=run_serve)
 
     router = sub.add_parser("router", help="run a plain Zenoh router of the mesh",
@@ -140,14 +130,14 @@ def _add_commands(sub: Any) -> None:
                        help="comma-separated service/operator user names")
     certs.add_argument("--vehicles", type=_id_list, default=("veh-1",),
                        help="comma-separated vehicle user names (= vehicle ids)")
-    certs.add_argument("--days", type=int, default=825)
+    certs.add_argument("--days", type=positive_int, default=825)
     certs.add_argument("--force", action="store_true", help="replace an existing set")
     certs.set_defaults(func=run_certs)
 
     stats = sub.add_parser("stats", help="print the counters of a service (JSON)")
     _add_connection(stats, "vehicle.json5")
     stats.add_argument("service_id", type=_identifier)
-    stats.add_argument("--timeout-s", type=_positive, default=3.0)
+    stats.add_argument("--timeout-s", type=positive_float, default=3.0)
     stats.set_defaults(func=run_stats)
 
 
