@@ -70,3 +70,14 @@ def test_an_out_of_range_number_is_refused_before_any_work(args, message, tmp_pa
     proc = _traction(*args, cwd=tmp_path)
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_output_directory_that_cannot_be_made_exits_1_with_the_reason(tmp_path) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    proc = _traction("sim", "--scenario", "step-mu", "--preset", "experiment", "--out",
+                     str(blocker / "out"))
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.startswith("traction sim: error: ") and "a-file/out" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "%|" not in proc.stderr  # before the run: its progress bar never started

@@ -1,7 +1,8 @@
 """The ``traction`` command: experiments, sweeps, the demo, benchmarks, the cloud service.
 
 Every sub-command has ``--help``. Errors in the user's input (a malformed scenario or
-configuration) end the command with exit status 2 and a message naming the field.
+configuration) end the command with exit status 2 and a message naming the field; a file
+that cannot be read or written, with exit status 1 and the operating system's reason.
 """
 
 from __future__ import annotations
@@ -25,6 +26,13 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
                              "or ipopt (converged reference)")
 
 
+def _out_dir(args: argparse.Namespace) -> Path:
+    """``--out``, made now: a directory that cannot be made fails before the work, not after."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
 def _cmd_sim(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -33,14 +41,15 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
     setup = Setup.load(preset=args.preset, solver=args.solver)
     scenario = load_scenario(args.scenario)
+    out = _out_dir(args)
     with tqdm(total=100, desc=f"{scenario.name} {args.controller}", unit="%",
               disable=args.quiet) as bar:
         def progress(frac: float) -> None:
             bar.n = round(frac * 100)
             bar.refresh()
         result = run(setup, scenario, args.controller, progress=progress)
-    metrics = write_run(result, Path(args.out), extra={"preset": setup.controller.preset,
-                                                       "solver": setup.controller.solver.kind})
+    metrics = write_run(result, out, extra={"preset": setup.controller.preset,
+                                            "solver": setup.controller.solver.kind})
     if not args.quiet:
         keys = ("peak_slip_fr", "rmse_slip_fr", "peak_slip_fr_low_mu", "mean_accel_low_mu_mps2",
                 "distance_m", "final_speed_mps", "solve_ms_median", "solve_ms_max",
@@ -52,10 +61,11 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    out = _out_dir(args)
     from traction_control.analysis.sweep import run_sweep
 
-    rows = run_sweep(Path(args.out), scenario_name=args.scenario, preset=args.preset,
-                     solver=args.solver, workers=args.workers, show_progress=not args.quiet)
+    rows = run_sweep(out, scenario_name=args.scenario, preset=args.preset, solver=args.solver,
+                     workers=args.workers, show_progress=not args.quiet)
     print(f"{len(rows)} cases; wrote {args.out}/sweep.csv, fig5_nmpc.png, fig5_preview.png, "
           "fig6.png, fig7.png")
     return 0
@@ -70,14 +80,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         raise TractionError(f"demo: --cpu-wakeup-latency-us {latency}: expected -1 (the "
                             f"system's setting) or 0 to {MAX_US} us, for the node graph "
                             "(not --inprocess)")
+    out = _out_dir(args)
     if args.inprocess:
         from traction_control.sim.demo import run_demo
 
-        run_demo(Path(args.out), show_progress=not args.quiet)
+        run_demo(out, show_progress=not args.quiet)
         return 0
     from traction_control.graph.demo import run_graph_demo
 
-    run_graph_demo(Path(args.out), mode=args.mode, configurations=tuple(args.configurations),
+    run_graph_demo(out, mode=args.mode, configurations=tuple(args.configurations),
                    preset=args.preset, show_progress=not args.quiet, v2x=args.v2x,
                    record=not args.no_record, composed=args.composed,
                    cpu_wakeup_latency_us=args.cpu_wakeup_latency_us)
@@ -87,6 +98,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    out = _out_dir(args)
     from traction_control.analysis.bench import format_table, run_bench
 
     graph = None
@@ -97,18 +109,18 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             print(f"traction bench: the ROS graph figures are skipped ({exc})", file=sys.stderr)
         else:
             def graph():  # type: ignore[no-untyped-def]
-                return graph_bench(realtime_s=args.realtime_s, work_dir=Path(args.out) / "graph")
-    bench = run_bench(Path(args.out), min_steps=args.steps, graph=graph,
-                      show_progress=not args.quiet)
+                return graph_bench(realtime_s=args.realtime_s, work_dir=out / "graph")
+    bench = run_bench(out, min_steps=args.steps, graph=graph, show_progress=not args.quiet)
     print(format_table(bench))
     print(f"wrote {args.out}/bench.json")
     return 0
 
 
 def _cmd_fleet(args: argparse.Namespace) -> int:
+    out = _out_dir(args)
     from traction_control.cloud.fleet import run_fleet
 
-    rows = run_fleet(Path(args.out), vehicles=args.vehicles, scenario_name=args.scenario,
+    rows = run_fleet(out, vehicles=args.vehicles, scenario_name=args.scenario,
                      show_progress=not args.quiet)
     for row in rows:
         print(f"{row['vehicle']:8s} map segments {row['map_segments']:3d}  peak slip FR on low mu "
@@ -228,6 +240,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TractionError as exc:
         print(f"traction {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # e.g. --out where nothing can be written: no traceback
+        print(f"traction {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"traction {args.command}: interrupted", file=sys.stderr)
         return 130
