@@ -17,6 +17,7 @@
     configuration: preview       # passive, nmpc, preview or preview-nocomp
     lockstep: false              # true: the plant waits for every command (demo and tests)
     diagnostics_period_s: 0.5    # [s] /diagnostics status period (wall clock)
+    sched_fifo_priority: 0       # 0: system scheduling; 1-99: SCHED_FIFO, every thread (root)
 
 plant_simulator:
   ros__parameters:

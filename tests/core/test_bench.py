@@ -84,3 +84,23 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
     # the goal is checked on the graph as the machine comes, not on the low-latency runs
     misses = next(g for g in bench["goals"] if g["goal"] == "realtime.deadline_misses")
     assert misses["measured"] == 100
+
+
+def test_the_table_shows_the_runs_with_real_time_settings() -> None:
+    bench = _bench(0.25, 100)
+    bench["realtime_composed_rt"] = dict(bench["realtime"], deadline_misses=16)
+    bench["realtime_rt"] = {"refused": "refused: SCHED_FIFO priority 50 refused: not permitted"}
+    bench["closed_loop"].update(lockstep_rt_realtime_factor=2.4,
+                                lockstep_rt_realtime_factors=[2.0, 2.4, 2.45])
+    bench["goals"] = check_goals(bench)
+    table = format_table(bench).splitlines()
+    rt = ("with that limit and every node at SCHED_FIFO 50")
+    assert f"lockstep ROS graph {rt}: 2.40x real time (median of 2.00, 2.40, 2.45)" in table
+    assert any(line.startswith(f"realtime graph, simulation preset, composed, {rt} (200 Hz)")
+               and "deadline misses 16 of 12000" in line for line in table)
+    assert (f"realtime graph, simulation preset {rt}: not measured (refused: SCHED_FIFO "
+            "priority 50 refused: not permitted)") in table
+    # the goals stay on the graph as the machine comes
+    goals = {g["goal"]: g for g in bench["goals"]}
+    assert goals["closed_loop.lockstep_realtime_factor"]["measured"] == 0.5
+    assert goals["realtime.deadline_misses"]["measured"] == 100

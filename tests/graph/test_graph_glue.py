@@ -8,6 +8,7 @@ import json
 import os
 import dataclasses
 import math
+import types
 from pathlib import Path
 
 import numpy as np
@@ -346,3 +347,56 @@ def test_the_wakeup_cost_is_measured_three_ways_and_leaves_no_request_behind() -
         assert system_limit_us() == before  # the request ended with the measurement
     else:
         assert cost["sleep_low_latency_us"] is None and str(DEVICE) in cost["refused"]
+
+
+class _FakeNode:
+    """What ``runtime.schedule`` reads of a node: its parameters, diagnostics and logger."""
+
+    def __init__(self, priority: int | None) -> None:
+        self.params = {} if priority is None else {"sched_fifo_priority": priority}
+        self.diag = types.SimpleNamespace(values={})
+        self.warnings: list[str] = []
+        self.get_logger = lambda: types.SimpleNamespace(warning=self.warnings.append)
+
+
+def test_schedule_asks_for_the_highest_priority_and_a_refusal_leaves_the_nodes_running(
+        monkeypatch) -> None:
+    from traction_control.nodes import runtime
+    from traction_control.sched_fifo import SchedFifoError
+
+    asked = []
+    monkeypatch.setattr(runtime, "run_process_fifo", lambda p: asked.append(p) or 5)
+    nodes = [_FakeNode(20), _FakeNode(40), _FakeNode(None)]
+    runtime.schedule(nodes)
+    assert asked == [40] and {n.diag.values["scheduling"] for n in nodes} == {"SCHED_FIFO 40"}
+
+    def refuse(priority: int) -> int:
+        raise SchedFifoError(f"SCHED_FIFO priority {priority} refused: not permitted")
+    monkeypatch.setattr(runtime, "run_process_fifo", refuse)
+    nodes = [_FakeNode(50)]
+    runtime.schedule(nodes)  # no exception: the node runs on
+    assert nodes[0].diag.values["scheduling"] == ("refused: SCHED_FIFO priority 50 refused: "
+                                                  "not permitted")
+    assert nodes[0].warnings == ["SCHED_FIFO priority 50 refused: not permitted"]
+    nodes = [_FakeNode(0)]
+    runtime.schedule(nodes)
+    assert nodes[0].diag.values["scheduling"] == "system default"
+
+
+@pytest.mark.parametrize("scheduling,refused", [("SCHED_FIFO 50", False),
+                                                ("refused: not permitted", True), ("", True)])
+def test_a_bench_run_whose_sched_fifo_was_not_held_says_so(
+        scheduling: str, refused: bool, monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    def fake_run(spec: GraphSpec, out: Path) -> dict:
+        out.mkdir(parents=True, exist_ok=True)
+        report = {"cpu_wakeup_latency": "held at 0 us", "scheduling": scheduling}
+        (out / "diagnostics.json").write_text(json.dumps({"nmpc_controller": report}))
+        assert spec.sched_fifo_priority == 50
+        return {"realtime_factor": 2.0}
+    monkeypatch.setattr(graph_bench, "run_configuration", fake_run)
+    spec = GraphSpec("preview", sched_fifo_priority=50)
+    run = graph_bench._run(spec, tmp_path / "run", 0)
+    if refused:
+        assert run == {"refused": scheduling or "no report from nmpc_controller"}
+    else:
+        assert run["realtime_factor"] == 2.0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from traction_control.graph.processes import ProcessGroup
 from traction_control.graph.topology import NODES, STACK_EXECUTABLE, STACK_NODES
 from traction_control.nodes import topics
 from traction_control.nodes.runtime import EXIT_CONFIG_ERROR
+from traction_control.sched_fifo import thread_policies
 
 
 def _params_file(repo: Path) -> list[str]:
@@ -151,5 +153,35 @@ def test_the_controller_holds_the_cpu_wakeup_latency_while_it_runs(
             assert reported() == "held at 0 us"
             assert system_limit_us() == 0
         _wait(lambda: system_limit_us() == before, 10.0, "the request to be withdrawn")
+    finally:
+        probe.close()
+
+
+def _fifo_permitted() -> bool:
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _fifo_permitted(), reason="SCHED_FIFO not permitted (needs root or "
+                    "CAP_SYS_NICE)")
+def test_a_node_runs_every_thread_under_sched_fifo_when_asked(
+        node_executables: Path, repo: Path, domain_env: dict, tmp_path: Path) -> None:
+    probe = GraphProbe(int(domain_env["ROS_DOMAIN_ID"]), topics=(topics.DIAGNOSTICS,))
+    try:
+        with ProcessGroup() as group:
+            node = group.start("state_estimator", [str(node_executables / "state_estimator"),
+                                                   *_params_file(repo), "-p",
+                                                   "sched_fifo_priority:=20"],
+                               domain_env, tmp_path / "state_estimator.log")
+
+            def reported() -> str:
+                return next((kv.value for array in probe.messages(topics.DIAGNOSTICS)
+                             for status in array.status if status.name == "state_estimator"
+                             for kv in status.values if kv.key == "scheduling"), "")
+
+            _wait(lambda: reported() != "", 120.0, "the estimator's diagnostics")
+            assert reported() == "SCHED_FIFO 20"
+            policies = thread_policies(node.popen.pid)
+            assert set(policies) == {(1, 20)} and sum(policies.values()) > 3, policies
     finally:
         probe.close()

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from traction_control.argtypes import positive_float, positive_int
+from traction_control.argtypes import int_between, positive_float, positive_int
 from traction_control.control.settings import CONFIGURATIONS, PRESETS, SOLVERS
 from traction_control.cpu_latency import MAX_US
 from traction_control.errors import TractionError
@@ -75,6 +75,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.v2x and args.inprocess:
         raise TractionError("demo: --v2x runs the v2x_bridge node: it needs the node graph, "
                             "not --inprocess")
+    if args.sched_fifo_priority and args.inprocess:
+        raise TractionError("demo: --sched-fifo-priority is for the node graph, not "
+                            "--inprocess")
     latency = args.cpu_wakeup_latency_us
     if latency is not None and (args.inprocess or not -1 <= latency <= MAX_US):
         raise TractionError(f"demo: --cpu-wakeup-latency-us {latency}: expected -1 (the "
@@ -91,7 +94,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     run_graph_demo(out, mode=args.mode, configurations=tuple(args.configurations),
                    preset=args.preset, show_progress=not args.quiet, v2x=args.v2x,
                    record=not args.no_record, composed=args.composed,
-                   cpu_wakeup_latency_us=args.cpu_wakeup_latency_us)
+                   cpu_wakeup_latency_us=args.cpu_wakeup_latency_us,
+                   sched_fifo_priority=args.sched_fifo_priority)
     print(f"wrote {args.out}/report.md, fig3_compare.png and per configuration metrics.json, "
           "trace.csv, fig3.png")
     return 0
@@ -188,6 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="nmpc_controller holds this CPU wake-up latency limit while it runs "
                         "(Linux PM QoS, needs write access to /dev/cpu_dma_latency); 0 keeps "
                         "idle CPUs polling, which speeds up every node's wake-up")
+    p.add_argument("--sched-fifo-priority", type=int_between(0, 99), default=0, metavar="P",
+                   help="every node process's threads under SCHED_FIFO at priority P (1-99; "
+                        "needs root or CAP_SYS_NICE; 50 as ros2_control's controller "
+                        "manager); 0, the default: the system's scheduling")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
 

@@ -31,6 +31,7 @@ from tqdm import tqdm
 from traction_control.analysis.metrics import compute_metrics
 from traction_control.control.nmpc import TractionController
 from traction_control.cpu_latency import LOW_LATENCY_US
+from traction_control.sched_fifo import DEFAULT_PRIORITY
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
 
@@ -211,10 +212,13 @@ def format_table(bench: dict[str, Any]) -> str:
     lines.append(f"in-process loop: {cl['inprocess_realtime_factor']:.2f}x real time"
                  + (f" (median of {', '.join(f'{f:.2f}' for f in each)})" if each else ""))
     low = f"with a {LOW_LATENCY_US} us CPU wake-up latency limit held by nmpc_controller"
+    rt_settings = f"with that limit and every node at SCHED_FIFO {DEFAULT_PRIORITY}"
     for key, what in (("lockstep", "lockstep ROS graph"),
                       ("lockstep_composed", "lockstep ROS graph, stack composed in one process"),
                       ("lockstep_low_latency", f"lockstep ROS graph {low}"),
-                      ("lockstep_composed_low_latency", f"lockstep, composed, {low}")):
+                      ("lockstep_composed_low_latency", f"lockstep, composed, {low}"),
+                      ("lockstep_rt", f"lockstep ROS graph {rt_settings}"),
+                      ("lockstep_composed_rt", f"lockstep, composed, {rt_settings}")):
         if cl.get(f"{key}_refused"):
             lines.append(f"{what}: not measured ({cl[f'{key}_refused']})")
         elif cl.get(f"{key}_realtime_factor") is not None:
@@ -229,7 +233,9 @@ def format_table(bench: dict[str, Any]) -> str:
     for key, what in (("realtime", "simulation preset"), ("realtime_experiment",
                                                             "experiment preset"),
                       ("realtime_low_latency", f"simulation preset {low}"),
-                      ("realtime_composed_low_latency", f"simulation preset, composed, {low}")):
+                      ("realtime_composed_low_latency", f"simulation preset, composed, {low}"),
+                      ("realtime_rt", f"simulation preset {rt_settings}"),
+                      ("realtime_composed_rt", f"simulation preset, composed, {rt_settings}")):
         rt = bench.get(key)
         if rt and "refused" in rt:
             lines.append(f"realtime graph, {what}: not measured ({rt['refused']})")

@@ -13,7 +13,10 @@
 * low latency: the lockstep runs and the 200 Hz realtime run (five processes and composed)
   again with nmpc_controller holding a CPU wake-up latency limit of 0 us
   (``cpu_wakeup_latency_us``, :mod:`traction_control.cpu_latency`), as ``*_low_latency``;
-  where the request was refused, the entry says why instead of giving figures.
+  where the request was refused, the entry says why instead of giving figures;
+* real-time settings: the same runs with every node's threads under SCHED_FIFO at
+  priority 50 as well (``sched_fifo_priority``, :mod:`traction_control.sched_fifo`), as
+  ``*_rt``.
 
 ``wakeup`` is what a sleep costs the next message here (:func:`wakeup_cost`).
 
@@ -50,19 +53,26 @@ from traction_control.graph.session import (GraphSpec, isolated_environment, joi
                                             restore_environment, with_cpu_wakeup_latency)
 from traction_control.nodes.timing import read_ticks
 from traction_control.paths import scenario_file
+from traction_control.sched_fifo import DEFAULT_PRIORITY
+from traction_control.sched_fifo import held_report as fifo_report
 from traction_control.sim.experiment import Setup
 
 
 LOCKSTEP_RUNS = 3
-RUNS = (  # key in the result: timing mode, preset, composed stack, wake-up latency limit [us]
-    ("lockstep", "lockstep", "simulation", False, None),
-    ("lockstep_composed", "lockstep", "simulation", True, None),
-    ("realtime", "realtime", "simulation", False, None),
-    ("realtime_experiment", "realtime", "experiment", False, None),
-    ("lockstep_low_latency", "lockstep", "simulation", False, LOW_LATENCY_US),
-    ("lockstep_composed_low_latency", "lockstep", "simulation", True, LOW_LATENCY_US),
-    ("realtime_low_latency", "realtime", "simulation", False, LOW_LATENCY_US),
-    ("realtime_composed_low_latency", "realtime", "simulation", True, LOW_LATENCY_US),
+RUNS = (  # key in the result: timing mode, preset, composed stack, wake-up latency limit [us],
+    # SCHED_FIFO priority of every node (0: the system's scheduling)
+    ("lockstep", "lockstep", "simulation", False, None, 0),
+    ("lockstep_composed", "lockstep", "simulation", True, None, 0),
+    ("realtime", "realtime", "simulation", False, None, 0),
+    ("realtime_experiment", "realtime", "experiment", False, None, 0),
+    ("lockstep_low_latency", "lockstep", "simulation", False, LOW_LATENCY_US, 0),
+    ("lockstep_composed_low_latency", "lockstep", "simulation", True, LOW_LATENCY_US, 0),
+    ("realtime_low_latency", "realtime", "simulation", False, LOW_LATENCY_US, 0),
+    ("realtime_composed_low_latency", "realtime", "simulation", True, LOW_LATENCY_US, 0),
+    ("lockstep_rt", "lockstep", "simulation", False, LOW_LATENCY_US, DEFAULT_PRIORITY),
+    ("lockstep_composed_rt", "lockstep", "simulation", True, LOW_LATENCY_US, DEFAULT_PRIORITY),
+    ("realtime_rt", "realtime", "simulation", False, LOW_LATENCY_US, DEFAULT_PRIORITY),
+    ("realtime_composed_rt", "realtime", "simulation", True, LOW_LATENCY_US, DEFAULT_PRIORITY),
 )
 
 
@@ -88,8 +98,9 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
         data = yaml.safe_load(scenario_file("endurance-60s").read_text(encoding="utf-8"))
         scenario.write_text(yaml.safe_dump({**data, "duration_s": float(realtime_s)}),
                             encoding="utf-8")
-        for key, mode, preset, composed, latency in RUNS:
-            spec = GraphSpec(configuration, mode=mode, preset=preset, composed=composed)
+        for key, mode, preset, composed, latency, priority in RUNS:
+            spec = GraphSpec(configuration, mode=mode, preset=preset, composed=composed,
+                             sched_fifo_priority=priority)
             if mode == "realtime":
                 spec = dataclasses.replace(spec, scenario=str(scenario),
                                            stall_timeout_s=max(30.0, realtime_s))
@@ -101,7 +112,7 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
     out: dict[str, Any] = {"closed_loop": closed_loop,
                            "cpu_wakeup_latency_system_us": system_latency,
                            "wakeup": wakeup_cost()}
-    for key, mode, preset, _, _ in RUNS:
+    for key, mode, preset, _, _, _ in RUNS:
         if mode == "lockstep":
             closed_loop[f"{key}_realtime_factor"] = runs[key].get("realtime_factor")
             closed_loop[f"{key}_realtime_factors"] = runs[key].get("realtime_factors")
@@ -129,11 +140,15 @@ def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
         run["host_steal_s"] = steal_after - steal_before
     if sampler is not None:
         run.update(steal_at_misses(sampler, out))
-    if latency_us is not None:
+    if latency_us is not None or spec.sched_fifo_priority:
         with open(out / "diagnostics.json", encoding="utf-8") as stream:
-            held = json.load(stream).get("nmpc_controller", {}).get("cpu_wakeup_latency", "")
-        if held != held_report(latency_us):
-            run = {"refused": held or "no report from nmpc_controller"}
+            controller = json.load(stream).get("nmpc_controller", {})
+        for key, asked in (("cpu_wakeup_latency", latency_us is not None
+                            and held_report(latency_us)),
+                           ("scheduling", spec.sched_fifo_priority
+                            and fifo_report(spec.sched_fifo_priority))):
+            if asked and controller.get(key) != asked:
+                return {"refused": controller.get(key) or "no report from nmpc_controller"}
     return run
 
 

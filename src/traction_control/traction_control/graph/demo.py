@@ -103,7 +103,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
                    scenario: str = "step-mu", preset: str | None = None,
                    show_progress: bool = True, record: bool = True,
                    v2x: bool = False, composed: bool = False,
-                   cpu_wakeup_latency_us: int | None = None) -> dict[str, dict[str, Any]]:
+                   cpu_wakeup_latency_us: int | None = None,
+                   sched_fifo_priority: int = 0) -> dict[str, dict[str, Any]]:
     """Run ``configurations`` through the graph; write per-run results, plot and report.
 
     Args:
@@ -113,6 +114,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
         composed: the four stack nodes in one ``traction_stack`` process.
         cpu_wakeup_latency_us: nmpc_controller's ``cpu_wakeup_latency_us`` (None: the
             parameter file's).
+        sched_fifo_priority: every node's ``sched_fifo_priority`` (0: the system's
+            scheduling).
 
     Returns:
         Metrics (with timing) per configuration.
@@ -124,7 +127,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
         for configuration in configurations:
             spec = with_cpu_wakeup_latency(GraphSpec(
                 configuration, mode=mode, scenario=scenario, preset=preset, record=record,
-                composed=composed), cpu_wakeup_latency_us)
+                composed=composed, sched_fifo_priority=sched_fifo_priority),
+                cpu_wakeup_latency_us)
             with tqdm(desc=f"{configuration} ({mode})", unit="step",
                       disable=not show_progress) as bar:
                 runner = run_v2x_configuration if v2x else run_configuration

@@ -57,6 +57,9 @@ class GraphSpec:
         record: also run the recorder: a bag of every topic in ``out_dir/bag``.
         composed: run the four stack nodes as one ``traction_stack`` process (the plant,
             the bridge and the recorder stay separate).
+        sched_fifo_priority: every node's ``sched_fifo_priority`` (0: the system's
+            scheduling; 1-99: each node process's threads under SCHED_FIFO, see
+            :mod:`traction_control.sched_fifo`).
     """
 
     configuration: str
@@ -70,6 +73,7 @@ class GraphSpec:
     stall_timeout_s: float = 60.0
     record: bool = False
     composed: bool = False
+    sched_fifo_priority: int = 0
 
     def __post_init__(self) -> None:
         if self.mode not in TIMING_MODES:
@@ -108,7 +112,8 @@ def run_parameters(spec: GraphSpec, out_dir: Path) -> dict[str, Any]:
     lockstep = spec.mode == "lockstep"
     shared = {"scenario": spec.scenario, "preset": spec.preset or "",
               "solver": spec.solver or "", "configuration": spec.configuration,
-              "lockstep": lockstep, "use_sim_time": lockstep, "diagnostics_period_s": 0.25}
+              "lockstep": lockstep, "use_sim_time": lockstep, "diagnostics_period_s": 0.25,
+              "sched_fifo_priority": spec.sched_fifo_priority}
     plant = {"use_sim_time": False, "autostart": False, "output_dir": str(out_dir.resolve())}
     data: dict[str, Any] = {"/**": {"ros__parameters": shared},
                             "plant_simulator": {"ros__parameters": plant}}

@@ -103,7 +103,13 @@ DIAGNOSTICS_PERIOD = ParamSpec("diagnostics_period_s", 0.5,
 INPUT_TIMEOUT = ParamSpec("input_timeout_s", 0.05, "an input older than this is stale [s] "
                           "(node clock: sim time under use_sim_time)", limits=(0.001, 10.0),
                           live=True)
-COMMON = (SCENARIO, PRESET, SOLVER, CONFIGURATION, LOCKSTEP, DIAGNOSTICS_PERIOD)
+SCHED_FIFO_PRIORITY = ParamSpec(
+    "sched_fifo_priority", 0, "0: the system's scheduling; 1-99: every thread of the node's "
+    "process runs under SCHED_FIFO at this priority (Linux; needs root, CAP_SYS_NICE or an "
+    "rtprio limit; a refusal is reported on /diagnostics as 'scheduling' and the node runs "
+    "on); ros2_control's controller manager uses 50", limits=(0, 99))
+COMMON = (SCENARIO, PRESET, SOLVER, CONFIGURATION, LOCKSTEP, DIAGNOSTICS_PERIOD,
+          SCHED_FIFO_PRIORITY)
 
 
 class ParameterTable(Mapping[str, Value]):

@@ -19,6 +19,7 @@ from rclpy.utilities import remove_ros_args
 
 from traction_control.errors import TractionError
 from traction_control.nodes.params import describe
+from traction_control.sched_fifo import SchedFifoError, held_report, run_process_fifo
 
 EXIT_CONFIG_ERROR = 2
 
@@ -57,6 +58,28 @@ def help_text(node_class: type[Node], executable: str, node_name: str | None = N
             f"section; plain -p NAME:=VALUE only its /** section):\n{describe(specs)}\n")
 
 
+def schedule(nodes: Sequence[Node]) -> None:
+    """Run this process under the highest ``sched_fifo_priority`` its nodes ask for (all
+    threads, :func:`traction_control.sched_fifo.run_process_fifo`), once they are built;
+    each node reports the outcome on /diagnostics as ``scheduling``, and a refusal is logged
+    while the nodes run on."""
+    asked = [int(n.params["sched_fifo_priority"]) for n in nodes
+             if "sched_fifo_priority" in getattr(n, "params", {})]
+    priority = max(asked, default=0)
+    report = "system default"
+    if priority > 0:
+        try:
+            run_process_fifo(priority)
+            report = held_report(priority)
+        except SchedFifoError as exc:
+            report = f"refused: {exc}"
+            nodes[0].get_logger().warning(str(exc))
+    for node in nodes:
+        diag = getattr(node, "diag", None)
+        if diag is not None:
+            diag.values["scheduling"] = report
+
+
 def run_node(node_class: type[Node], executable: str,
              args: Sequence[str] | None = None) -> int:
     """Run one node until Ctrl-C or shutdown; returns the exit status."""
@@ -83,6 +106,7 @@ def run_nodes(node_classes: Sequence[type[Node]], executable: str,
         for node_class in node_classes:
             nodes.append(node_class())
             executor.add_node(nodes[-1])
+        schedule(nodes)
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
