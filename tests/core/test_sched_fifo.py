@@ -12,7 +12,8 @@ import sys
 
 import pytest
 
-from traction_control.sched_fifo import SchedFifoError, max_priority, run_process_fifo
+from traction_control.sched_fifo import (SchedFifoError, fifo_permitted, max_priority,
+                                         run_process_fifo)
 
 _CHILD = """
 import json, os, resource, sys, threading
@@ -42,12 +43,7 @@ def _child(priority: int, mode: str) -> dict:
     return json.loads(proc.stdout)
 
 
-def _permitted() -> bool:
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
-
-
-@pytest.mark.skipif(not _permitted(), reason="SCHED_FIFO not permitted here (needs root or "
+@pytest.mark.skipif(not fifo_permitted(), reason="SCHED_FIFO not permitted here (needs root or "
                     "CAP_SYS_NICE); the refusal is tested below")
 def test_every_thread_of_the_process_runs_under_sched_fifo_at_the_priority() -> None:
     result = _child(7, "keep")
@@ -56,7 +52,7 @@ def test_every_thread_of_the_process_runs_under_sched_fifo_at_the_priority() -> 
 
 
 def test_without_permission_it_is_refused_with_the_reason_and_nothing_changes() -> None:
-    if os.geteuid() != 0 and _permitted():
+    if os.geteuid() != 0 and fifo_permitted():
         pytest.skip("this user may set SCHED_FIFO (rtprio limit) and cannot drop it")
     result = _child(10, "drop")
     assert "SCHED_FIFO priority 10 refused: not permitted" in result["refused"]
@@ -68,3 +64,9 @@ def test_without_permission_it_is_refused_with_the_reason_and_nothing_changes() 
 def test_a_priority_out_of_range_is_refused_naming_the_range(priority) -> None:
     with pytest.raises(SchedFifoError, match=rf"expected a whole number in \[1, {max_priority()}\]"):
         run_process_fifo(priority)
+
+
+def test_the_permission_check_leaves_the_calling_thread_as_it_was() -> None:
+    before = os.sched_getscheduler(0)
+    fifo_permitted()
+    assert os.sched_getscheduler(0) == before

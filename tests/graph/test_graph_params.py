@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from traction_control.graph.processes import ProcessGroup
 from traction_control.graph.topology import NODES, STACK_EXECUTABLE, STACK_NODES
 from traction_control.nodes import topics
 from traction_control.nodes.runtime import EXIT_CONFIG_ERROR
-from traction_control.sched_fifo import thread_policies
+from traction_control.sched_fifo import fifo_permitted, thread_policies
 
 
 def _params_file(repo: Path) -> list[str]:
@@ -131,6 +130,16 @@ def _wait(condition, timeout_s: float, what: str) -> None:  # type: ignore[no-un
         time.sleep(0.05)
 
 
+def _reported(probe: GraphProbe, node: str, key: str):  # type: ignore[no-untyped-def]
+    """A function returning the first value ``node`` reported as ``key`` on /diagnostics
+    ('' before any)."""
+    def value() -> str:
+        return next((kv.value for array in probe.messages(topics.DIAGNOSTICS)
+                     for status in array.status if status.name == node
+                     for kv in status.values if kv.key == key), "")
+    return value
+
+
 @pytest.mark.skipif(not os.access(DEVICE, os.W_OK), reason=f"{DEVICE} not writable (needs root)")
 def test_the_controller_holds_the_cpu_wakeup_latency_while_it_runs(
         node_executables: Path, repo: Path, domain_env: dict, tmp_path: Path) -> None:
@@ -143,12 +152,7 @@ def test_the_controller_holds_the_cpu_wakeup_latency_while_it_runs(
                                             *_params_file(repo), "-p",
                                             "nmpc_controller:cpu_wakeup_latency_us:=0"],
                         domain_env, tmp_path / "nmpc_controller.log")
-
-            def reported() -> str:
-                return next((kv.value for array in probe.messages(topics.DIAGNOSTICS)
-                             for status in array.status if status.name == "nmpc_controller"
-                             for kv in status.values if kv.key == "cpu_wakeup_latency"), "")
-
+            reported = _reported(probe, "nmpc_controller", "cpu_wakeup_latency")
             _wait(lambda: reported() != "", 120.0, "the controller's diagnostics")
             assert reported() == "held at 0 us"
             assert system_limit_us() == 0
@@ -157,12 +161,7 @@ def test_the_controller_holds_the_cpu_wakeup_latency_while_it_runs(
         probe.close()
 
 
-def _fifo_permitted() -> bool:
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
-
-
-@pytest.mark.skipif(not _fifo_permitted(), reason="SCHED_FIFO not permitted (needs root or "
+@pytest.mark.skipif(not fifo_permitted(), reason="SCHED_FIFO not permitted (needs root or "
                     "CAP_SYS_NICE)")
 def test_a_node_runs_every_thread_under_sched_fifo_when_asked(
         node_executables: Path, repo: Path, domain_env: dict, tmp_path: Path) -> None:
@@ -173,12 +172,7 @@ def test_a_node_runs_every_thread_under_sched_fifo_when_asked(
                                                    *_params_file(repo), "-p",
                                                    "sched_fifo_priority:=20"],
                                domain_env, tmp_path / "state_estimator.log")
-
-            def reported() -> str:
-                return next((kv.value for array in probe.messages(topics.DIAGNOSTICS)
-                             for status in array.status if status.name == "state_estimator"
-                             for kv in status.values if kv.key == "scheduling"), "")
-
+            reported = _reported(probe, "state_estimator", "scheduling")
             _wait(lambda: reported() != "", 120.0, "the estimator's diagnostics")
             assert reported() == "SCHED_FIFO 20"
             policies = thread_policies(node.popen.pid)

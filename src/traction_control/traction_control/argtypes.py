@@ -10,11 +10,15 @@ import argparse
 import math
 
 
-def _number(text: str) -> float:
+def _parse(text: str, kind: type, what: str):  # type: ignore[no-untyped-def]
     try:
-        return float(text)
+        return kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not a {what}") from None
+
+
+def _number(text: str) -> float:
+    return _parse(text, float, "number")
 
 
 def positive_float(text: str) -> float:
@@ -34,10 +38,7 @@ def non_negative_float(text: str) -> float:
 
 
 def _whole(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    return _parse(text, int, "whole number")
 
 
 def positive_int(text: str) -> int:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import collections
 import os
+import threading
 from pathlib import Path
 
 from traction_control.errors import TractionError
@@ -68,6 +69,23 @@ def run_process_fifo(priority: int, tasks: Path = TASKS) -> int:
                                  f"of at least {priority})") from None
         count += 1
     return count
+
+
+def fifo_permitted() -> bool:
+    """True when this process may run a thread under SCHED_FIFO (tried on a short-lived
+    thread of its own, so no other thread changes)."""
+    result: list[bool] = []
+
+    def attempt() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            result.append(True)
+        except PermissionError:
+            result.append(False)
+    thread = threading.Thread(target=attempt)
+    thread.start()
+    thread.join()
+    return result == [True]
 
 
 def held_report(priority: int) -> str:
