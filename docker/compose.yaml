@@ -21,6 +21,9 @@
 # Low wake-up latency (README, Performance): a parameter file with nmpc_controller's
 # cpu_wakeup_latency_us: 0, and `devices: [/dev/cpu_dma_latency]` on its service (not tried
 # here: no Docker engine on the development machine).
+# Real-time scheduling (README, Running the ROS 2 graph): `sched_fifo_priority: 50` in that
+# file's /** section, and `cap_add: [SYS_NICE]` on each service (Docker's default set lacks
+# it, so the nodes would report `scheduling: refused`; not tried here either).
 x-traction: &traction
   image: traction-control:latest
   build:
