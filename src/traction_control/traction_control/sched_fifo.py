@@ -12,8 +12,9 @@ lock the machine.
 Why the stack offers it, measured on this project's 2-core virtual machine (lockstep graph of
 five node processes, step-mu, three alternated runs each): 0.80 / 0.85 / 0.94x real time as
 the machine comes, 1.13 / 1.28 / 1.28x with every node's threads at SCHED_FIFO 10; with the
-controller also holding a 0 us CPU wake-up latency (:mod:`traction_control.cpu_latency`)
-1.83 / 1.84 / 1.78x without and 2.01 / 2.39 / 2.41x with it.
+controller holding a 0 us CPU wake-up latency limit as well
+(:mod:`traction_control.cpu_latency`), 1.83 / 1.84 / 1.78x without SCHED_FIFO and 2.01 /
+2.39 / 2.41x with it (bench35, at priority 50: 2.53x against 1.97x).
 
 Every thread is set, not only the executor's: a message reaches a node through Fast DDS's
 receive threads first. Threads started later by a SCHED_FIFO thread inherit its policy.
