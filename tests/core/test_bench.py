@@ -104,3 +104,15 @@ def test_the_table_shows_the_runs_with_real_time_settings() -> None:
     goals = {g["goal"]: g for g in bench["goals"]}
     assert goals["closed_loop.lockstep_realtime_factor"]["measured"] == 0.5
     assert goals["realtime.deadline_misses"]["measured"] == 100
+
+
+def test_the_table_shows_the_timer_floor() -> None:
+    bench = _bench(0.25, 100)
+    bench["timer_floor"] = {"period_ms": 5.0, "duration_s": 60.0, "wakeups": 12000,
+                            "late_ms": {"median": 0.025, "p99": 0.154, "max": 7.27},
+                            "over_1ms": 63, "over_half_period": 15, "sched_fifo_priority": 50,
+                            "cpu_wakeup_latency_us": 0, "refused": []}
+    bench["goals"] = check_goals(bench)
+    assert ("a bare 200 Hz loop at SCHED_FIFO 50 with a 0 us wake-up limit (the floor under "
+            "the realtime graph): 12000 wake-ups in 60 s, late median 0.025 ms, p99 0.154 ms, "
+            "max 7.27 ms; 15 later than half a period") in format_table(bench).splitlines()

@@ -258,6 +258,20 @@ def format_table(bench: dict[str, Any]) -> str:
                      f"{wake['sleep_us']:.1f} us, sleeping with a {LOW_LATENCY_US} us wake-up "
                      "limit " + (f"{low_us:.1f} us" if low_us is not None
                                  else f"not measured ({wake.get('refused')})"))
+    floor = bench.get("timer_floor")
+    if floor:
+        settings = (f"at SCHED_FIFO {floor['sched_fifo_priority']}"
+                    if floor.get("sched_fifo_priority") else "at normal priority")
+        if floor.get("cpu_wakeup_latency_us") is not None:
+            settings += f" with a {floor['cpu_wakeup_latency_us']} us wake-up limit"
+        late = floor["late_ms"]
+        lines.append(f"a bare {1e3 / floor['period_ms']:.0f} Hz loop {settings} (the floor under "
+                     f"the realtime graph): {floor['wakeups']} wake-ups in "
+                     f"{floor['duration_s']:.0f} s, late median {late['median']:.3f} ms, p99 "
+                     f"{late['p99']:.3f} ms, max {late['max']:.2f} ms; "
+                     f"{floor['over_half_period']} later than half a period"
+                     + (f" (refused: {'; '.join(floor['refused'])})" if floor.get("refused")
+                        else ""))
     if bench.get("cpu_wakeup_latency_system_us") is not None:
         lines.append(f"the system's CPU wake-up latency limit in the other runs: "
                      f"{bench['cpu_wakeup_latency_system_us']} us")

@@ -18,7 +18,10 @@
   priority 50 as well (``sched_fifo_priority``, :mod:`traction_control.sched_fifo`), as
   ``*_rt``.
 
-``wakeup`` is what a sleep costs the next message here (:func:`wakeup_cost`).
+``wakeup`` is what a sleep costs the next message here (:func:`wakeup_cost`);
+``timer_floor`` how late a bare 200 Hz loop under the same real-time settings wakes up over
+``realtime_s`` (:mod:`traction_control.analysis.timer_floor`): the floor under the realtime
+runs' misses.
 
 Each realtime entry has ``host_steal_ms``: the CPU time the hypervisor took from this
 virtual machine during the run (from /proc/stat), which no setting of the graph avoids;
@@ -46,6 +49,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
 from traction_control.analysis.host_steal import StealSampler, host_steal_s
+from traction_control.analysis.timer_floor import measure_in_child
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
                                           held_report, system_limit_us)
 from traction_control.graph.demo import run_configuration
@@ -111,7 +115,8 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
     closed_loop: dict[str, Any] = {"lockstep_wall_s": runs["lockstep"].get("wall_time_s")}
     out: dict[str, Any] = {"closed_loop": closed_loop,
                            "cpu_wakeup_latency_system_us": system_latency,
-                           "wakeup": wakeup_cost()}
+                           "wakeup": wakeup_cost(),
+                           "timer_floor": measure_in_child(realtime_s)}
     for key, mode, preset, _, _, _ in RUNS:
         if mode == "lockstep":
             closed_loop[f"{key}_realtime_factor"] = runs[key].get("realtime_factor")
