@@ -127,7 +127,10 @@ def test_a_plant_stopped_before_the_end_writes_the_steps_it_ran(tmp_path: Path) 
     # the last sample may still wait for its command: not timed, and its row has none
     waiting = summary["rows_without_command"]
     assert waiting in (0, 1) and len(ticks) == published - waiting and on_time.all()
-    assert summary["sim_time_s"] == pytest.approx((published - 1) * summary["step_s"])
+    # integrated up to the last sample, or past it when Ctrl-C came after its command
+    # (inside the callback that then publishes the next sample)
+    step_s = summary["step_s"]
+    assert (published - 1) * step_s - 1e-9 <= summary["sim_time_s"] <= published * step_s + 1e-9
     reference = run(Setup.load(), load_scenario("step-mu"), "nmpc").trace
     done = published - waiting
     for column in reference.arrays():
