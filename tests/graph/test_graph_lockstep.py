@@ -124,13 +124,14 @@ def test_a_plant_stopped_before_the_end_writes_the_steps_it_ran(tmp_path: Path) 
     assert summary["state"] == "interrupted"
     assert 100 <= published < summary["steps"]
     assert len(trace) == published
-    # the last sample may still wait for its command: not timed, and its row has none
+    # the signal ends the nodes between callbacks, never inside one (a callback that takes
+    # a command also publishes the next sample): the last sample waits for its command,
+    # untimed, and the plant stands at its time
     waiting = summary["rows_without_command"]
-    assert waiting in (0, 1) and len(ticks) == published - waiting and on_time.all()
-    # integrated up to the last sample, or past it when Ctrl-C came after its command
-    # (inside the callback that then publishes the next sample)
-    step_s = summary["step_s"]
-    assert (published - 1) * step_s - 1e-9 <= summary["sim_time_s"] <= published * step_s + 1e-9
+    assert waiting == 1 and len(ticks) == published - 1 and on_time.all()
+    assert summary["sim_time_s"] == pytest.approx((published - 1) * summary["step_s"])
+    for log in (out / "logs").glob("*.log"):
+        assert "Exception in" not in log.read_text(encoding="utf-8"), log.name
     reference = run(Setup.load(), load_scenario("step-mu"), "nmpc").trace
     done = published - waiting
     for column in reference.arrays():

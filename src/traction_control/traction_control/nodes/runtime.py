@@ -8,7 +8,9 @@ prints the reason, naming the parameter or field, and exits with status 2.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import time
 from typing import Sequence
 
@@ -80,6 +82,21 @@ def schedule(nodes: Sequence[Node]) -> None:
             diag.values["scheduling"] = report
 
 
+def _stop_between_callbacks() -> threading.Event:
+    """From now on Ctrl-C and SIGTERM set the returned event instead of raising inside
+    whatever callback runs (rclpy's handler raises KeyboardInterrupt there, which can cut a
+    callback in half and logs it as FATAL): the spin loop ends at the next callback
+    boundary, within its 0.1 s wait. Before this, while the nodes are built, a signal still
+    interrupts at once."""
+    stop = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        stop.set()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+    return stop
+
+
 def run_node(node_class: type[Node], executable: str,
              args: Sequence[str] | None = None) -> int:
     """Run one node until Ctrl-C or shutdown; returns the exit status."""
@@ -107,7 +124,8 @@ def run_nodes(node_classes: Sequence[type[Node]], executable: str,
             nodes.append(node_class())
             executor.add_node(nodes[-1])
         schedule(nodes)
-        while rclpy.ok():
+        stop = _stop_between_callbacks()
+        while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
