@@ -54,11 +54,14 @@ def test_unknown_controller_is_refused() -> None:
 
 
 @pytest.mark.parametrize("args,message", [
-    (["bench", "--out", "x", "--steps", "-3"], "argument --steps: '-3' must be a whole number >= 1"),
+    (["bench", "--out", "x", "--steps", "-3"],
+     "argument --steps: '-3' must be a whole number >= 1"),
     (["bench", "--out", "x", "--realtime-s", "0"],
      "argument --realtime-s: '0' must be a finite number > 0"),
-    (["sweep", "--out", "x", "--workers", "0"], "argument --workers: '0' must be a whole number >= 1"),
-    (["fleet", "--out", "x", "--vehicles", "two"], "argument --vehicles: 'two' is not a whole number"),
+    (["sweep", "--out", "x", "--workers", "0"],
+     "argument --workers: '0' must be a whole number >= 1"),
+    (["fleet", "--out", "x", "--vehicles", "two"],
+     "argument --vehicles: 'two' is not a whole number"),
     (["replay", "bag", "--start", "-1"], "argument --start: '-1' must be a finite number >= 0"),
     (["replay", "bag", "--rate", "inf"], "argument --rate: 'inf' must be a finite number > 0"),
     (["record", "--out", "x", "--chunk-bytes", "0"],

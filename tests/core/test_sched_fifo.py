@@ -62,7 +62,8 @@ def test_without_permission_it_is_refused_with_the_reason_and_nothing_changes() 
 
 @pytest.mark.parametrize("priority", [0, -1, max_priority() + 1, True, 10.0, "10"])
 def test_a_priority_out_of_range_is_refused_naming_the_range(priority) -> None:
-    with pytest.raises(SchedFifoError, match=rf"expected a whole number in \[1, {max_priority()}\]"):
+    expected = rf"expected a whole number in \[1, {max_priority()}\]"
+    with pytest.raises(SchedFifoError, match=expected):
         run_process_fifo(priority)
 
 

@@ -158,7 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "preview-nocomp and preview, in parallel; write sweep.csv and figures.")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--scenario", default="step-mu", help="scenario name or YAML path")
-    p.add_argument("--workers", type=positive_int, default=None, help="processes (default: all cores)")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="processes (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_common(p)
     p.set_defaults(func=_cmd_sweep)
@@ -218,8 +219,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "output (metrics, trace, timing, diagnostics, logs) is kept in "
                        "OUT/graph/.")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--steps", type=positive_int, default=1000, help="control steps per solver and preset")
-    p.add_argument("--realtime-s", type=positive_float, default=60.0, help="length of the realtime run")
+    p.add_argument("--steps", type=positive_int, default=1000,
+                   help="control steps per solver and preset")
+    p.add_argument("--realtime-s", type=positive_float, default=60.0,
+                   help="length of the realtime run")
     p.add_argument("--no-graph", action="store_true", help="skip the ROS graph figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_bench)

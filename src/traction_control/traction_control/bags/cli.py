@@ -187,7 +187,8 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--rate", type=positive_float, default=1.0, help="playback speed (default 1)")
     p.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
                    help="topics to publish (default: all in the bag)")
-    p.add_argument("--start", type=non_negative_float, default=0.0, help="skip this much bag time [s]")
+    p.add_argument("--start", type=non_negative_float, default=0.0,
+                   help="skip this much bag time [s]")
     p.add_argument("--loop", action="store_true", help="start over at the end, until Ctrl-C")
     p.add_argument("--delay", type=non_negative_float, default=1.0,
                    help="wait this long for subscribers before publishing [s] (default 1)")

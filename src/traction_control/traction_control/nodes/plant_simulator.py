@@ -297,21 +297,20 @@ class PlantSimulator(Node):
         """Write trace.csv, timing.csv and run.json of the samples so far into
         ``output_dir`` (nothing when it is empty); returns the wall time since start [s]."""
         wall = time.monotonic() - self.started_at
-        self.summary = {"scenario": self.scenario.name, "mode": self.diag.values["mode"],
-                        "state": self.state, "steps": self.steps, "steps_published": self.k,
-                        "step_s": self.step_s, "sim_time_s": self.plant.time_s,
-                        "wall_time_s": wall,
-                        "realtime_factor": self.plant.time_s / wall if wall > 0 else math.nan,
-                        "solver_failures": self.solver_failures,
-                        **dict(self.diag.counters), **self.recorder.missing(),
-                        **self.timing_summary()}
+        summary = {"scenario": self.scenario.name, "mode": self.diag.values["mode"],
+                   "state": self.state, "steps": self.steps, "steps_published": self.k,
+                   "step_s": self.step_s, "sim_time_s": self.plant.time_s, "wall_time_s": wall,
+                   "realtime_factor": self.plant.time_s / wall if wall > 0 else math.nan,
+                   "solver_failures": self.solver_failures,
+                   **dict(self.diag.counters), **self.recorder.missing(),
+                   **self.timing_summary()}
         out = str(self.params["output_dir"])
         if out:
             Path(out).mkdir(parents=True, exist_ok=True)
             self.recorder.trace().write_csv(Path(out) / "trace.csv")
             self.timing.write_csv(Path(out) / "timing.csv")
             with open(Path(out) / "run.json", "w", encoding="utf-8") as stream:
-                json.dump(self.summary, stream, indent=2)
+                json.dump(summary, stream, indent=2)
         return wall
 
     # ------------------------------------------------------------------ inputs
