@@ -116,3 +116,12 @@ def test_the_table_shows_the_timer_floor() -> None:
     assert ("a bare 200 Hz loop at SCHED_FIFO 50 with a 0 us wake-up limit (the floor under "
             "the realtime graph): 12000 wake-ups in 60 s, late median 0.025 ms, p99 0.154 ms, "
             "max 7.27 ms; 15 later than half a period") in format_table(bench).splitlines()
+
+
+def test_the_table_names_the_machine() -> None:
+    bench = _bench(0.1, 0)
+    bench["goals"] = check_goals(bench)
+    bench["machine"] = {"cpu_model": "X", "cpus": 2, "kernel": "6.1", "virtual": True,
+                        "cpuidle_driver": None, "guest_halt_poll_ns": 0}
+    assert "machine: X, 2 CPUs, Linux 6.1, virtual, halt polling 0 ns" in (
+        format_table(bench).splitlines())

@@ -14,6 +14,8 @@ Every figure in ``bench.json`` is measured in the same invocation on the same ma
 * the lockstep and realtime ROS graph figures when the graph runner is installed
   (:mod:`traction_control.graph`), otherwise ``null`` with the reason.
 
+``machine`` says what it ran on (:mod:`traction_control.analysis.machine`).
+
 Goals from the project's issue are checked and the shortfall stated.
 """
 
@@ -28,6 +30,7 @@ from typing import Any, Callable
 import numpy as np
 from tqdm import tqdm
 
+from traction_control.analysis.machine import describe_machine, machine_line
 from traction_control.analysis.metrics import compute_metrics
 from traction_control.control.nmpc import TractionController
 from traction_control.cpu_latency import LOW_LATENCY_US
@@ -144,7 +147,8 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
               show_progress: bool = True) -> dict[str, Any]:
     """Measure everything and write ``out_dir/bench.json``; returns the dictionary."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    bench: dict[str, Any] = {"configuration": configuration, "scenario": "step-mu"}
+    bench: dict[str, Any] = {"configuration": configuration, "scenario": "step-mu",
+                             "machine": describe_machine()}
     plan = [(p, name, s, prep, qp) for p in ("experiment", "simulation")
             for name, s, prep, qp in ENTRIES]
     with tqdm(total=len(plan) * min_steps, desc="bench", unit="step",
@@ -275,6 +279,8 @@ def format_table(bench: dict[str, Any]) -> str:
     if bench.get("cpu_wakeup_latency_system_us") is not None:
         lines.append(f"the system's CPU wake-up latency limit in the other runs: "
                      f"{bench['cpu_wakeup_latency_system_us']} us")
+    if bench.get("machine"):
+        lines.append(machine_line(bench["machine"]))
     lines.append("goals:")
     for g in bench["goals"]:
         lines.append(f"  {g['goal']:40s} {g['target']:>10s}  measured {g['measured']}  "
