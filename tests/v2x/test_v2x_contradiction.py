@@ -1,7 +1,8 @@
 """A map the wheels contradict refuses the preview for that stretch; what they felt is uploaded.
 
 The cloud says the step-mu step is at 3 m; the road has it at 1 m. The probe replays the state
-estimates of an in-process NMPC run of step-mu in real time (200 Hz), so friction_map_server's
+estimates of an in-process NMPC run of step-mu at up to 200 Hz, each once the previous one's
+preview is back (as in the lockstep graph), so friction_map_server's
 on-board estimator sees the wheels on mu 0.3 where the map says 1.0: preview refused ("map
 contradicted by the wheels") with mu now from the estimate, and back to preview once the
 wheels agree with the map again (beyond 3 m plus distrust_length_m). Then the bridge's
@@ -51,9 +52,9 @@ def test_contradicted_map_refuses_the_stretch_then_preview_returns_and_uploads_t
                     map_server={"distrust_length_m": 1.0, "lockstep": True})  # queue, not drop
     wait_connected(probe)
     wait_for(lambda: probe.value("friction_map_server", "v2x_map") != "none", 20.0, "the map")
-    probe.replay(nmpc_states, step_s=0.005)
+    probe.replay(nmpc_states, step_s=0.005, answered_on=topics.FRICTION_PREVIEW)
     previews = wait_for(lambda: _settled(probe), 20.0, "the previews to stop")
-    assert len(previews) >= 0.9 * len(nmpc_states), len(previews)
+    assert len(previews) == len(nmpc_states)  # one per state, none lost or doubled
     by_stamp = {convert.nanoseconds(m.header.stamp): m.position for m in nmpc_states}
     position = np.array([by_stamp[convert.nanoseconds(p.source_stamp)] for p in previews])
     refused = np.array([p.mode == FrictionPreview.MODE_FALLBACK for p in previews])

@@ -195,6 +195,7 @@ class Probe:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("v2x_probe", context=self.context)
         self._lock = threading.Lock()
+        self._arrived = threading.Condition(self._lock)
         self.received: dict[str, list[tuple[float, Any]]] = defaultdict(list)
         reliable = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
         for topic, msg_type, profile in self.TOPICS:
@@ -210,8 +211,16 @@ class Probe:
         self._thread.start()
 
     def _on(self, topic: str, msg: Any) -> None:
-        with self._lock:
+        with self._arrived:
             self.received[topic].append((time.monotonic(), msg))
+            self._arrived.notify_all()
+
+    def wait_count(self, topic: str, count: int, timeout_s: float, what: str) -> None:
+        """Wait until ``count`` messages have arrived on ``topic``; fail naming ``what``."""
+        with self._arrived:
+            assert self._arrived.wait_for(lambda: len(self.received[topic]) >= count,
+                                          timeout_s), \
+                f"timed out after {timeout_s} s waiting for {what}"
 
     def _spin(self) -> None:
         while not self._stop.is_set():
@@ -255,11 +264,23 @@ class Probe:
         self._drive = threading.Thread(target=run, daemon=True)
         self._drive.start()
 
-    def replay(self, messages: list[VehicleState], step_s: float) -> None:
-        """Publish recorded states at their pace (one every ``step_s`` [s]), then return."""
+    def replay(self, messages: list[VehicleState], step_s: float,
+               answered_on: str | None = None, timeout_s: float = 5.0) -> None:
+        """Publish recorded states at their pace (one every ``step_s`` [s]), then return.
+
+        With ``answered_on``, each state waits for the answer to the one before on that
+        topic (one message per state, as the graph's lockstep does; a slower receiver then
+        delays the replay instead of losing states from the lockstep QoS's ten-deep
+        history), and a state without an answer within ``timeout_s`` fails the test.
+        """
+        answered = len(self.timed(answered_on)) if answered_on else 0
         start = time.monotonic()
         for k, msg in enumerate(messages):
             self.state_pub.publish(msg)
+            if answered_on:
+                self.wait_count(answered_on, answered + k + 1, timeout_s,
+                                f"an answer on {answered_on} to state {k + 1} of "
+                                f"{len(messages)}")
             time.sleep(max(0.0, start + (k + 1) * step_s - time.monotonic()))
 
     def trigger(self, service: str, timeout_s: float = 10.0) -> Trigger.Response:
