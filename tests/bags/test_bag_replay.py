@@ -139,6 +139,7 @@ def test_replay_publishes_every_message_and_clock_with_the_recorded_timing(
         listener.close()
     assert done.returncode == 0, done.stderr
     assert f"replayed {in_bag} messages" in done.stdout  # every message of the bag went out
+    assert ", 3 s of it the wait for subscribers" in done.stdout  # the wall time says so
     assert "not acknowledged" not in done.stderr  # it waited for the last acknowledgements
     for topic in bag_topics:
         expected = recorded_run.steps if topic != topics.FRICTION_MAP else 1

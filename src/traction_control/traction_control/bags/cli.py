@@ -81,7 +81,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
                    loop=args.loop, delay_s=args.delay, progress=progress)
     if not args.quiet:
         print(f"\nreplayed {stats.messages} messages ({stats.loops} pass(es), "
-              f"{stats.bag_span_s:.3f} s of bag time) in {stats.wall_s:.2f} s")
+              f"{stats.bag_span_s:.3f} s of bag time) in {stats.wall_s:.2f} s, "
+              f"{args.delay:g} s of it the wait for subscribers")
     if stats.unacknowledged:
         print("traction replay: warning: the last messages of "
               f"{', '.join(stats.unacknowledged)} were not acknowledged by every subscriber "
