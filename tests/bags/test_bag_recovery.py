@@ -59,7 +59,8 @@ def _messages_per_chunk(path: Path) -> list[tuple[int, int]]:
     assert len(chunks) == len(indexes)
     return [(i.chunk_start_offset + i.chunk_length,
              sum(isinstance(r, Message) for r in breakup_chunk(c)))
-            for i, c in zip(sorted(indexes, key=lambda i: i.chunk_start_offset), chunks)]
+            for i, c in zip(sorted(indexes, key=lambda i: i.chunk_start_offset), chunks,
+                            strict=True)]
 
 
 @pytest.mark.parametrize("fraction", [0.37, 0.81])

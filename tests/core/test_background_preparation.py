@@ -1,7 +1,7 @@
 """The classic split: its preparation (and, while the worker polls, its feedback) in the C
-step's worker thread gives the same numbers as in the caller's thread, its failures are seen, a forked child starts its own worker; a
-controller never uses a preparation left over from another run, nor one whose plan
-mispredicted the state."""
+step's worker thread gives the same numbers as in the caller's thread, its failures are seen,
+a forked child starts its own worker; a controller never uses a preparation left over from
+another run, nor one whose plan mispredicted the state."""
 
 from __future__ import annotations
 
@@ -61,7 +61,7 @@ def test_background_preparation_gives_the_same_steps_bit_for_bit(ocp) -> None:
     inline, _ = _steps(FastRtiSolver(ocp), ocp)
     solver = FastRtiSolver(ocp, background=True)
     background, prepare_s = _steps(solver, ocp)
-    assert all(np.array_equal(a, b) for a, b in zip(inline, background))
+    assert all(np.array_equal(a, b) for a, b in zip(inline, background, strict=True))
     assert all(0.0 < t < 1.0 for t in prepare_s)  # the worker's time, measured
     assert solver.worker_feedbacks >= 3
 
@@ -122,7 +122,7 @@ def test_a_forked_child_starts_its_own_worker(ocp) -> None:
             plans = pool.map_async(_child_steps, [0]).get(timeout=120)[0]  # hangs: no worker
     finally:
         _FORKED.clear()
-    assert all(np.array_equal(a, b) for a, b in zip(expected, plans))
+    assert all(np.array_equal(a, b) for a, b in zip(expected, plans, strict=True))
 
 
 def _split(setup: Setup, background: bool) -> Setup:

@@ -52,7 +52,7 @@ def test_compiled_ocp_equals_the_virtual_machine(setup_experiment) -> None:
     w = rng.uniform(0.1, 2.0, compiled.dims.nw)
     p = np.concatenate([rng.uniform(0.1, 2.0, 8),
                         np.tile([0.3, 0.5, 0.04, 0.06, 3400.0, 3500.0], compiled.dims.n)])
-    for a, b in zip(compiled.fn["linearise"](w, p), vm.fn["linearise"](w, p)):
+    for a, b in zip(compiled.fn["linearise"](w, p), vm.fn["linearise"](w, p), strict=True):
         assert float(ca.norm_inf(a - b)) <= 1e-9 * max(1.0, float(ca.norm_inf(b)))
 
 
@@ -71,7 +71,7 @@ def test_native_calls_equal_casadi_external_to_the_bit(setup) -> None:
         ours = ours if isinstance(ours, tuple) else (ours,)
         theirs = theirs if isinstance(theirs, tuple) else (theirs,)
         assert len(ours) == len(theirs)
-        for a, b in zip(ours, theirs):
+        for a, b in zip(ours, theirs, strict=True):
             assert a.shape == b.shape and np.array_equal(a, np.asarray(b)), name
     with pytest.raises(SolverError, match="plant_substep: an argument of 3 values for an "
                                           r"input of shape \(12, 1\)"):

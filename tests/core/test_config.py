@@ -31,7 +31,8 @@ def test_vehicle_file_loads_with_units() -> None:
 
 def test_out_of_range_vehicle_value_is_named(tmp_path: Path) -> None:
     path = _edited(tmp_path, "vehicle.yaml", "mass_kg: 1310", "mass_kg: -3")
-    with pytest.raises(ConfigError, match=r"vehicle.yaml: body.mass_kg=-3 outside \[100.0, 5000.0\]"):
+    with pytest.raises(ConfigError,
+                       match=r"vehicle.yaml: body.mass_kg=-3 outside \[100.0, 5000.0\]"):
         load_vehicle(path)
 
 

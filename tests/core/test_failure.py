@@ -38,7 +38,8 @@ def _inputs(slip: float):
     return state, predicted, preview
 
 
-def test_failures_follow_the_last_plan_then_hold_then_count(setup_experiment, preview_controller_exp):
+def test_failures_follow_the_last_plan_then_hold_then_count(setup_experiment,
+                                                            preview_controller_exp):
     base = preview_controller_exp
     ctrl = TractionController(setup_experiment.vehicle, setup_experiment.controller, "preview",
                               ocp=base.ocp, solver=FlakySolver(base.solver, fail_on={2, 3}))
@@ -60,7 +61,8 @@ def test_failure_without_plan_holds_while_slipping_and_passes_otherwise(setup_ex
                                                                         preview_controller_exp):
     base = preview_controller_exp
     ctrl = TractionController(setup_experiment.vehicle, setup_experiment.controller, "preview",
-                              ocp=base.ocp, solver=FlakySolver(base.solver, fail_on=set(range(100))))
+                              ocp=base.ocp,
+                              solver=FlakySolver(base.solver, fail_on=set(range(100))))
     ctrl.reset()
     spinning = _inputs(slip=1.0)
     out = ctrl.step(*spinning, 212.0)

@@ -11,7 +11,8 @@ from traction_control.control.nmpc import make_model
 from traction_control.estimation.friction_estimator import FrictionEstimator
 from traction_control.estimation.state import VehicleState
 from traction_control.model.plant import Plant
-from traction_control.model.tire import full_mf_force, full_mf_peak_kappa, kappa_to_sigma, sigma_to_kappa
+from traction_control.model.tire import (full_mf_force, full_mf_peak_kappa, kappa_to_sigma,
+                                         sigma_to_kappa)
 from traction_control.sim.loop import PLANT_STEP_S
 from traction_control.sim.scenario import load_scenario
 from traction_control.sim.sensors import Sensors

@@ -124,7 +124,7 @@ def test_chain_rule_sensitivities_equal_the_stage_jacobians(model, method) -> No
         mu = rng.choice([0.3, 1.0])
         pv = np.array([mu, mu, 0.1, 0.1, 3300.0, 3300.0])
         uv = np.array([rng.uniform(0, 212), 0.0, 0.0])
-        for a, b in zip(exact(xv, uv, pv), chain(xv, uv, pv)):
+        for a, b in zip(exact(xv, uv, pv), chain(xv, uv, pv), strict=True):
             a, b = np.asarray(a), np.asarray(b)
             assert np.all(np.isfinite(b))
             assert np.allclose(a, b, rtol=1e-10, atol=1e-12 * max(1.0, np.max(np.abs(a))))

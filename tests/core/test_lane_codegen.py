@@ -73,7 +73,7 @@ def _check_against_scalar(library, fun: ca.Function, seed: int, compare) -> None
         inputs = [[rng.uniform(-3.0, 3.0, 3), rng.uniform(-3.0, 3.0, 1)] for _ in range(LANES)]
         lanes = _call_lanes(library, fun, inputs)
         for lane in range(LANES):
-            for out, value in zip(lanes, scalar(*inputs[lane])):
+            for out, value in zip(lanes, scalar(*inputs[lane]), strict=True):
                 compare(out[:, lane], np.ravel(value, order="F"))
 
 
@@ -120,7 +120,7 @@ def test_a_pipeline_on_lanes_equals_casadis_mx_composition(tmp_path, monkeypatch
     inputs = [[rng.uniform(0.5, 2.0, 2), rng.uniform(0.5, 2.0, 1)] for _ in range(LANES)]
     lanes = _call_lanes(library, composed, inputs)
     for lane in range(LANES):
-        for out, value in zip(lanes, scalar(*inputs[lane])):
+        for out, value in zip(lanes, scalar(*inputs[lane]), strict=True):
             np.testing.assert_array_equal(out[:, lane], np.ravel(value, order="F"))
     assert not np.allclose(lanes[0][:, 0], lanes[0][:, 1])  # the lanes hold different inputs
 
@@ -136,7 +136,8 @@ def test_a_pipeline_whose_sizes_disagree_is_refused() -> None:
 
 def test_an_unknown_lane_mode_is_refused(setup) -> None:
     ocp = TractionOcp(make_model(setup.vehicle, setup.controller), setup.controller)
-    with pytest.raises(SolverError, match=r"lanes=True: expected one of \('fast', 'exact', 'off'\)"):
+    with pytest.raises(SolverError,
+                       match=r"lanes=True: expected one of \('fast', 'exact', 'off'\)"):
         FastRtiSolver(ocp, lanes=True)  # type: ignore[arg-type]
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from traction_control.control.nmpc import make_model
-from traction_control.model.internal import P, U, X, dynamics, slip_ratio, tyre_forces
+from traction_control.model.internal import U, X, dynamics, slip_ratio, tyre_forces
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,8 @@ def test_slip_dynamics_15_equal_5_with_14(model) -> None:
         p = np.array([0.3, 0.8, 0.03, 0.1, 3300.0, 3500.0])
         f = _eval(model, x, u, p)
         forces = np.asarray(tyre_forces(ca.DM(x), ca.DM(p), model)[1]).ravel()
-        for side, (w, s) in enumerate(((X.omega_fl, X.slip_speed_fl), (X.omega_fr, X.slip_speed_fr))):
+        for side, (w, s) in enumerate(((X.omega_fl, X.slip_speed_fl),
+                                       (X.omega_fr, X.slip_speed_fr))):
             v_dot = 2.0 * forces[side] / model.mass  # (14)
             assert f[s] == pytest.approx(model.radius * f[w] - v_dot, rel=1e-12, abs=1e-9)
 

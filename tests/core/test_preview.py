@@ -30,7 +30,8 @@ def split_map():
 
 def test_preview_distances_and_mu_per_side(sampler, split_map) -> None:
     s0, v, delay = 0.5, 4.0, 0.02
-    prev = sampler.sample(split_map, s0, v, np.array([3500.0, 3400.0]), preview=True, dt_delay=delay)
+    prev = sampler.sample(split_map, s0, v, np.array([3500.0, 3400.0]), preview=True,
+                          dt_delay=delay)
     expected = s0 + v * TS * np.arange(N + 1) + v * delay  # (20) shifted by (21)
     assert np.allclose(prev.distances_m, expected)
     assert prev.dx_delay == pytest.approx(v * delay)

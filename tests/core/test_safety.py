@@ -32,7 +32,8 @@ def test_gate_bounds_every_candidate(candidate: float, t_driver: float) -> None:
 state_fields = st.tuples(*[value] * 13)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(fields=state_fields, x_phys=st.lists(value, min_size=5, max_size=5),
        mu=st.lists(value, min_size=2, max_size=2), sref=st.lists(value, min_size=2, max_size=2),
        t_driver=value, mu_scalar=st.one_of(st.floats(0.05, 1.5), anything))
@@ -65,10 +66,12 @@ def test_plausible_state_is_solved_and_bounded(preview_controller_exp) -> None:
     assert 0.0 <= cmd.torque_mod < 212.0  # low friction ahead: the torque is reduced
 
 
-finite = st.one_of(st.floats(min_value=-1e6, max_value=1e6), st.floats(min_value=-5.0, max_value=50.0))
+finite = st.one_of(st.floats(min_value=-1e6, max_value=1e6),
+                   st.floats(min_value=-5.0, max_value=50.0))
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(fields=st.tuples(*[finite] * 13), x_phys=st.lists(finite, min_size=5, max_size=5),
        t_driver=st.floats(min_value=-100.0, max_value=1e4), mu=st.floats(0.0, 1.5),
        sref=st.floats(0.0, 0.5))

@@ -299,7 +299,8 @@ def test_docker_files_build_the_workspace_and_run_every_node(repo: Path) -> None
     import yaml
     dockerfile = (repo / "docker/Dockerfile").read_text(encoding="utf-8")
     assert dockerfile.startswith("#") and "\nFROM ros:jazzy\n" in dockerfile
-    assert "colcon build" in dockerfile and 'CMD ["traction", "demo", "--out", "/out"]' in dockerfile
+    assert "colcon build" in dockerfile
+    assert 'CMD ["traction", "demo", "--out", "/out"]' in dockerfile
     for line in dockerfile.replace("\\\n", " ").splitlines():
         if line.startswith("COPY "):
             for source in line.split()[1:-1]:

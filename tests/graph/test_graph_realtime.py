@@ -134,7 +134,7 @@ def test_garbage_inputs_are_refused_counted_and_never_raise_torque_above_driver(
             session.start()
             session.wait_until(lambda s: s.step()[0] > 8, 20.0, "the run to be under way")
             sent = 0
-            for round_ in range(30):  # about 0.9 s of injection, every kind each round
+            for _ in range(30):  # about 0.9 s of injection, every kind each round
                 # stamps of the live samples, so that garbage competes with real data
                 live = probe.messages(topics.DRIVER_REQUEST)
                 stamp = live[-1].header.stamp if live else convert.stamp(0.0)

@@ -64,7 +64,8 @@ def test_colcon_installs_every_node_executable(colcon_install: Path, prefix: Pat
     executable = colcon_install / PACKAGE / "lib" / PACKAGE / name
     assert executable.is_file(), f"{executable} missing (setup.cfg install_scripts?)"
     assert executable.stat().st_mode & stat.S_IXUSR
-    assert executable.read_text(encoding="utf-8").splitlines()[0] == f"#!{prefix / 'bin' / 'python'}"
+    shebang = executable.read_text(encoding="utf-8").splitlines()[0]
+    assert shebang == f"#!{prefix / 'bin' / 'python'}"
     assert f"'console_scripts','{name}'" in executable.read_text(encoding="utf-8")
 
 

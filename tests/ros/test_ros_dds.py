@@ -40,7 +40,8 @@ def test_two_processes_exchange_torque_command_and_wheel_speeds(
     try:
         for name, arguments in commands.items():
             processes[name] = subprocess.Popen(
-                [str(venv_python), str(PEER), "--name", name, "--timeout", str(TIMEOUT), *arguments],
+                [str(venv_python), str(PEER), "--name", name, "--timeout", str(TIMEOUT),
+                 *arguments],
                 env=ros_env, cwd=PEER.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                 text=True)
             threading.Thread(target=_read_lines, args=(processes[name].stdout, name, lines),

@@ -12,7 +12,8 @@ from ros_msg_tools import from_data, message_class, sample_data, to_data
 from traction_msgs_spec import CONSTANTS, FIELDS
 
 MSG_DIR = Path(__file__).resolve().parents[2] / "msgs" / "traction_msgs" / "msg"
-_FIELD_LINE = re.compile(r"^(?P<type>[A-Za-z0-9_/]+(\[\])?)\s+(?P<name>[a-z][a-z0-9_]*)\s*(?P<rest>.*)$")
+_FIELD_LINE = re.compile(r"^(?P<type>[A-Za-z0-9_/]+(\[\])?)\s+"
+                         r"(?P<name>[a-z][a-z0-9_]*)\s*(?P<rest>.*)$")
 
 
 def test_every_msg_file_is_specified() -> None:
@@ -30,7 +31,8 @@ def test_fields_and_types(name: str) -> None:
 def test_constants(name: str) -> None:
     cls = message_class(f"traction_msgs/{name}")
     declared = {attr: getattr(cls, attr) for attr in dir(cls)
-                if attr.isupper() and not attr.startswith("_") and isinstance(getattr(cls, attr), int)}
+                if attr.isupper() and not attr.startswith("_")
+                and isinstance(getattr(cls, attr), int)}
     assert declared == CONSTANTS.get(name, {})
 
 

@@ -57,7 +57,8 @@ def compute_metrics(trace: Trace, solver_failures: int) -> dict[str, Any]:
         out["speed_at_step_kmh"] = float(trace["speed_mps"][step] * 3.6)
         out["mean_accel_low_mu_mps2"] = float(
             (trace["speed_mps"][-1] - trace["speed_mps"][step]) / (t[-1] - t[step]))
-        out["peak_wheel_speed_fr_low_mu_kmh"] = float(np.max(trace["wheel_speed_fr_mps"][step:]) * 3.6)
+        out["peak_wheel_speed_fr_low_mu_kmh"] = float(
+            np.max(trace["wheel_speed_fr_mps"][step:]) * 3.6)
         out["sigma_ref_fr_low_mu"] = float(np.mean(trace["sigma_ref_fr"][step:]))
     else:
         out["friction_step_time_s"] = math.nan

@@ -108,14 +108,15 @@ def plot_summary(rows: Sequence[Mapping[str, float | str]], path: Path) -> None:
     delays = sorted({float(r["delay_s"]) for r in rows})
     fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.5))
     styles = ["-", "--", "-.", ":"]
-    for ci, ctrl in enumerate(controllers):
+    for ctrl in controllers:
         for di, delay in enumerate(delays):
-            sel = sorted((r for r in rows if r["controller"] == ctrl and float(r["delay_s"]) == delay),
+            sel = sorted((r for r in rows
+                          if r["controller"] == ctrl and float(r["delay_s"]) == delay),
                          key=lambda r: float(r["tau_s"]))
             if not sel:
                 continue
             tau = np.array([float(r["tau_s"]) for r in sel]) * 1e3
-            for ax, key in zip(axes, ("peak_slip_fr", "rmse_slip_fr")):
+            for ax, key in zip(axes, ("peak_slip_fr", "rmse_slip_fr"), strict=True):
                 ax.plot(tau, [float(r[key]) for r in sel], styles[di % 4], marker="o",
                         color=COLORS[ctrl], label=f"{LABELS[ctrl]}, delay {delay * 1e3:.0f} ms")
     axes[0].set_ylabel("peak $\\sigma_{x,FR}$ [-]")

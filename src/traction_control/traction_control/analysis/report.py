@@ -38,7 +38,8 @@ def checks(results: Mapping[str, Mapping[str, Any]]) -> list[tuple[str, bool, st
     if v and n:
         out.append(("Pre-NMPC keeps traction: mean acceleration on low mu at least NMPC's",
                     v["mean_accel_low_mu_mps2"] >= n["mean_accel_low_mu_mps2"],
-                    f"{_f(v['mean_accel_low_mu_mps2'], 2)} >= {_f(n['mean_accel_low_mu_mps2'], 2)} m/s^2"))
+                    f"{_f(v['mean_accel_low_mu_mps2'], 2)} >= "
+                    f"{_f(n['mean_accel_low_mu_mps2'], 2)} m/s^2"))
     return out
 
 
@@ -48,7 +49,8 @@ def _explanations(results: Mapping[str, Mapping[str, Any]]) -> list[str]:
     if v and v["peak_slip_fr"] >= 0.05 and v["peak_slip_fr_mu"] > 0.5:
         lines.append(
             f"- The Pre-NMPC's largest slip over the whole run ({_f(v['peak_slip_fr'])}) is not on "
-            f"the low-friction boards but on dry tarmac at t = {_f(v['peak_slip_fr_time_s'], 2)} s, "
+            "the low-friction boards but on dry tarmac at t = "
+            f"{_f(v['peak_slip_fr_time_s'], 2)} s, "
             "during the full-torque launch, where every configuration slips alike and the dry "
             "reference (about 0.11) is far away: this vehicle's 212 N m through 8.16:1 uses about "
             "80 % of the front tyres' dry grip. The paper gives its peak (< 0.05) but no slip "
@@ -56,7 +58,8 @@ def _explanations(results: Mapping[str, Mapping[str, Any]]) -> list[str]:
             f"{_f(v['peak_slip_fr_low_mu'])}.")
     if p:
         lines.append(
-            f"- Passive: the front-right wheel reaches {_f(p['peak_wheel_speed_fr_low_mu_kmh'], 0)} "
+            "- Passive: the front-right wheel reaches "
+            f"{_f(p['peak_wheel_speed_fr_low_mu_kmh'], 0)} "
             "km/h on low friction (paper: about 80 km/h). The motor's constant-power region "
             "(61 kW above about 2750 rpm) makes the driver's torque fall as the wheels spin up, "
             "as in the paper's Fig. 3; the paper does not give its prototype's motor, gear or "
@@ -87,11 +90,12 @@ def write_step_mu_report(path: Path, by_preset: Mapping[str, Mapping[str, Mappin
     lines = ["# Step-mu experiment: our numbers next to the paper's", ""]
     if note:
         lines += [note, ""]
-    lines += ["The paper (Sec. 4.2, experiment, Table 1 'Exp.' settings) reports a peak front-right "
-              "slip ratio of 0.85 (passive), 0.70 (NMPC) and < 0.05 (Pre-NMPC).", ""]
+    lines += ["The paper (Sec. 4.2, experiment, Table 1 'Exp.' settings) reports a peak "
+              "front-right slip ratio of 0.85 (passive), 0.70 (NMPC) and < 0.05 (Pre-NMPC).", ""]
     for preset, results in by_preset.items():
         lines += [f"## Preset `{preset}`", "",
-                  "| configuration | peak sigma_FR (run) | peak sigma_FR (low mu) | RMSE sigma_FR | "
+                  "| configuration | peak sigma_FR (run) | peak sigma_FR (low mu) | "
+                  "RMSE sigma_FR | "
                   "mean accel. low mu [m/s^2] | distance [m] | solve median / max [ms] | "
                   "failures | paper peak |",
                   "|---|---|---|---|---|---|---|---|---|"]
@@ -100,7 +104,8 @@ def write_step_mu_report(path: Path, by_preset: Mapping[str, Mapping[str, Mappin
                 f"| {name} | {_f(m['peak_slip_fr'])} | {_f(m['peak_slip_fr_low_mu'])} | "
                 f"{_f(m['rmse_slip_fr'], 4)} | {_f(m['mean_accel_low_mu_mps2'], 2)} | "
                 f"{_f(m['distance_m'], 2)} | {_f(m['solve_ms_median'], 2)} / "
-                f"{_f(m['solve_ms_max'], 2)} | {m['solver_failures']} | {PAPER_TEXT.get(name, '-')} |")
+                f"{_f(m['solve_ms_max'], 2)} | {m['solver_failures']} | "
+                f"{PAPER_TEXT.get(name, '-')} |")
         lines += ["", "Checks:", ""]
         for statement, holds, numbers in checks(results):
             lines.append(f"- [{'x' if holds else ' '}] {statement}: {numbers}")

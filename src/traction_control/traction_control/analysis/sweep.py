@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -66,7 +67,8 @@ def run_case(case: Case, scenario_name: str, preset: str | None,
 
 def run_sweep(out_dir: Path, *, scenario_name: str = "step-mu", preset: str | None = None,
               solver: str | None = None, workers: int | None = None,
-              case_list: list[Case] | None = None, show_progress: bool = True) -> list[dict[str, Any]]:
+              case_list: list[Case] | None = None,
+              show_progress: bool = True) -> list[dict[str, Any]]:
     """Run the cases, write ``sweep.csv`` and the Fig. 5/6/7 plots into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     todo = case_list or cases()
@@ -110,11 +112,11 @@ def trend_checks(rows: list[dict[str, Any]]) -> list[tuple[str, bool, str]]:
     tau_max, d_max = max(taus), max(delays)
     nmpc_tau = [_value(rows, "nmpc", t, 0.0, "peak_slip_fr") for t in taus]
     out.append(("NMPC: peak slip grows with tau (no delay, Fig. 5)",
-                all(b > a for a, b in zip(nmpc_tau, nmpc_tau[1:])),
+                all(b > a for a, b in itertools.pairwise(nmpc_tau)),
                 " -> ".join(f"{v:.3f}" for v in nmpc_tau)))
     nmpc_d = [_value(rows, "nmpc", tau_max, d, "rmse_slip_fr") for d in delays]
     out.append((f"NMPC: RMSE grows with delay (tau = {tau_max * 1e3:.0f} ms, Fig. 7)",
-                all(b > a for a, b in zip(nmpc_d, nmpc_d[1:])),
+                all(b > a for a, b in itertools.pairwise(nmpc_d)),
                 " -> ".join(f"{v:.4f}" for v in nmpc_d)))
     comp = [_value(rows, "preview", tau_max, d, "rmse_slip_fr") for d in delays]
     spread = (max(comp) - min(comp)) / min(comp)
@@ -123,7 +125,8 @@ def trend_checks(rows: list[dict[str, Any]]) -> list[tuple[str, bool, str]]:
                 " / ".join(f"{v:.4f}" for v in comp) + f" (spread {100 * spread:.1f} %)"))
     nocomp = [_value(rows, "preview-nocomp", tau_max, d, "rmse_slip_fr") for d in delays]
     out.append(("Pre-NMPC without compensation: RMSE grows with delay (Fig. 6)",
-                all(b >= a for a, b in zip(nocomp, nocomp[1:])) and nocomp[-1] > 1.25 * nocomp[0],
+                all(b >= a for a, b in itertools.pairwise(nocomp))
+                and nocomp[-1] > 1.25 * nocomp[0],
                 " -> ".join(f"{v:.4f}" for v in nocomp)))
     better = all(_value(rows, "preview", t, d, "rmse_slip_fr")
                  <= _value(rows, "nmpc", t, d, "rmse_slip_fr") for t in taus for d in delays)

@@ -96,7 +96,7 @@ class Bag(abc.ABC):
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
         """The messages of ``topics`` (None: all), in the order they were received."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - a reader without open files has nothing to do
         """Release the files."""
 
     def __enter__(self) -> "Bag":

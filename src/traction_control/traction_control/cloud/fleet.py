@@ -10,9 +10,10 @@ in-process closed loop with the preview controller fed by a
    knows nothing ahead);
 2. it drives, estimating the friction at each front wheel
    (:mod:`traction_control.estimation.friction_estimator`);
-3. it uploads what its wheels felt (:class:`~traction_control.estimation.observations.ObservationBuilder`:
-   confident estimates per 0.25 m cell and side, carried back to where a spin began) as
-   acknowledged observations; the service fuses them into the map the next vehicle gets.
+3. it uploads what its wheels felt
+   (:class:`~traction_control.estimation.observations.ObservationBuilder`: confident
+   estimates per 0.25 m cell and side, carried back to where a spin began) as acknowledged
+   observations; the service fuses them into the map the next vehicle gets.
 
 The report plots the peak front-right slip per vehicle.
 """
@@ -20,7 +21,6 @@ The report plots the peak front-right slip per vehicle.
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import socket
@@ -36,7 +36,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from traction_control.analysis.metrics import compute_metrics, json_ready  # noqa: E402
+from traction_control.analysis.metrics import json_ready  # noqa: E402
 from traction_control.cloud.client import ClientSettings, FrictionCloudClient  # noqa: E402
 from traction_control.cloud.errors import CloudConnectionError  # noqa: E402
 from traction_control.cloud.signing import write_key_pair  # noqa: E402

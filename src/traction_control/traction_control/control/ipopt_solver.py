@@ -29,7 +29,8 @@ class IpoptSolver:
 
     name = "ipopt"
 
-    def __init__(self, ocp: TractionOcp, settings: SolverSettings, use_codegen: bool = True) -> None:
+    def __init__(self, ocp: TractionOcp, settings: SolverSettings,
+                 use_codegen: bool = True) -> None:
         self.ocp = ocp
         opts = {
             "print_time": False,
@@ -50,7 +51,8 @@ class IpoptSolver:
         self._solver = symbolic
         if cc is not None:
             name = f"traction_nlp_n{ocp.dims.n}"
-            library, self.origin = compiled_library(nlp_dependencies_source(symbolic, name), name, cc)
+            library, self.origin = compiled_library(nlp_dependencies_source(symbolic, name),
+                                                    name, cc)
             self._solver = ca.nlpsol("traction_ipopt", "ipopt", str(library), opts)
         self._lbg, self._ubg = ocp.constraint_bounds()
 

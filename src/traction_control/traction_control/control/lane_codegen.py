@@ -60,7 +60,8 @@ typedef double tc_lanes_t __attribute__((vector_size(32)));
 """
 _LANE_BY_LANE = """\
 #define TC_LANES_FN(f) TC_LANES_INLINE \\
-    tc_lanes_t tc_lanes_##f(tc_lanes_t x) { return (tc_lanes_t){f(x[0]), f(x[1]), f(x[2]), f(x[3])}; }
+    tc_lanes_t tc_lanes_##f(tc_lanes_t x) { \\
+        return (tc_lanes_t){f(x[0]), f(x[1]), f(x[2]), f(x[3])}; }
 """
 _VECTOR_MATH = """\
 #define TC_LANES_FN(f) __m256d _ZGVdN4v_##f(__m256d); TC_LANES_INLINE \\
@@ -70,7 +71,8 @@ _FUNCTIONS = """\
 TC_LANES_FN(sin)
 TC_LANES_FN(cos)
 TC_LANES_FN(atan)
-TC_LANES_INLINE tc_lanes_t tc_lanes_sqrt(tc_lanes_t x) { return (tc_lanes_t)_mm256_sqrt_pd((__m256d)x); }
+TC_LANES_INLINE tc_lanes_t tc_lanes_sqrt(tc_lanes_t x) {
+    return (tc_lanes_t)_mm256_sqrt_pd((__m256d)x); }
 """
 
 
@@ -194,7 +196,8 @@ def _body(fun: ca.Function, name: str, storage: str, mode: LaneMode) -> list[str
     if not fun.is_a("SXFunction"):
         fun = fun.expand()
     reciprocals = {} if mode.exact else _shared_denominators(fun)
-    slots = [f"    tc_lanes_t {', '.join(f'w{j}' for j in range(fun.sz_w()))};"] if fun.sz_w() else []
+    work = ", ".join(f"w{j}" for j in range(fun.sz_w()))
+    slots = [f"    tc_lanes_t {work};"] if fun.sz_w() else []
     count = len({number for number, _ in reciprocals.values()})
     if count:
         slots.append(f"    tc_lanes_t {', '.join(f'r{j}' for j in range(count))};")

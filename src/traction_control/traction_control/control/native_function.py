@@ -69,7 +69,7 @@ class NativeFunction:
         # column-major order is their order); only matrices are reordered
         self._vector_in = [min(shape) == 1 for shape in self._in_shapes]
         self._out_plan = [(buffer, shape, min(shape) == 1)
-                          for buffer, shape in zip(self._outputs, self._out_shapes)]
+                          for buffer, shape in zip(self._outputs, self._out_shapes, strict=True)]
         self._arg = (DOUBLE_P * n_arg)(*(double_pointer(b) for b in self._inputs))
         self._res = (DOUBLE_P * n_res)(*(double_pointer(b) for b in self._outputs))
         self._iw = (_CASADI_INT * n_iw)()
@@ -86,7 +86,7 @@ class NativeFunction:
             raise SolverError(f"{self.name}: {len(args)} arguments for {len(self._inputs)} "
                               "inputs")
         for buffer, shape, vector, value in zip(self._inputs, self._in_shapes, self._vector_in,
-                                                args):
+                                                args, strict=True):
             if vector and type(value) is float and buffer.size == 1:
                 buffer[0] = value
                 continue

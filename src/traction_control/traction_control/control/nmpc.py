@@ -34,7 +34,7 @@ from traction_control.control.rti_solver import RtiSolver
 from traction_control.errors import ConfigError
 from traction_control.estimation.state import VehicleState
 from traction_control.friction.preview import FrictionPreview, is_finite_preview
-from traction_control.model.internal import P, U, X, InternalModelParams, slip_ratio
+from traction_control.model.internal import P, U, InternalModelParams, slip_ratio
 from traction_control.params import VehicleParams
 
 
@@ -210,7 +210,8 @@ class TractionController:
         sp[:, P.fz_fr] = state.fz_fr
         return sp
 
-    def _initial_guess(self, x_in: np.ndarray, limit: float, stage_params: np.ndarray) -> np.ndarray:
+    def _initial_guess(self, x_in: np.ndarray, limit: float,
+                       stage_params: np.ndarray) -> np.ndarray:
         """Warm start: the previous plan's controls shifted by one step (the driver's
         torque when there is none), simulated from x_in (no gaps, see
         :meth:`TractionOcp.consistent_guess`). A solver that simulates the guess itself
@@ -252,7 +253,8 @@ class TractionController:
         self.solver.prepare_next(limit, params_next, xs_next,
                                  np.minimum(np.maximum(us_next[:, U.torque_mod], 0.0), limit))
 
-    def _fallback_torque(self, limit: float, state: VehicleState, preview: FrictionPreview) -> float:
+    def _fallback_torque(self, limit: float, state: VehicleState,
+                         preview: FrictionPreview) -> float:
         """Safe output after a failed solve (then clamped to [0, T_driver] by the gate).
 
         1. While the last successful plan still covers this instant (fewer than N steps

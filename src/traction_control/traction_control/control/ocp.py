@@ -142,8 +142,9 @@ class TractionOcp:
     def pack_params(self, x_in: np.ndarray, torque_driver: float,
                     stage_params: np.ndarray) -> np.ndarray:
         """Parameter vector from x_in (7), T_driver [N m] and stage parameters (N, 6)."""
+        stages = np.asarray(stage_params, float).reshape(self.dims.n, P.size)
         return np.concatenate([np.asarray(x_in, float).ravel(), [float(torque_driver)],
-                               np.asarray(stage_params, float).reshape(self.dims.n, P.size).ravel()])
+                               stages.ravel()])
 
     def bounds(self, x_in: np.ndarray, torque_driver: float) -> tuple[np.ndarray, np.ndarray]:
         """Simple bounds (lbw, ubw): x_0 = x_in, 0 <= T_mod <= T_driver, eps >= 0."""

@@ -100,7 +100,8 @@ class SolverSettings:
     qp_iter_max: int = bounded(1, 1000, "QP solver iterations at most (fast)")
     qp_tol: float = bounded(1e-14, 1e-1, "QP solver tolerance (fast)")
     qp_block_stages: int = bounded(1, 1000, "OCP stages per QP stage, partial condensing (fast)")
-    rti_torque_damping_s: float = bounded(0.0, 1e4, "proximal weight x T_s on the scaled torque step [s]")
+    rti_torque_damping_s: float = bounded(
+        0.0, 1e4, "proximal weight x T_s on the scaled torque step [s]")
     split_max_state_deviation: float = bounded(
         0.0, 1e9, "shift: largest |x_in - predicted x_0| / x_nominal for which the prepared "
         "QP is used [-]")

@@ -31,7 +31,8 @@ class SolveResult:
     feedback_s: float = 0.0
 
 
-def shift_trajectory(xs: np.ndarray, us: np.ndarray, x_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def shift_trajectory(xs: np.ndarray, us: np.ndarray,
+                     x_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Warm start: drop the first stage, repeat the last, and start at x_in.
 
     Args:

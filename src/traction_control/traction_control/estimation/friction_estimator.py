@@ -98,7 +98,8 @@ class FrictionEstimator:
                                             (state.fz_fr, state.slip_ratio_fr))):
             force = (t_wheel - m.inertia * self._domega[side]) / m.radius  # (5)
             mu_used = force / fz if fz > 0 else math.nan
-            jerk = abs(self._domega[side] - previous[side]) / dt * m.inertia / m.radius / max(fz, 1.0)
+            jerk = (abs(self._domega[side] - previous[side]) / dt * m.inertia / m.radius
+                    / max(fz, 1.0))
             mu, confidence = self._invert(mu_used, sigma, fz, omega[side] * m.radius, jerk)
             out.append(FrictionEstimate(state.time_s, state.position_m, mu_used, mu, confidence,
                                         sigma))
@@ -128,7 +129,8 @@ class FrictionEstimator:
             return math.nan, 0.0
         # sensitivity of the force coefficient to mu at this slip, relative to the peak
         dmu = 1e-3
-        peak = self.tire.pDx1 + self.tire.pDx2 * (fz - self.tire.nominal_load_n) / self.tire.nominal_load_n
+        nominal = self.tire.nominal_load_n
+        peak = self.tire.pDx1 + self.tire.pDx2 * (fz - nominal) / nominal
         sensitivity = float((self._coefficient(sigma, fz, mu + dmu)
                              - self._coefficient(sigma, fz, mu - dmu)) / (2 * dmu) / peak)
         speed_factor = min(1.0, (wheel_speed - self.min_speed_mps) / self.min_speed_mps + 0.5)

@@ -58,7 +58,8 @@ class ObservationBuilder:
         self.drop_mu = drop_mu
         self.onset_confidence = onset_confidence
         self.min_speed_mps = min_speed_mps
-        self._cells: dict[tuple[int, str], list[tuple[float, float]]] = collections.defaultdict(list)
+        self._cells: dict[tuple[int, str], list[tuple[float, float]]] = \
+            collections.defaultdict(list)
         self._onsets: list[list] = [[None], [None]]  # per side: (position, assumed mu) or None
         self._filled: dict[tuple[int, str], tuple[float, float]] = {}
 
@@ -82,7 +83,8 @@ class ObservationBuilder:
             if onset is not None:
                 if est.mu <= onset[1] - self.drop_mu:
                     for cell in range(self._cell(onset[0]), self._cell(est.position_m)):
-                        self._filled.setdefault((cell, SIDES[side]), (est.mu, self.onset_confidence))
+                        self._filled.setdefault((cell, SIDES[side]),
+                                                (est.mu, self.onset_confidence))
                 self._onsets[side][0] = None
 
     def _cell(self, position_m: float) -> int:

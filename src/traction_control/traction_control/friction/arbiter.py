@@ -110,7 +110,7 @@ class FrictionArbiter:
         """An on-board estimate per side; confident ones may contradict the map."""
         s = self.settings
         trusted = [c >= s.contradiction_confidence and math.isfinite(m)
-                   for m, c in zip(mu, confidence)]
+                   for m, c in zip(mu, confidence, strict=True)]
         if not any(trusted):
             return
         held = self._estimate[1].copy() if self._estimate else np.full(2, np.nan)

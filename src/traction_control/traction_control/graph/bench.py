@@ -8,7 +8,8 @@
   median of medians and of p99s, and the largest); the same with the four stack nodes
   composed in one ``traction_stack`` process;
 * realtime: the ``endurance-60s`` scenario (60 s, or ``realtime_s``) at the simulation
-  preset (200 Hz) in wall-clock mode; sensor-to-command latency median and p99, jitter and deadline misses;
+  preset (200 Hz) in wall-clock mode; sensor-to-command latency median and p99, jitter and
+  deadline misses;
   the same at the experiment preset (40 Hz, the paper's ECU rate) as ``realtime_experiment``;
 * low latency: the lockstep runs and the 200 Hz realtime run (five processes and composed)
   again with nmpc_controller holding a CPU wake-up latency limit of 0 us

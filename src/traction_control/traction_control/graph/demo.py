@@ -4,9 +4,10 @@ For each configuration a fresh graph (five node processes on an isolated domain)
 scenario; the plant's trace becomes ``DIR/<configuration>/{metrics.json, trace.csv, fig3.png}``
 exactly as ``traction sim`` writes them, plus the nodes' logs, parameters, final diagnostics,
 (realtime) per-tick timing and, by default, a bag of every topic (``DIR/<configuration>/bag``,
-rosbag2 with MCAP storage; ``traction report`` on it gives the same metrics). Then a comparison plot and ``DIR/report.md`` with the paper's
-numbers, and the graph's timing: realtime factor in lockstep; sensor-to-command latency,
-jitter and deadline misses in realtime.
+rosbag2 with MCAP storage; ``traction report`` on it gives the same metrics). Then a
+comparison plot and ``DIR/report.md`` with the paper's numbers, and the graph's timing:
+realtime factor in lockstep; sensor-to-command latency, jitter and deadline misses in
+realtime.
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@
 Isolation: a random ``ROS_DOMAIN_ID`` per session and ``ROS_AUTOMATIC_DISCOVERY_RANGE=
 LOCALHOST``, so runs on one machine (parallel tests, a user's own ROS graph) do not see each
 other; a Fast DDS profile (:mod:`.dds`) makes discovery quicker. The orchestrator's own
-process takes the same settings (it joins the domain to read /diagnostics). Leaving the ``with`` block, normally or by an exception or Ctrl-C, stops every node.
+process takes the same settings (it joins the domain to read /diagnostics). Leaving the
+``with`` block, normally or by an exception or Ctrl-C, stops every node.
 """
 
 from __future__ import annotations

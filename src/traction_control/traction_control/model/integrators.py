@@ -98,7 +98,7 @@ def _check_structure(jac: ca.SX) -> None:
             allowed.update({(r, X.torque), (r, omega_i), (r, slip_i)})
         allowed.update({(eint_i, omega_i), (eint_i, slip_i), (eint_i, X.torque)})
     sp = jac.sparsity()
-    present = set(zip(sp.get_triplet()[0], sp.get_triplet()[1]))
+    present = set(zip(sp.get_triplet()[0], sp.get_triplet()[1], strict=True))
     extra = present - allowed
     if extra:
         raise ConfigError(f"internal model Jacobian has couplings {sorted(extra)} that the "
@@ -118,7 +118,8 @@ def substep_count(ts: float, h: float) -> int:
     return steps
 
 
-def stage_function(m: InternalModelParams, ts: float, h: float, method: str = "ros2") -> ca.Function:
+def stage_function(m: InternalModelParams, ts: float, h: float,
+                   method: str = "ros2") -> ca.Function:
     """One control interval of length ``ts`` as ``round(ts / h)`` substeps (x, u, p) -> x+.
 
     Raises:

@@ -106,7 +106,8 @@ class SimplifiedMF:
     c0: float
     d0: float
 
-    def force_coefficient(self, sigma: Any, mu: Any, sin: Any = np.sin, atan: Any = np.arctan) -> Any:
+    def force_coefficient(self, sigma: Any, mu: Any, sin: Any = np.sin,
+                          atan: Any = np.arctan) -> Any:
         """mu_x,Fj of eq. (8) with B, D of eq. (11)-(12); works on floats, arrays, CasADi."""
         return self.d0 * mu * sin(self.c0 * atan(self.b0 / mu * sigma))
 
@@ -115,7 +116,8 @@ class SimplifiedMF:
         return math.tan(math.pi / (2.0 * self.c0)) * mu / self.b0
 
     @classmethod
-    def fit(cls, tire: Tire, fz: float, mus: tuple[float, ...] = (0.2, 0.3, 0.5, 0.75, 1.0)) -> "SimplifiedMF":
+    def fit(cls, tire: Tire, fz: float,
+            mus: tuple[float, ...] = (0.2, 0.3, 0.5, 0.75, 1.0)) -> "SimplifiedMF":
         """Least-squares fit of (8)-(12) to the full Magic Formula at load ``fz``.
 
         The paper's scaling B = B0 / mu is exact for the full formula in practical slip
@@ -137,9 +139,11 @@ class SimplifiedMF:
             grids.append(sigma)
             targets.append(force / np.max(force))
             levels.append(np.full(sigma.shape, mu))
-        sigma, target, mu_grid = np.concatenate(grids), np.concatenate(targets), np.concatenate(levels)
-        norm = np.concatenate([np.full(g.shape, np.max(full_mf_force(sigma_to_kappa(g), fz, m, tire)) / fz)
-                               for g, m in zip(grids, mus)])
+        sigma, target = np.concatenate(grids), np.concatenate(targets)
+        mu_grid = np.concatenate(levels)
+        norm = np.concatenate([
+            np.full(g.shape, np.max(full_mf_force(sigma_to_kappa(g), fz, m, tire)) / fz)
+            for g, m in zip(grids, mus, strict=True)])
         k0 = float(slip_stiffness(fz, tire)) / fz
 
         def residual(theta: np.ndarray) -> np.ndarray:

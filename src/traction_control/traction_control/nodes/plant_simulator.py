@@ -29,7 +29,6 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -73,8 +72,9 @@ class PlantSimulator(Node):
     """Simulates the vehicle for the stack: sensors and driver out, torque command in.
 
     Publishes /clock, /vehicle/wheel_speeds, /vehicle/imu, /powertrain/state (sensor QoS),
-    /driver/torque_request, /sim/ground_truth (for bags and reports); subscribes /powertrain/torque_command, and /vehicle/state and
-    /traction/friction_preview for the trace. Service ~/start (std_srvs/Trigger) starts the
+    /driver/torque_request, /sim/ground_truth (for bags and reports); subscribes
+    /powertrain/torque_command, and /vehicle/state and /traction/friction_preview for the
+    trace. Service ~/start (std_srvs/Trigger) starts the
     scenario. A non-finite or negative command is refused and counted; a command above the
     driver's current request is clamped to it and counted.
     """

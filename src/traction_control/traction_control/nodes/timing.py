@@ -94,7 +94,7 @@ class TimingStats:
                     for ns, _ in self.closed]
             start = self.first_published_s() if self._published else 0.0
             previous = math.nan
-            for (sample_ns, on_time), tick in zip(self.closed, sent):
+            for (sample_ns, on_time), tick in zip(self.closed, sent, strict=True):
                 latency = (math.nan if sample_ns is None   # stamp 0 is the first sample's
                            else self.latency_by_stamp.get(sample_ns, math.nan))
                 writer.writerow((f"{tick - start:.6f}", f"{(tick - previous) * 1e3:.3f}",

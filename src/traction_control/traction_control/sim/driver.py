@@ -30,7 +30,8 @@ class DriverProfile:
             return self.pedal
         return self.pedal * min(1.0, (time_s - self.start_s) / self.ramp_s)
 
-    def torque_request(self, time_s: float, motor_speed_radps: float, powertrain: Powertrain) -> float:
+    def torque_request(self, time_s: float, motor_speed_radps: float,
+                       powertrain: Powertrain) -> float:
         """T_m,F,driver [N m]: pedal times the motor torque available at this speed.
 
         The pedal map of the vehicle scales the motor's torque-speed envelope, so the

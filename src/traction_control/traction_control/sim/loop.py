@@ -62,7 +62,7 @@ def trace_values(plant: Plant, out: StackOutput, reference: ReferenceSlipMap) ->
 
 def trace_row(plant: Plant, out: StackOutput, reference: ReferenceSlipMap) -> dict[str, float]:
     """One trace row from the plant's truth and the stack's step, by column name."""
-    return dict(zip(COLUMNS, trace_values(plant, out, reference)))
+    return dict(zip(COLUMNS, trace_values(plant, out, reference), strict=True))
 
 
 def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, scenario: Scenario,

@@ -109,7 +109,7 @@ def parse_scenario(data: Any, name: str, where: str = "scenario") -> Scenario:
         raise ScenarioError(f"{where}: powertrain: unknown key(s) {bad}; expected "
                             f"{sorted(_POWERTRAIN_KEYS)}")
     ranges = {f.name: f.metadata["range"] for f in dataclasses.fields(Powertrain)}
-    for key, value in powertrain.items():
+    for key in powertrain:
         _number(powertrain, key, *ranges[key], f"{where}: powertrain")
     return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration,
                     initial_speed_mps=v0, seed=seed, driver=driver, road=road,

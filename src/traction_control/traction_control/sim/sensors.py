@@ -79,7 +79,8 @@ class Sensors:
         noise = self.rng.standard_normal(6) * self._noise_std
         omega = plant.omega + noise[:4]
         if s.wheel_speed.resolution_radps > 0.0:
-            omega = np.round(omega / s.wheel_speed.resolution_radps) * s.wheel_speed.resolution_radps
+            step = s.wheel_speed.resolution_radps
+            omega = np.round(omega / step) * step
         accel = out.accel_mps2 + s.accelerometer.bias_mps2 + noise[4]
         torque = out.motor_torque_nm + noise[5]
         return SensorSample(time_s=plant.time_s, omega=omega, accel_mps2=float(accel),

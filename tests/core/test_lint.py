@@ -1,0 +1,32 @@
+"""The sources, tests and setup scripts pass ruff with ``config/ruff.toml`` (pyflakes,
+pycodestyle and bugbear, lines up to 100 characters)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+CONFIG = REPO / "config" / "ruff.toml"
+
+
+def _ruff(*paths: Path | str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ruff", "check", "--config", str(CONFIG),
+                           "--no-cache", *map(str, paths)],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+
+
+def test_the_repository_passes_ruff() -> None:
+    done = _ruff("src", "tests", "msgs")
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_configuration_finds_what_it_is_meant_to(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.py"
+    bad.write_text("import os\n\nx = [1, 2]\ny = '" + "a" * 100 + "'\n"
+                   "for i, j in zip(x, x):\n    pass\n", encoding="utf-8")
+    done = _ruff(bad)
+    assert done.returncode == 1, done.stdout + done.stderr
+    for code in ("F401", "E501", "B905", "B007"):  # unused import, long line, zip, loop vars
+        assert code in done.stdout, (code, done.stdout)
