@@ -58,8 +58,8 @@ class ObservationBuilder:
         self.drop_mu = drop_mu
         self.onset_confidence = onset_confidence
         self.min_speed_mps = min_speed_mps
-        self._cells: dict[tuple[int, str], list[tuple[float, float]]] = \
-            collections.defaultdict(list)
+        self._cells: dict[tuple[int, str], list[tuple[float, float]]] = (
+            collections.defaultdict(list))
         self._onsets: list[list] = [[None], [None]]  # per side: (position, assumed mu) or None
         self._filled: dict[tuple[int, str], tuple[float, float]] = {}
 
