@@ -194,8 +194,7 @@ class Probe:
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("v2x_probe", context=self.context)
-        self._lock = threading.Lock()
-        self._arrived = threading.Condition(self._lock)
+        self._arrived = threading.Condition()  # guards received; notified on each message
         self.received: dict[str, list[tuple[float, Any]]] = defaultdict(list)
         reliable = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
         for topic, msg_type, profile in self.TOPICS:
@@ -228,7 +227,7 @@ class Probe:
 
     def timed(self, topic: str) -> list[tuple[float, Any]]:
         """(monotonic receipt time [s], message) on ``topic`` so far."""
-        with self._lock:
+        with self._arrived:
             return list(self.received[topic])
 
     def messages(self, topic: str) -> list[Any]:
