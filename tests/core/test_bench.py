@@ -106,6 +106,26 @@ def test_the_table_shows_the_runs_with_real_time_settings() -> None:
     assert goals["realtime.deadline_misses"]["measured"] == 100
 
 
+def test_the_table_shows_sched_fifo_alone_and_the_cpu_of_a_step() -> None:
+    bench = _bench(0.25, 100)
+    bench["realtime_fifo"] = dict(bench["realtime"], deadline_misses=40)
+    bench["closed_loop"].update(
+        lockstep_fifo_realtime_factor=2.05, lockstep_fifo_realtime_factors=[1.95, 2.05, 2.15],
+        lockstep_fifo_cpu_ms_per_step={"plant_simulator": 1.1, "state_estimator": 0.58,
+                                       "total": 1.68},
+        lockstep_fifo_cpus_busy=0.7)
+    bench["goals"] = check_goals(bench)
+    table = format_table(bench).splitlines()
+    fifo = "with every node at SCHED_FIFO 50, no limit"
+    assert (f"lockstep ROS graph {fifo}: 2.05x real time (median of 1.95, 2.05, 2.15); CPU "
+            "per step 1.68 ms (plant_simulator 1.10, state_estimator 0.58), 0.70 CPUs busy"
+            ) in table
+    assert any(line.startswith(f"realtime graph, simulation preset {fifo} (200 Hz)")
+               and "deadline misses 40 of 12000" in line for line in table)
+    goals = {g["goal"]: g for g in bench["goals"]}  # the goal stays on the machine as it comes
+    assert goals["closed_loop.lockstep_realtime_factor"]["measured"] == 0.5
+
+
 def test_the_table_shows_the_timer_floor() -> None:
     bench = _bench(0.25, 100)
     bench["timer_floor"] = {"period_ms": 5.0, "duration_s": 60.0, "wakeups": 12000,

@@ -254,6 +254,20 @@ def test_lockstep_runs_are_summarised_by_their_medians(monkeypatch: pytest.Monke
     assert out["realtime_factor"] == 1.2 and out["realtime_factors"] == [1.0, 1.5, 1.2]
     assert out["wall_time_s"] == pytest.approx(2.2 / 1.2)
     assert out["step_latency_ms"] == {"median": 2.5, "p99": 6.0, "max": 30.0}
+    assert "cpu_ms_per_step" not in out  # runs without CPU figures give none
+
+
+def test_the_cpu_of_a_step_is_the_runs_median_per_node_and_in_all() -> None:
+    def run(plant: float, stack: float, wall: float) -> dict:
+        return {"node_cpu_s": {"plant_simulator": plant, "traction_stack": stack},
+                "steps": 400, "wall_time_s": wall}
+    # per step: plant 1, 2, 1.5 ms; stack 2, 2, 4 ms; wall 4, 2, 5 ms
+    out = graph_bench.cpu_per_step([run(0.4, 0.8, 1.6), run(0.8, 0.8, 0.8),
+                                    run(0.6, 1.6, 2.0)])
+    assert out["cpu_ms_per_step"] == pytest.approx(
+        {"plant_simulator": 1.5, "traction_stack": 2.0, "total": 4.0})
+    assert out["cpus_busy"] == pytest.approx(1.1)  # median of 0.75, 2.0 and 1.1
+    assert graph_bench.cpu_per_step([run(0.4, 0.8, 1.6), {"steps": 400}]) == {}
 
 
 def test_topology_names_every_node_and_matches_are_consistent() -> None:

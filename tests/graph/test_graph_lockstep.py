@@ -74,7 +74,13 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
         graph = session.result()
         summary = session.summary()
         started = sorted(session.processes.processes)
+        cpu_s = session.node_cpu_s()
     assert started == (["plant_simulator", "traction_stack"] if composed else sorted(NODES))
+    # each process's CPU time over the run, read from /proc: every node worked on every step,
+    # and no process used more than both CPUs for the whole wall time
+    assert sorted(cpu_s) == started
+    for node, used in cpu_s.items():
+        assert 0.05 <= used <= 2.0 * wall_s + 0.02, (node, used, wall_s)
     # use_sim_time: the stack's nodes run on the plant's /clock, the plant on the wall clock
     for node in ("state_estimator", "friction_map_server", "state_predictor", "nmpc_controller"):
         assert 0.0 < max(stamps[node]) <= 3.0, (node, max(stamps[node]))

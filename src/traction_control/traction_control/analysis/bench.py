@@ -190,6 +190,14 @@ def _steal_at_misses(rt: dict[str, Any]) -> str:
             f"(on-time ticks: {100 * share:.1f} %)")
 
 
+def _cpu_per_step(cpu_ms: dict[str, float] | None, busy: float | None) -> str:
+    """'; CPU per step 4.62 ms (plant_simulator 1.10, ...), 1.68 CPUs busy' or ''."""
+    if not cpu_ms or busy is None:
+        return ""
+    nodes = ", ".join(f"{name} {ms:.2f}" for name, ms in cpu_ms.items() if name != "total")
+    return f"; CPU per step {cpu_ms['total']:.2f} ms ({nodes}), {busy:.2f} CPUs busy"
+
+
 def format_table(bench: dict[str, Any]) -> str:
     """A plain-text table of the benchmark."""
     lines = [f"{'preset':11s} {'solver':12s} {'step median':>11s} {'p99':>8s} {'max':>8s} "
@@ -217,12 +225,15 @@ def format_table(bench: dict[str, Any]) -> str:
                  + (f" (median of {', '.join(f'{f:.2f}' for f in each)})" if each else ""))
     low = f"with a {LOW_LATENCY_US} us CPU wake-up latency limit held by nmpc_controller"
     rt_settings = f"with that limit and every node at SCHED_FIFO {DEFAULT_PRIORITY}"
+    fifo = f"with every node at SCHED_FIFO {DEFAULT_PRIORITY}, no limit"
     for key, what in (("lockstep", "lockstep ROS graph"),
                       ("lockstep_composed", "lockstep ROS graph, stack composed in one process"),
                       ("lockstep_low_latency", f"lockstep ROS graph {low}"),
                       ("lockstep_composed_low_latency", f"lockstep, composed, {low}"),
                       ("lockstep_rt", f"lockstep ROS graph {rt_settings}"),
-                      ("lockstep_composed_rt", f"lockstep, composed, {rt_settings}")):
+                      ("lockstep_composed_rt", f"lockstep, composed, {rt_settings}"),
+                      ("lockstep_fifo", f"lockstep ROS graph {fifo}"),
+                      ("lockstep_composed_fifo", f"lockstep, composed, {fifo}")):
         if cl.get(f"{key}_refused"):
             lines.append(f"{what}: not measured ({cl[f'{key}_refused']})")
         elif cl.get(f"{key}_realtime_factor") is not None:
@@ -233,13 +244,16 @@ def format_table(bench: dict[str, Any]) -> str:
                             else "")
                          + ("" if not step else
                             f"; a step's chain median {step['median']:.2f} ms, p99 "
-                            f"{step['p99']:.2f} ms, max {step['max']:.1f} ms"))
+                            f"{step['p99']:.2f} ms, max {step['max']:.1f} ms")
+                         + _cpu_per_step(cl.get(f"{key}_cpu_ms_per_step"),
+                                         cl.get(f"{key}_cpus_busy")))
     for key, what in (("realtime", "simulation preset"), ("realtime_experiment",
                                                             "experiment preset"),
                       ("realtime_low_latency", f"simulation preset {low}"),
                       ("realtime_composed_low_latency", f"simulation preset, composed, {low}"),
                       ("realtime_rt", f"simulation preset {rt_settings}"),
-                      ("realtime_composed_rt", f"simulation preset, composed, {rt_settings}")):
+                      ("realtime_composed_rt", f"simulation preset, composed, {rt_settings}"),
+                      ("realtime_fifo", f"simulation preset {fifo}")):
         rt = bench.get(key)
         if rt and "refused" in rt:
             lines.append(f"realtime graph, {what}: not measured ({rt['refused']})")

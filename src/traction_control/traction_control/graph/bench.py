@@ -17,7 +17,12 @@
   where the request was refused, the entry says why instead of giving figures;
 * real-time settings: the same runs with every node's threads under SCHED_FIFO at
   priority 50 as well (``sched_fifo_priority``, :mod:`traction_control.sched_fifo`), as
-  ``*_rt``.
+  ``*_rt``; and under SCHED_FIFO 50 without the limit (the lockstep runs and the 200 Hz run
+  of five processes), as ``*_fifo``: the one of the two settings that burns no CPU.
+
+Each lockstep entry also says how much CPU a step costs (``*_cpu_ms_per_step``: per node
+process, all its threads, and in all, the runs' medians, from /proc in 10 ms ticks) and
+``*_cpus_busy``, that CPU time over the wall time: how many CPUs the graph kept busy.
 
 ``wakeup`` is what a sleep costs the next message here (:func:`wakeup_cost`);
 ``timer_floor`` how late a bare 200 Hz loop under the same real-time settings wakes up over
@@ -78,6 +83,9 @@ RUNS = (  # key in the result: timing mode, preset, composed stack, wake-up late
     ("lockstep_composed_rt", "lockstep", "simulation", True, LOW_LATENCY_US, DEFAULT_PRIORITY),
     ("realtime_rt", "realtime", "simulation", False, LOW_LATENCY_US, DEFAULT_PRIORITY),
     ("realtime_composed_rt", "realtime", "simulation", True, LOW_LATENCY_US, DEFAULT_PRIORITY),
+    ("lockstep_fifo", "lockstep", "simulation", False, None, DEFAULT_PRIORITY),
+    ("lockstep_composed_fifo", "lockstep", "simulation", True, None, DEFAULT_PRIORITY),
+    ("realtime_fifo", "realtime", "simulation", False, None, DEFAULT_PRIORITY),
 )
 
 
@@ -123,6 +131,8 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
             closed_loop[f"{key}_realtime_factor"] = runs[key].get("realtime_factor")
             closed_loop[f"{key}_realtime_factors"] = runs[key].get("realtime_factors")
             closed_loop[f"{key}_step_latency_ms"] = runs[key].get("step_latency_ms")
+            closed_loop[f"{key}_cpu_ms_per_step"] = runs[key].get("cpu_ms_per_step")
+            closed_loop[f"{key}_cpus_busy"] = runs[key].get("cpus_busy")
             if "refused" in runs[key]:
                 closed_loop[f"{key}_refused"] = runs[key]["refused"]
         else:
@@ -200,7 +210,25 @@ def _lockstep(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, A
             "median": float(np.median([r["latency_ms_p50"] for r in runs])),
             "p99": float(np.median([r["latency_ms_p99"] for r in runs])),
             "max": float(max(r["latency_ms_max"] for r in runs))}
+    out.update(cpu_per_step(runs))
     return out
+
+
+def cpu_per_step(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The CPU a lockstep step costs, from runs' ``node_cpu_s`` and ``steps``: per node and
+    in all (``total``), the runs' medians [ms] (``cpu_ms_per_step``), and that total over the
+    wall time of a step (``cpus_busy``); empty when a run has no figures."""
+    per_run = []
+    for r in runs:
+        cpu, steps, wall = r.get("node_cpu_s"), r.get("steps"), r.get("wall_time_s")
+        if not cpu or not steps or not wall:
+            return {}
+        ms = {name: 1e3 * used / steps for name, used in cpu.items()}
+        ms["total"] = sum(ms.values())
+        per_run.append((ms, ms["total"] / (1e3 * wall / steps)))
+    names = per_run[0][0].keys()
+    return {"cpu_ms_per_step": {n: float(np.median([ms[n] for ms, _ in per_run])) for n in names},
+            "cpus_busy": float(np.median([busy for _, busy in per_run]))}
 
 
 def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:

@@ -79,6 +79,7 @@ def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None
         result = session.result()
         summary = session.summary()
         added = after(session) if after is not None else {}
+        added["node_cpu_s"] = session.node_cpu_s()
     timing = {k: summary[k] for k in TIMING_KEYS if k in summary}
     return write_run(result, out_dir, extra={
         "preset": setup.controller.preset, "solver": setup.controller.solver.kind,

@@ -56,6 +56,17 @@ def _die_with_parent() -> None:  # runs in the child between fork and exec
         pass  # not Linux: the orchestrator's finally-block still stops the children
 
 
+def process_cpu_s(pid: int) -> float | None:
+    """User plus system CPU time of process ``pid`` and all its threads [s], from
+    /proc/PID/stat (in clock ticks, 10 ms here); None where it cannot be read."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as stream:
+            fields = stream.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # fields 14, 15
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 class NodeProcess:
     """One running node.
 
@@ -84,6 +95,11 @@ class NodeProcess:
     def running(self) -> bool:
         """True while the process has not exited."""
         return self.popen.poll() is None
+
+    def cpu_s(self) -> float | None:
+        """CPU time the node's process has used so far, user and system, all its threads
+        (those that ended included) [s]; None once it has exited or off Linux."""
+        return process_cpu_s(self.popen.pid) if self.running() else None
 
     def signal(self, sig: int) -> None:
         """Send ``sig`` to the node's process group (ignored once it is gone)."""
@@ -120,6 +136,15 @@ class ProcessGroup:
         process = NodeProcess(name, command, env, log_path)
         self.processes[name] = process
         return process
+
+    def cpu_s(self) -> dict[str, float]:
+        """:meth:`NodeProcess.cpu_s` of every node still running, by name [s]."""
+        out = {}
+        for name, process in self.processes.items():
+            used = process.cpu_s()
+            if used is not None:
+                out[name] = used
+        return out
 
     def check_alive(self) -> None:
         """Raise if a node has exited.

@@ -165,6 +165,8 @@ class GraphSession:
         self.monitor: GraphMonitor | None = None
         self.started_at = 0.0
         self.finished_at = 0.0
+        self._cpu_at_start: dict[str, float] = {}
+        self._cpu_at_finish: dict[str, float] = {}
         self._saved_env: dict[str, str | None] = {}
 
     def __enter__(self) -> "GraphSession":
@@ -217,6 +219,7 @@ class GraphSession:
         if self.spec.v2x:
             self.wait_until(_holds_v2x_map, self.spec.ready_timeout_s,
                             "friction_map_server to hold the V2X map and hear the link")
+        self._cpu_at_start = self.processes.cpu_s()
         self.monitor.start_plant()
         self.started_at = time.monotonic()
 
@@ -269,12 +272,19 @@ class GraphSession:
                 raise GraphError(f"no progress for {self.spec.stall_timeout_s:.0f} s at step "
                                  f"{done}/{total}; node messages: {self.monitor.messages}")
         self.finished_at = time.monotonic()
+        self._cpu_at_finish = self.processes.cpu_s()
         self.monitor.spin_for(0.6)  # the final status of every node (period 0.25 s)
         if self.spec.record:
             bag_recording.wait_recorded(self.monitor, self.step()[1])
         with open(self.out_dir / "diagnostics.json", "w", encoding="utf-8") as stream:
             json.dump({name: {"message": self.monitor.messages.get(name, ""), **values}
                        for name, values in sorted(self.monitor.status.items())}, stream, indent=2)
+
+    def node_cpu_s(self) -> dict[str, float]:
+        """CPU time each node process used from the start of the scenario until it was seen
+        finished, all threads, user and system, in /proc's 10 ms ticks [s]."""
+        return {name: self._cpu_at_finish[name] - start
+                for name, start in self._cpu_at_start.items() if name in self._cpu_at_finish}
 
     def summary(self) -> dict[str, Any]:
         """The plant's run.json."""
