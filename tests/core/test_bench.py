@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from traction_control.analysis.bench import GOALS, check_goals, format_table
+from tqdm import tqdm
+
+from traction_control.analysis.bench import (ENTRIES, GOALS, _SolverRuns, check_goals,
+                                             format_table, measure_interleaved)
+from traction_control.analysis.metrics import compute_metrics
+from traction_control.sim.experiment import run
+from traction_control.sim.scenario import load_scenario
 
 
 def _entry(median: float, peak: float, rmse: float) -> dict:
@@ -145,3 +151,22 @@ def test_the_table_names_the_machine() -> None:
                         "cpuidle_driver": None, "guest_halt_poll_ns": 0}
     assert "machine: X, 2 CPUs, Linux 6.1, virtual, halt polling 0 ns" in (
         format_table(bench).splitlines())
+
+
+def test_the_solvers_are_timed_one_seed_each_in_turn() -> None:
+    """Real runs of step-mu at the experiment preset (88 steps a seed): two entries, two
+    seeds each, alternating; the quality is seed 1's, as a run of its own gives it."""
+    entries = [_SolverRuns(name, "experiment", solver, preparation, qp, "preview")
+               for name, solver, preparation, qp in ENTRIES[:2]]
+    with tqdm(disable=True) as bar:
+        order = measure_interleaved(entries, 150, bar)
+    assert order == [("fast", 1), ("fast_rollout", 1), ("fast", 2), ("fast_rollout", 2)]
+    fast = entries[0].entry()
+    assert fast["runs"] == 2 and fast["step_ms"]["steps"] == 176
+    assert fast["prepare_ms"]["steps"] == fast["feedback_ms"]["steps"] == 176
+    assert "prepare_ms" in entries[1].entry()
+    setup = entries[0].setup
+    alone = run(setup, load_scenario("step-mu"), "preview")
+    assert fast["peak_slip_fr"] == compute_metrics(alone.trace, 0)["peak_slip_fr"]
+    with tqdm(disable=True) as bar:  # enough steps already: nothing more runs
+        assert measure_interleaved(entries, 150, bar) == []

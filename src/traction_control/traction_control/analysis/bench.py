@@ -7,8 +7,9 @@ Every figure in ``bench.json`` is measured in the same invocation on the same ma
   in the background, the default), of its rollout variant (linearised once x_in is
   known), of the same RTI with HPIPM as the QP solver and of the converged reference (IPOPT),
   median / p99 / max over at least ``min_steps`` control steps of the
-  step-mu scenario (repeated with further noise seeds until there are enough), their
-  ratio, and the control quality (peak and RMSE of the front-right slip, seed 1);
+  step-mu scenario (repeated with further noise seeds until there are enough; the four
+  solvers one seed each in turn, the order in ``order``), their ratio, and the control
+  quality (peak and RMSE of the front-right slip, seed 1);
 * the in-process closed loop's speed (simulated seconds per wall second; the median of
   ``INPROCESS_RUNS`` runs of step-mu, each in ``inprocess_realtime_factors``);
 * the lockstep and realtime ROS graph figures when the graph runner is installed
@@ -63,37 +64,65 @@ def _stats(values_s: list[float]) -> dict[str, float]:
             "max": float(np.max(ms)), "steps": int(ms.size)}
 
 
-def _solver_entry(preset: str, solver: str, preparation: str, qp_solver: str, min_steps: int,
-                  configuration: str, bar: tqdm) -> dict[str, Any]:
-    setup = Setup.load(preset=preset, solver=solver)
-    setup = dataclasses.replace(setup, controller=setup.controller.replace(
-        solver=dataclasses.replace(setup.controller.solver, preparation=preparation,
-                                   qp_solver=qp_solver)))
-    scenario = load_scenario("step-mu")
-    controller = TractionController(setup.vehicle, setup.controller, configuration)
-    log: list = []
-    quality: dict[str, Any] = {}
-    seed = 1
-    while True:
-        controller.solve_log = log
-        result = run(setup, dataclasses.replace(scenario, seed=seed), configuration,
-                     controller=controller)
-        if seed == 1:
-            quality = compute_metrics(result.trace, result.solver_failures)
+class _SolverRuns:
+    """One solver entry of the bench at one preset: its controller, and the step-mu runs
+    it has made so far (a new noise seed each), timed step by step."""
+
+    def __init__(self, name: str, preset: str, solver: str, preparation: str, qp_solver: str,
+                 configuration: str) -> None:
+        setup = Setup.load(preset=preset, solver=solver)
+        self.name, self.solver, self.configuration = name, solver, configuration
+        self.setup = dataclasses.replace(setup, controller=setup.controller.replace(
+            solver=dataclasses.replace(setup.controller.solver, preparation=preparation,
+                                       qp_solver=qp_solver)))
+        self.scenario = load_scenario("step-mu")
+        self.controller = TractionController(self.setup.vehicle, self.setup.controller,
+                                             configuration)
+        self.log: list = []
+        self.quality: dict[str, Any] = {}
+        self.seeds = 0
+
+    def run_seed(self, bar: tqdm) -> None:
+        """One more run of step-mu, with the next noise seed (seed 1 gives the quality)."""
+        self.seeds += 1
+        self.controller.solve_log = self.log
+        result = run(self.setup, dataclasses.replace(self.scenario, seed=self.seeds),
+                     self.configuration, controller=self.controller)
+        if self.seeds == 1:
+            self.quality = compute_metrics(result.trace, result.solver_failures)
         bar.update(len(result.trace))
-        if len(log) >= min_steps:
-            break
-        seed += 1
-    entry = {"step_ms": _stats([r.solve_time_s for r in log]),
-             "peak_slip_fr": quality["peak_slip_fr"], "rmse_slip_fr": quality["rmse_slip_fr"],
-             "peak_slip_fr_low_mu": quality["peak_slip_fr_low_mu"],
-             "solver_failures": int(sum(not r.success for r in log)), "runs": seed}
-    if solver == "fast":
-        entry["prepare_ms"] = _stats([r.prepare_s for r in log])
-        entry["feedback_ms"] = _stats([r.feedback_s for r in log])
-        entry["stage_lanes"] = controller.solver.lanes  # 4: linearised on AVX2 lanes
-        entry["stage_lane_mode"] = controller.solver.lane_mode
-    return entry
+
+    def entry(self) -> dict[str, Any]:
+        """The entry of ``bench.json``."""
+        log, quality = self.log, self.quality
+        entry = {"step_ms": _stats([r.solve_time_s for r in log]),
+                 "peak_slip_fr": quality["peak_slip_fr"], "rmse_slip_fr": quality["rmse_slip_fr"],
+                 "peak_slip_fr_low_mu": quality["peak_slip_fr_low_mu"],
+                 "solver_failures": int(sum(not r.success for r in log)), "runs": self.seeds}
+        if self.solver == "fast":
+            entry["prepare_ms"] = _stats([r.prepare_s for r in log])
+            entry["feedback_ms"] = _stats([r.feedback_s for r in log])
+            entry["stage_lanes"] = self.controller.solver.lanes  # 4: on AVX2 lanes
+            entry["stage_lane_mode"] = self.controller.solver.lane_mode
+        return entry
+
+
+def measure_interleaved(entries: list[_SolverRuns], min_steps: int,
+                        bar: tqdm) -> list[tuple[str, int]]:
+    """Run every entry one seed at a time, in turn, until each has ``min_steps`` timed steps;
+    returns the (name, seed) of each run in the order they ran.
+
+    In turn, so that the fast solvers' steps and the reference's are timed over the same
+    stretch of wall time: this machine's speed drifts by up to 1.8x within the hour (the
+    fast step's median over 1000 steps 0.098-0.186 ms in bench runs of the same code),
+    and a ratio of two medians timed minutes apart carries that drift.
+    """
+    order = []
+    while pending := [e for e in entries if len(e.log) < min_steps]:
+        for e in pending:
+            e.run_seed(bar)
+            order.append((e.name, e.seeds))
+    return order
 
 
 def _inprocess_speed(configuration: str) -> dict[str, float]:
@@ -149,14 +178,14 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
     out_dir.mkdir(parents=True, exist_ok=True)
     bench: dict[str, Any] = {"configuration": configuration, "scenario": "step-mu",
                              "machine": describe_machine()}
-    plan = [(p, name, s, prep, qp) for p in ("experiment", "simulation")
-            for name, s, prep, qp in ENTRIES]
-    with tqdm(total=len(plan) * min_steps, desc="bench", unit="step",
+    with tqdm(total=2 * len(ENTRIES) * min_steps, desc="bench", unit="step",
               disable=not show_progress) as bar:
-        for preset, name, solver, preparation, qp_solver in plan:
-            bar.set_postfix_str(f"{preset} {name}")
-            bench.setdefault(preset, {})[name] = _solver_entry(
-                preset, solver, preparation, qp_solver, min_steps, configuration, bar)
+        for preset in ("experiment", "simulation"):
+            bar.set_postfix_str(f"{preset} preset, the solvers in turn")
+            entries = [_SolverRuns(name, preset, solver, preparation, qp_solver, configuration)
+                       for name, solver, preparation, qp_solver in ENTRIES]
+            bench[preset] = {"order": measure_interleaved(entries, min_steps, bar)}
+            bench[preset].update({e.name: e.entry() for e in entries})
     for preset in ("experiment", "simulation"):
         b = bench[preset]
         b["speedup_median"] = b["reference"]["step_ms"]["median"] / b["fast"]["step_ms"]["median"]
