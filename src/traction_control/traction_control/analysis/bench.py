@@ -45,7 +45,9 @@ ENTRIES = (  # name in bench.json: solver kind, preparation, QP solver of the fa
     ("fast_hpipm", "fast", "shift", "hpipm"),
     ("reference", "ipopt", "shift", "condensed"),
 )
-INPROCESS_RUNS = 5  # one run is 0.12-0.17 s of wall time: its speed varies 1.5x run to run
+INPROCESS_RUNS = 15  # one run is 0.1-0.17 s of wall time: its speed varies up to 1.8x run to
+# run, in slow stretches of a second or so (13.5-24.3x within 15 runs here); five runs, 0.5 s,
+# could fall in one of them whole
 GOALS = {
     "simulation.fast.step_ms.median": ("<=", 0.3),
     "simulation.fast.step_ms.p99": ("<=", 1.0),
