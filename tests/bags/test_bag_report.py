@@ -49,8 +49,9 @@ def test_traction_demo_records_a_bag_per_configuration_next_to_its_report(
     assert report.returncode == 0, report.stderr
     metrics = json.loads((tmp_path / "from-bag" / "metrics.json").read_text())
     expected = json.loads((tmp_path / "passive" / "metrics.json").read_text())
-    # the plant's wall clock (the run's speed, each step's chain): not in a bag
-    timing = {"realtime_factor", "wall_time_s", *LOCKSTEP_TIMING_KEYS}
+    # the plant's wall clock (the run's speed, each step's chain) and the node processes'
+    # CPU time: not in a bag
+    timing = {"realtime_factor", "wall_time_s", "node_cpu_s", *LOCKSTEP_TIMING_KEYS}
     assert set(expected) - set(metrics) == timing
     for key in set(expected) - timing - NOT_IN_BAG:
         assert metrics[key] == expected[key], key
