@@ -156,15 +156,17 @@ def test_the_table_names_the_machine() -> None:
 def test_the_solvers_are_timed_one_seed_each_in_turn() -> None:
     """Real runs of step-mu at the experiment preset (88 steps a seed): two entries, two
     seeds each, alternating; the quality is seed 1's, as a run of its own gives it."""
-    entries = [_SolverRuns(name, "experiment", solver, preparation, qp, "preview")
-               for name, solver, preparation, qp in ENTRIES[:2]]
+    entries = [_SolverRuns("experiment", "preview", *row) for row in ENTRIES[:2]]
     with tqdm(disable=True) as bar:
         order = measure_interleaved(entries, 150, bar)
-    assert order == [("fast", 1), ("fast_rollout", 1), ("fast", 2), ("fast_rollout", 2)]
+    assert order == [("fast", 1), ("fast_in_caller", 1), ("fast", 2), ("fast_in_caller", 2)]
     fast = entries[0].entry()
     assert fast["runs"] == 2 and fast["step_ms"]["steps"] == 176
     assert fast["prepare_ms"]["steps"] == fast["feedback_ms"]["steps"] == 176
     assert "prepare_ms" in entries[1].entry()
+    # the same solver, its preparation in the worker thread or in the caller's
+    assert [e.setup.controller.solver.background_preparation for e in entries] == [True, False]
+    assert entries[1].entry()["peak_slip_fr"] == fast["peak_slip_fr"]
     setup = entries[0].setup
     alone = run(setup, load_scenario("step-mu"), "preview")
     assert fast["peak_slip_fr"] == compute_metrics(alone.trace, 0)["peak_slip_fr"]

@@ -4,12 +4,14 @@ Every figure in ``bench.json`` is measured in the same invocation on the same ma
 
 * per preset (``experiment`` N=10, ``simulation`` N=50): the step time of the fast RTI
   (preparation, feedback, their sum; condensed QP; the classic split with its preparation
-  in the background, the default), of its rollout variant (linearised once x_in is
-  known), of the same RTI with HPIPM as the QP solver and of the converged reference (IPOPT),
-  median / p99 / max over at least ``min_steps`` control steps of the
-  step-mu scenario (repeated with further noise seeds until there are enough; the four
-  solvers one seed each in turn, the order in ``order``), their ratio, and the control
-  quality (peak and RMSE of the front-right slip, seed 1);
+  in the background, the default), of the same with its preparation in the caller's
+  thread (``fast_in_caller``: one CPU, where the default hands work to the other), of its
+  rollout variant (linearised once x_in is known), of the same RTI with HPIPM as the QP
+  solver and of the converged reference (IPOPT), median / p99 / max over at least
+  ``min_steps`` control steps of the step-mu scenario (repeated with further noise seeds
+  until there are enough; the solvers one seed each in turn, the order in ``order``), the
+  ratio of the default's to the reference's, and the control quality (peak and RMSE of the
+  front-right slip, seed 1);
 * the in-process closed loop's speed (simulated seconds per wall second; the median of
   ``INPROCESS_RUNS`` runs of step-mu, each in ``inprocess_realtime_factors``);
 * the lockstep and realtime ROS graph figures when the graph runner is installed
@@ -39,11 +41,13 @@ from traction_control.sched_fifo import DEFAULT_PRIORITY
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
 
-ENTRIES = (  # name in bench.json: solver kind, preparation, QP solver of the fast RTI
-    ("fast", "fast", "shift", "condensed"),
-    ("fast_rollout", "fast", "rollout", "condensed"),
-    ("fast_hpipm", "fast", "shift", "hpipm"),
-    ("reference", "ipopt", "shift", "condensed"),
+ENTRIES = (  # name in bench.json: solver kind, preparation, QP solver of the fast RTI,
+    # background preparation (the shift's, in the C step's worker thread)
+    ("fast", "fast", "shift", "condensed", True),
+    ("fast_in_caller", "fast", "shift", "condensed", False),
+    ("fast_rollout", "fast", "rollout", "condensed", True),
+    ("fast_hpipm", "fast", "shift", "hpipm", True),
+    ("reference", "ipopt", "shift", "condensed", True),
 )
 INPROCESS_RUNS = 15  # one run is 0.1-0.17 s of wall time: its speed varies up to 1.8x run to
 # run, in slow stretches of a second or so (13.5-24.3x within 15 runs here); five runs, 0.5 s,
@@ -70,13 +74,14 @@ class _SolverRuns:
     """One solver entry of the bench at one preset: its controller, and the step-mu runs
     it has made so far (a new noise seed each), timed step by step."""
 
-    def __init__(self, name: str, preset: str, solver: str, preparation: str, qp_solver: str,
-                 configuration: str) -> None:
+    def __init__(self, preset: str, configuration: str, name: str, solver: str,
+                 preparation: str, qp_solver: str, background: bool) -> None:
         setup = Setup.load(preset=preset, solver=solver)
         self.name, self.solver, self.configuration = name, solver, configuration
         self.setup = dataclasses.replace(setup, controller=setup.controller.replace(
             solver=dataclasses.replace(setup.controller.solver, preparation=preparation,
-                                       qp_solver=qp_solver)))
+                                       qp_solver=qp_solver,
+                                       background_preparation=background)))
         self.scenario = load_scenario("step-mu")
         self.controller = TractionController(self.setup.vehicle, self.setup.controller,
                                              configuration)
@@ -184,8 +189,7 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
               disable=not show_progress) as bar:
         for preset in ("experiment", "simulation"):
             bar.set_postfix_str(f"{preset} preset, the solvers in turn")
-            entries = [_SolverRuns(name, preset, solver, preparation, qp_solver, configuration)
-                       for name, solver, preparation, qp_solver in ENTRIES]
+            entries = [_SolverRuns(preset, configuration, *row) for row in ENTRIES]
             bench[preset] = {"order": measure_interleaved(entries, min_steps, bar)}
             bench[preset].update({e.name: e.entry() for e in entries})
     for preset in ("experiment", "simulation"):
@@ -231,7 +235,7 @@ def _cpu_per_step(cpu_ms: dict[str, float] | None, busy: float | None) -> str:
 
 def format_table(bench: dict[str, Any]) -> str:
     """A plain-text table of the benchmark."""
-    lines = [f"{'preset':11s} {'solver':12s} {'step median':>11s} {'p99':>8s} {'max':>8s} "
+    lines = [f"{'preset':11s} {'solver':14s} {'step median':>11s} {'p99':>8s} {'max':>8s} "
              f"{'prep med':>9s} {'fb med':>8s} {'peak':>7s} {'rmse':>8s} {'fail':>5s}"]
     for preset in ("experiment", "simulation"):
         for name in (entry[0] for entry in ENTRIES):
@@ -241,7 +245,7 @@ def format_table(bench: dict[str, Any]) -> str:
             prep = e.get("prepare_ms", {}).get("median")
             fb = e.get("feedback_ms", {}).get("median")
             lines.append(
-                f"{preset:11s} {name:12s} {e['step_ms']['median']:9.3f}ms "
+                f"{preset:11s} {name:14s} {e['step_ms']['median']:9.3f}ms "
                 f"{e['step_ms']['p99']:6.3f}ms {e['step_ms']['max']:6.2f}ms "
                 f"{'' if prep is None else f'{prep:7.3f}ms':>9s} "
                 f"{'' if fb is None else f'{fb:6.3f}ms':>8s} {e['peak_slip_fr']:7.4f} "
