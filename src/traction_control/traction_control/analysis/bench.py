@@ -120,9 +120,9 @@ def measure_interleaved(entries: list[_SolverRuns], min_steps: int,
     returns the (name, seed) of each run in the order they ran.
 
     In turn, so that the fast solvers' steps and the reference's are timed over the same
-    stretch of wall time: this machine's speed drifts by up to 1.8x within the hour (the
-    fast step's median over 1000 steps 0.098-0.186 ms in bench runs of the same code),
-    and a ratio of two medians timed minutes apart carries that drift.
+    stretch of wall time: on this machine the fast step's median over 1000 steps moved
+    0.102-0.186 ms within the hour in alternated bench runs of the same code, and a ratio
+    of two medians timed minutes apart carries that drift.
     """
     order = []
     while pending := [e for e in entries if len(e.log) < min_steps]:
