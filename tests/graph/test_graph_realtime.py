@@ -170,6 +170,11 @@ def test_garbage_inputs_are_refused_counted_and_never_raise_torque_above_driver(
     assert np.all(np.isfinite(trace["torque_mod_nm"][np.isfinite(trace["torque_driver_nm"])]))
 
 
+def _reverted_since(plant: dict[str, str], since_s: float) -> bool:
+    """The plant's status reports a revert to the driver's torque after ``since_s``."""
+    return float(plant.get("reverted_at_monotonic_s", "-inf")) > since_s
+
+
 def test_killing_the_controller_makes_the_plant_revert_within_its_timeout(tmp_path: Path) -> None:
     timeout_s = 0.05
     spec = GraphSpec("nmpc", mode="realtime", preset=PRESET,
@@ -182,7 +187,9 @@ def test_killing_the_controller_makes_the_plant_revert_within_its_timeout(tmp_pa
         assert plant["torque_source"] == "controller"
         killed_at = time.monotonic()
         controller = session.processes.kill("nmpc_controller", signal.SIGKILL)
-        session.wait_until(lambda s: "reverted_at_monotonic_s" in s.monitor.plant(), 5.0,
+        # a revert after the kill: under load a late command can make the plant revert
+        # before it, and the report keeps the last revert's time (the same monotonic clock)
+        session.wait_until(lambda s: _reverted_since(s.monitor.plant(), killed_at), 5.0,
                            "the plant to report reverting to the driver's torque")
         reverted_at = float(session.monitor.plant()["reverted_at_monotonic_s"])
         assert session.monitor.plant()["torque_source"] == "driver"
