@@ -88,6 +88,10 @@ RUNS = (  # key in the result: timing mode, preset, composed stack, wake-up late
     ("realtime_fifo", "realtime", "simulation", False, None, DEFAULT_PRIORITY),
 )
 
+LOCKSTEP_FIELDS = ("realtime_factor", "realtime_factors", "step_latency_ms", "cpu_ms_per_step",
+                   "cpus_busy")
+"""What each lockstep entry gives ``closed_loop``, as ``<key>_<field>``."""
+
 
 def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
                 work_dir: Path | None = None) -> dict[str, Any]:
@@ -128,11 +132,8 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
                            "timer_floor": measure_in_child(realtime_s)}
     for key, mode, preset, _, _, _ in RUNS:
         if mode == "lockstep":
-            closed_loop[f"{key}_realtime_factor"] = runs[key].get("realtime_factor")
-            closed_loop[f"{key}_realtime_factors"] = runs[key].get("realtime_factors")
-            closed_loop[f"{key}_step_latency_ms"] = runs[key].get("step_latency_ms")
-            closed_loop[f"{key}_cpu_ms_per_step"] = runs[key].get("cpu_ms_per_step")
-            closed_loop[f"{key}_cpus_busy"] = runs[key].get("cpus_busy")
+            for field in LOCKSTEP_FIELDS:
+                closed_loop[f"{key}_{field}"] = runs[key].get(field)
             if "refused" in runs[key]:
                 closed_loop[f"{key}_refused"] = runs[key]["refused"]
         else:

@@ -139,12 +139,8 @@ class ProcessGroup:
 
     def cpu_s(self) -> dict[str, float]:
         """:meth:`NodeProcess.cpu_s` of every node still running, by name [s]."""
-        out = {}
-        for name, process in self.processes.items():
-            used = process.cpu_s()
-            if used is not None:
-                out[name] = used
-        return out
+        return {name: used for name, process in self.processes.items()
+                if (used := process.cpu_s()) is not None}
 
     def check_alive(self) -> None:
         """Raise if a node has exited.
