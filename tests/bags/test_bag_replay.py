@@ -4,7 +4,6 @@ replayed into a fresh controller (lockstep, same configuration), give the record
 from __future__ import annotations
 
 import json
-import secrets
 import subprocess
 import threading
 import time
@@ -20,6 +19,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from traction_control.bags.messages import message_class
 from traction_control.bags.reader import open_bag
+from traction_control.graph.domains import DomainLease
 from traction_control.graph.session import isolated_environment
 from traction_control.nodes import topics
 
@@ -128,15 +128,15 @@ def test_replay_publishes_every_message_and_clock_with_the_recorded_timing(
         recorded = [m.data for m in bag.messages([topics.TORQUE_COMMAND])]
         clock_span_s = (max(m.timestamp_ns for m in bag.messages([topics.CLOCK]))
                         - min(m.timestamp_ns for m in bag.messages([topics.CLOCK]))) / 1e9
-    domain_id = 1 + secrets.randbelow(101)
-    listener = _Listener(domain_id, bag_topics)
-    try:
-        done = _traction(venv_bin, "replay", str(recorded_run.bag), "--rate", "2",
-                         "--delay", "3", "--topics", *bag_topics,
-                         env=isolated_environment(domain_id), timeout=120)
-        time.sleep(0.5)
-    finally:
-        listener.close()
+    with DomainLease() as lease:
+        listener = _Listener(lease.domain_id, bag_topics)
+        try:
+            done = _traction(venv_bin, "replay", str(recorded_run.bag), "--rate", "2",
+                             "--delay", "3", "--topics", *bag_topics,
+                             env=isolated_environment(lease.domain_id), timeout=120)
+            time.sleep(0.5)
+        finally:
+            listener.close()
     assert done.returncode == 0, done.stderr
     assert f"replayed {in_bag} messages" in done.stdout  # every message of the bag went out
     assert ", 3 s of it the wait for subscribers" in done.stdout  # the wall time says so

@@ -8,10 +8,10 @@ traction_control.graph.session), so these tests do not see other ROS graphs on t
 from __future__ import annotations
 
 import os
-import secrets
 import sys
 import warnings
 from pathlib import Path
+from typing import Iterator
 
 import pytest
 
@@ -46,10 +46,12 @@ def node_executables() -> Path:
 
 
 @pytest.fixture
-def isolated_env() -> dict[str, str]:
+def isolated_env() -> Iterator[dict[str, str]]:
     """Environment for a single node process: its own domain, loopback discovery."""
+    from traction_control.graph.domains import DomainLease
     from traction_control.graph.session import isolated_environment
-    return isolated_environment(1 + secrets.randbelow(101))
+    with DomainLease() as lease:
+        yield isolated_environment(lease.domain_id)
 
 
 @pytest.fixture

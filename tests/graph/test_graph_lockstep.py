@@ -9,6 +9,7 @@ plant's time is taken to the nanosecond, as a stamp carries it).
 from __future__ import annotations
 
 import json
+import signal
 import math
 import time
 from pathlib import Path
@@ -144,3 +145,32 @@ def test_a_plant_stopped_before_the_end_writes_the_steps_it_ran(tmp_path: Path) 
         if column != "solve_ms":
             np.testing.assert_array_equal(trace[column][:done], reference[column][:done],
                                           err_msg=column)
+
+
+def _controller_count(session: GraphSession, key: str) -> int:
+    return int(session.monitor.status.get("nmpc_controller", {}).get(key, "0"))
+
+
+def test_a_controller_whose_inputs_went_stale_steps_again_once_they_come_back(
+        tmp_path: Path) -> None:
+    """The predictor stopped (SIGSTOP) for a while: the plant waits ``lockstep_wait_s`` for
+    each command, the controller's inputs go stale and it passes the driver's torque through;
+    once the predictor runs again (SIGCONT), the controller steps the NMPC again."""
+    spec = GraphSpec("preview", mode="lockstep", scenario="endurance-60s", preset="simulation",
+                     overrides={"plant_simulator": {"lockstep_wait_s": 0.1}})
+    with GraphSession(spec, tmp_path) as session:
+        predictor = session.processes.processes["state_predictor"]
+        session.wait_ready()
+        session.start()
+        session.wait_until(lambda s: s.step()[0] > 100, 60.0, "100 lockstep steps")
+        assert _controller_count(session, "mode passthrough") == 0
+        predictor.signal(signal.SIGSTOP)
+        try:
+            session.wait_until(lambda s: _controller_count(s, "mode passthrough") > 20, 30.0,
+                               "the controller to pass the driver's torque through")
+        finally:
+            predictor.signal(signal.SIGCONT)
+        stepped = _controller_count(session, "mode preview")
+        session.wait_until(lambda s: _controller_count(s, "mode preview") > stepped + 100, 30.0,
+                           "the controller to step the NMPC again")
+        assert session.monitor.status["nmpc_controller"]["stale"] == ""

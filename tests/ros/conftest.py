@@ -7,10 +7,10 @@ These tests need the project venv made by ``make setup`` and run with its Python
 from __future__ import annotations
 
 import os
-import secrets
 import sys
 import warnings
 from pathlib import Path
+from typing import Iterator
 
 import pytest
 
@@ -21,6 +21,8 @@ import pytest
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
     import rosidl_generator_py  # noqa: F401
+
+from traction_control.graph.domains import DomainLease  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -48,13 +50,14 @@ def venv_python(prefix: Path) -> Path:
 
 
 @pytest.fixture
-def ros_env() -> dict[str, str]:
+def ros_env() -> Iterator[dict[str, str]]:
     """Environment for ROS processes: loopback discovery only, a random domain of its own."""
     env = dict(os.environ)
     env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; the range below replaces it
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_STATIC_PEERS"] = ""
-    env["ROS_DOMAIN_ID"] = str(1 + secrets.randbelow(101))  # 1..101: valid on Linux
     env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
     env["PYTHONUNBUFFERED"] = "1"
-    return env
+    with DomainLease() as lease:
+        env["ROS_DOMAIN_ID"] = str(lease.domain_id)
+        yield env

@@ -7,7 +7,6 @@ Run with the project venv's Python (``.venv/bin/python -m pytest tests/v2x``).
 from __future__ import annotations
 
 import os
-import secrets
 import sys
 import warnings
 from pathlib import Path
@@ -24,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from v2x_helpers import CloudService, Probe  # noqa: E402
 
 from traction_control.graph.dds import PROFILE_VARIABLES, write_profile  # noqa: E402
+from traction_control.graph.domains import DomainLease  # noqa: E402
 from traction_control.graph.processes import ProcessGroup  # noqa: E402
 from traction_control.graph.session import isolated_environment  # noqa: E402
 
@@ -44,10 +44,11 @@ def node_executables() -> Path:
 
 
 @pytest.fixture
-def domain_env(tmp_path: Path) -> dict[str, str]:
+def domain_env(tmp_path: Path) -> Iterator[dict[str, str]]:
     """Environment of the node processes: a random domain of their own, loopback discovery,
     the graph's quick-discovery Fast DDS profile."""
-    return isolated_environment(1 + secrets.randbelow(101), write_profile(tmp_path))
+    with DomainLease() as lease:
+        yield isolated_environment(lease.domain_id, write_profile(tmp_path))
 
 
 @pytest.fixture

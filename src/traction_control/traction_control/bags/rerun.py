@@ -17,7 +17,6 @@ run in lockstep with use_sim_time, as ``traction demo`` runs them).
 from __future__ import annotations
 
 import collections
-import secrets
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -33,6 +32,7 @@ from traction_control.bags.replay import ReplayNode
 from traction_control.bags.report import run_info
 from traction_control.errors import BagError
 from traction_control.graph.dds import write_profile
+from traction_control.graph.domains import DomainLease
 from traction_control.graph.processes import ProcessGroup, node_command
 from traction_control.graph.session import GraphSpec, isolated_environment, run_parameters
 from traction_control.nodes import topics
@@ -186,7 +186,8 @@ def rerun_part(path: Path, part_name: str, out_dir: Path, *, configuration: str 
         clock_recorded = topics.CLOCK in inputs
         outputs = _Outputs(p.outputs)
         expected = {t: set(recorded[t]) for t in recorded_topics}
-        domain_id = None if external else 1 + secrets.randbelow(101)
+        lease = None if external else DomainLease()
+        domain_id = None if lease is None else lease.domain_id
         processes = ProcessGroup()
         node = None
         started = time.monotonic()
@@ -206,6 +207,8 @@ def rerun_part(path: Path, part_name: str, out_dir: Path, *, configuration: str 
             if node is not None:
                 node.close()
             processes.stop()
+            if lease is not None:
+                lease.release()
         wall_s = time.monotonic() - started
     if missing_steps:
         notes.append(f"{len(missing_steps)} steps timed out after {step_timeout_s} s without "

@@ -40,7 +40,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import secrets
 import tempfile
 import time
 from pathlib import Path
@@ -59,6 +58,7 @@ from traction_control.analysis.timer_floor import measure_in_child
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
                                           held_report, system_limit_us)
 from traction_control.graph.demo import run_configuration
+from traction_control.graph.domains import DomainLease
 from traction_control.graph.session import (GraphSpec, isolated_environment, join_environment,
                                             restore_environment, with_cpu_wakeup_latency)
 from traction_control.nodes.timing import read_ticks
@@ -256,7 +256,8 @@ def wakeup_cost(samples: int = 2000, pause_s: float = 1e-3) -> dict[str, Any]:
     and sleeping while a ``LOW_LATENCY_US`` wake-up latency limit is held
     (``sleep_low_latency_us``; None with ``refused`` when it cannot be held). Every node
     sleeps between its messages, so ``sleep_us`` is what each message pays on this machine."""
-    domain_id = 1 + secrets.randbelow(101)
+    lease = DomainLease()
+    domain_id = lease.domain_id
     saved = join_environment(isolated_environment(domain_id))  # loopback discovery only
     context = Context()
     rclpy.init(context=context, domain_id=domain_id,
@@ -292,4 +293,5 @@ def wakeup_cost(samples: int = 2000, pause_s: float = 1e-3) -> dict[str, Any]:
     finally:
         context.try_shutdown()
         restore_environment(saved)
+        lease.release()
     return out

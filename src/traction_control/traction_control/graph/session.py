@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import secrets
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -28,6 +27,7 @@ import yaml
 from traction_control.analysis.trace import Trace
 from traction_control.graph import bag_recording
 from traction_control.graph.dds import PROFILE_VARIABLES, write_profile
+from traction_control.graph.domains import DomainLease
 from traction_control.graph.monitor import GraphMonitor
 from traction_control.graph.processes import GraphError, ProcessGroup, node_command
 from traction_control.graph.topology import STACK_EXECUTABLE, STACK_NODES, V2X_BRIDGE, run_nodes
@@ -154,13 +154,15 @@ class GraphSession:
     Args:
         spec: what to run.
         out_dir: where the plant writes trace.csv and run.json; logs/ and params.yaml too.
-        domain_id: DDS domain (random in 1..101 when None).
+        domain_id: DDS domain (None: a free one at random, see
+            :class:`~traction_control.graph.domains.DomainLease`); held until :meth:`close`.
     """
 
     def __init__(self, spec: GraphSpec, out_dir: Path, domain_id: int | None = None) -> None:
         self.spec = spec
         self.out_dir = Path(out_dir)
-        self.domain_id = domain_id if domain_id is not None else 1 + secrets.randbelow(101)
+        self.lease = DomainLease(domain_id)
+        self.domain_id = self.lease.domain_id
         self.processes = ProcessGroup()
         self.monitor: GraphMonitor | None = None
         self.started_at = 0.0
@@ -321,6 +323,7 @@ class GraphSession:
                 self.monitor = None
             restore_environment(self._saved_env)  # the caller's environment again
             self._saved_env = {}
+            self.lease.release()
 
 
 def _holds_v2x_map(session: GraphSession) -> bool:

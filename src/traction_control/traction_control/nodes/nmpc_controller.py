@@ -101,10 +101,12 @@ class NmpcController(Node):
         if self.first_driver_ns is None:
             self.first_driver_ns = self.get_clock().now().nanoseconds
         self.driver_torque = admissible_driver_torque(msg.torque) if valid else 0.0
-        if self.inputs_stale():
+        # lockstep: offered even while stale, or a controller whose inputs went stale
+        # would never complete a set again and pass the torque through to the end
+        stepped = self.lockstep and valid and self.offer("driver", msg.header.stamp,
+                                                         float(msg.torque))
+        if not stepped and self.inputs_stale():
             self.pass_through(msg.header.stamp)
-        elif self.lockstep and valid:
-            self.offer("driver", msg.header.stamp, float(msg.torque))
 
     def on_state(self, msg: VehicleState) -> None:
         """A state estimate (joined with its prediction and preview)."""
@@ -130,11 +132,11 @@ class NmpcController(Node):
             return
         self.offer("predicted", msg.source_stamp, predicted)
 
-    def offer(self, name: str, stamp: Any, value: Any) -> None:
-        """Step the controller once every input of one stamp is there."""
+    def offer(self, name: str, stamp: Any, value: Any) -> bool:
+        """Step the controller once every input of one stamp is there; True when it did."""
         complete = self.matcher.put(name, convert.nanoseconds(stamp), value)
         if complete is None:
-            return
+            return False
         torque_driver = complete["driver"] if self.lockstep else self.fresh_driver_torque()
         command = self.controller.step(complete["state"], complete["predicted"],
                                        complete["preview"], torque_driver)
@@ -143,6 +145,7 @@ class NmpcController(Node):
         # the plan is built only for someone (volatile QoS: unmatched, it reaches nobody)
         if self.params["publish_debug"] and self.debug_pub.get_subscription_count() > 0:
             self.publish_debug(command, stamp, complete["preview"].sigma_ref)
+        return True
 
     def fresh_driver_torque(self) -> float:
         """The latest driver request, or 0 N m when it is stale [N m]."""
