@@ -9,21 +9,23 @@ plant's time is taken to the nanosecond, as a stamp carries it).
 from __future__ import annotations
 
 import json
-import signal
 import math
+import signal
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from traction_msgs.msg import VehicleState
 
 from traction_control.analysis.metrics import compute_metrics
 from traction_control.analysis.trace import Trace
 from graph_probe import GraphProbe
+from traction_control.graph.processes import GraphError
 from traction_control.graph.session import GraphSession, GraphSpec
 from traction_control.graph.topology import NODES
-from traction_control.nodes import convert, topics
+from traction_control.nodes import convert, qos, topics
 from traction_control.nodes.timing import read_ticks
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup, run
@@ -174,3 +176,24 @@ def test_a_controller_whose_inputs_went_stale_steps_again_once_they_come_back(
         session.wait_until(lambda s: _controller_count(s, "mode preview") > stepped + 100, 30.0,
                            "the controller to step the NMPC again")
         assert session.monitor.status["nmpc_controller"]["stale"] == ""
+
+
+def test_a_publisher_of_another_graph_on_the_domain_stops_the_run_before_it_starts(
+        tmp_path: Path) -> None:
+    """A foreign /vehicle/state publisher on the run's domain: the run refuses to start,
+    naming the domain and the subscriptions that hear it, instead of mixing its messages."""
+    spec = GraphSpec("nmpc", mode="lockstep", scenario="step-mu")
+    with GraphSession(spec, tmp_path) as session:
+        probe = GraphProbe(session.domain_id, topics=())
+        try:
+            probe.publisher(topics.VEHICLE_STATE, VehicleState, qos.control_profile(True))
+            with pytest.raises(GraphError) as refused:
+                session.wait_ready()
+        finally:
+            probe.close()
+        assert session.step()[0] == 0  # never started
+    message = str(refused.value)
+    assert f"another ROS 2 graph publishes on DDS domain {session.domain_id}" in message
+    for node in ("friction_map_server", "state_predictor", "nmpc_controller",
+                 "plant_simulator"):
+        assert f"{node} sub {topics.VEHICLE_STATE} 2/1" in message

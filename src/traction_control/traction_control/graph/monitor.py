@@ -36,6 +36,7 @@ class GraphMonitor:
 
     def __init__(self, domain_id: int, v2x: bool = False) -> None:
         self.matches = expected_matches(v2x)
+        self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -73,6 +74,17 @@ class GraphMonitor:
                     missing.append(f"{node} {key} {values.get(key, '0')}/{count}")
         return missing
 
+    def foreign(self) -> list[str]:
+        """Subscriptions matched to more publishers than the run has: the nodes hear a
+        publisher of another ROS 2 graph on this domain."""
+        extra = []
+        for node, endpoints in self.matches.items():
+            values = self.status.get(node, {})
+            for key, count in endpoints.items():
+                if key.startswith("sub ") and int(values.get(key, "0")) > count:
+                    extra.append(f"{node} {key} {values[key]}/{count}")
+        return extra
+
     def wait_ready(self, timeout_s: float, alive: Callable[[], None],
                    settle_s: float = 0.3) -> None:
         """Wait until every node is ready and every endpoint matched.
@@ -82,7 +94,8 @@ class GraphMonitor:
             settle_s: extra wait once everything is matched [s].
 
         Raises:
-            GraphError: not ready within ``timeout_s``, naming what is missing.
+            GraphError: not ready within ``timeout_s``, naming what is missing; or another
+                graph publishes on the run's topics on its domain (see :meth:`foreign`).
         """
         deadline = time.monotonic() + timeout_s
         while self.unready():
@@ -92,6 +105,10 @@ class GraphMonitor:
                                  + "; ".join(self.unready()))
             self.spin_for(0.1)
         self.spin_for(settle_s)
+        if self.foreign():
+            raise GraphError(f"another ROS 2 graph publishes on DDS domain {self.domain_id}: "
+                             f"{'; '.join(self.foreign())} (node, its subscription, publishers "
+                             "matched/the run's); its messages would mix with the run's")
 
     def start_plant(self, timeout_s: float = 10.0) -> None:
         """Call ``/plant_simulator/start``; the request is sent again every
