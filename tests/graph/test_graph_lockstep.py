@@ -186,7 +186,11 @@ def test_a_publisher_of_another_graph_on_the_domain_stops_the_run_before_it_star
     with GraphSession(spec, tmp_path) as session:
         probe = GraphProbe(session.domain_id, topics=())
         try:
-            probe.publisher(topics.VEHICLE_STATE, VehicleState, qos.control_profile(True))
+            foreign = probe.publisher(topics.VEHICLE_STATE, VehicleState,
+                                      qos.control_profile(True))
+            deadline = time.monotonic() + 60.0  # the nodes' four subscriptions hear it
+            while foreign.get_subscription_count() < 4 and time.monotonic() < deadline:
+                time.sleep(0.05)
             with pytest.raises(GraphError) as refused:
                 session.wait_ready()
         finally:

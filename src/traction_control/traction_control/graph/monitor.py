@@ -24,6 +24,7 @@ from traction_control.nodes.diagnostics import status_values
 from traction_control.nodes.runtime import spin_for
 
 RESEND_S = 2.0  # [s] a start request without an answer is sent again after this long
+FRESH_STATUS_WAIT_S = 2.0  # [s] ready: how long to wait for every node's next status at most
 
 
 class GraphMonitor:
@@ -104,7 +105,14 @@ class GraphMonitor:
                 raise GraphError(f"graph not ready after {timeout_s:.0f} s: "
                                  + "; ".join(self.unready()))
             self.spin_for(0.1)
-        self.spin_for(settle_s)
+        # settle, and hear every node once more: a status sent before its last match
+        # would hide a foreign publisher (statuses come every diagnostics_period_s)
+        reported = dict(self.received)
+        settled = time.monotonic() + settle_s
+        deadline = settled + FRESH_STATUS_WAIT_S
+        while time.monotonic() < deadline and (time.monotonic() < settled or any(
+                self.received.get(n, 0) <= reported.get(n, 0) for n in self.matches)):
+            self.spin_for(0.05)
         if self.foreign():
             raise GraphError(f"another ROS 2 graph publishes on DDS domain {self.domain_id}: "
                              f"{'; '.join(self.foreign())} (node, its subscription, publishers "
