@@ -117,9 +117,14 @@ class Diagnostics:
     def accept(self, topic: str, finite: bool, watched: str) -> bool:
         """One input message on ``topic``: counted; refused (and counted) when not
         ``finite``, else the input ``watched`` is marked received. Returns whether to use it."""
+        return self.accept_unless(topic, "" if finite else "non-finite value", watched)
+
+    def accept_unless(self, topic: str, problem: str, watched: str) -> bool:
+        """As :meth:`accept`, refused when ``problem`` (why the message cannot be used) is
+        not empty."""
         self.tick(topic)
-        if not finite:
-            self.reject(topic, "non-finite value")
+        if problem:
+            self.reject(topic, problem)
             return False
         if self.watch is not None:
             self.watch.received(watched)

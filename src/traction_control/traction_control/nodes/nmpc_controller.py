@@ -117,13 +117,9 @@ class NmpcController(Node):
 
     def on_preview(self, msg: FrictionPreview) -> None:
         """A friction preview (joined with its state)."""
-        self.diag.tick(topics.FRICTION_PREVIEW)
         preview, problem = convert.checked_preview(msg, self.points)
-        if preview is None:
-            self.diag.reject(topics.FRICTION_PREVIEW, problem)
-            return
-        self.watch.received("preview")
-        self.offer("preview", msg.source_stamp, preview)
+        if self.diag.accept_unless(topics.FRICTION_PREVIEW, problem, "preview"):
+            self.offer("preview", msg.source_stamp, preview)
 
     def on_predicted(self, msg: PredictedState) -> None:
         """A delay-compensated state (joined with its state)."""

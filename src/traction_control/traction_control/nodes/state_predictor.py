@@ -77,13 +77,9 @@ class StatePredictor(Node):
 
     def on_preview(self, msg: FrictionPreview) -> None:
         """Keep a preview until its state is there."""
-        self.diag.tick(topics.FRICTION_PREVIEW)
         preview, problem = convert.checked_preview(msg, self.points)
-        if preview is None:
-            self.diag.reject(topics.FRICTION_PREVIEW, problem)
-            return
-        self.watch.received("preview")
-        self.offer("preview", convert.nanoseconds(msg.source_stamp), preview)
+        if self.diag.accept_unless(topics.FRICTION_PREVIEW, problem, "preview"):
+            self.offer("preview", convert.nanoseconds(msg.source_stamp), preview)
 
     def offer(self, name: str, stamp_ns: int, value: Any) -> None:
         """Predict once state and preview of one stamp are there (and, in lockstep, the
