@@ -108,14 +108,15 @@ class GraphMonitor:
         # settle, and hear every node once more: a status sent before its last match
         # would hide a foreign publisher (statuses come every diagnostics_period_s)
         reported = dict(self.received)
-        settled = time.monotonic() + settle_s
-        deadline = settled + FRESH_STATUS_WAIT_S
-        while time.monotonic() < deadline and (time.monotonic() < settled or any(
-                self.received.get(n, 0) <= reported.get(n, 0) for n in self.matches)):
+        self.spin_for(settle_s)
+        deadline = time.monotonic() + FRESH_STATUS_WAIT_S
+        while time.monotonic() < deadline and any(
+                self.received.get(n, 0) <= reported.get(n, 0) for n in self.matches):
             self.spin_for(0.05)
-        if self.foreign():
+        foreign = self.foreign()
+        if foreign:
             raise GraphError(f"another ROS 2 graph publishes on DDS domain {self.domain_id}: "
-                             f"{'; '.join(self.foreign())} (node, its subscription, publishers "
+                             f"{'; '.join(foreign)} (node, its subscription, publishers "
                              "matched/the run's); its messages would mix with the run's")
 
     def start_plant(self, timeout_s: float = 10.0) -> None:

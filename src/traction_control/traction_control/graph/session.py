@@ -162,7 +162,6 @@ class GraphSession:
         self.spec = spec
         self.out_dir = Path(out_dir)
         self.lease = DomainLease(domain_id)
-        self.domain_id = self.lease.domain_id
         self.processes = ProcessGroup()
         self.monitor: GraphMonitor | None = None
         self.started_at = 0.0
@@ -170,6 +169,11 @@ class GraphSession:
         self._cpu_at_start: dict[str, float] = {}
         self._cpu_at_finish: dict[str, float] = {}
         self._saved_env: dict[str, str | None] = {}
+
+    @property
+    def domain_id(self) -> int:
+        """The run's DDS domain (its lease's)."""
+        return self.lease.domain_id
 
     def __enter__(self) -> "GraphSession":
         try:
