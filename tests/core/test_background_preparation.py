@@ -15,6 +15,9 @@ import pytest
 from traction_control.control.fast_rti import FastRtiSolver
 from traction_control.control.nmpc import TractionController, make_model
 from traction_control.control.ocp import TractionOcp
+from traction_control.control.predictor import PredictedState
+from traction_control.estimation.state import VehicleState
+from traction_control.friction.preview import FrictionPreview
 from traction_control.model.internal import P, U, X
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
@@ -171,3 +174,60 @@ def test_the_split_relinearises_where_the_plan_mispredicted_the_state(setup, tol
     preview = TractionController(st.vehicle, st.controller, "preview")
     run(st, load_scenario("step-mu"), "preview", controller=preview)
     assert preview.relinearised == 1  # with the patch known ahead the plan holds
+
+
+N_EXP = 10  # experiment preset
+
+
+def _preview(mu_row: np.ndarray, accepted: bool = True) -> FrictionPreview:
+    return FrictionPreview(np.zeros(N_EXP + 1), np.vstack([mu_row, mu_row]),
+                           np.full((2, N_EXP + 1), 0.04), np.array([1.0, 1.0]),
+                           np.array([0.11, 0.11]), 0.0, 0.0, accepted)
+
+
+def _split_steps(setup_experiment: Setup, previews: list[FrictionPreview]) -> TractionController:
+    """A split preview controller (its state check off) after one step per preview; what
+    it prepared each time is in its ``prepared_params`` and ``counts`` (``relinearised``
+    after each step)."""
+    settings = setup_experiment.controller.replace(solver=dataclasses.replace(
+        setup_experiment.controller.solver, preparation="shift", split_max_state_deviation=1e9))
+    ctrl = TractionController(setup_experiment.vehicle, settings, "preview")
+    prepare_next = ctrl.solver.prepare_next
+    ctrl.prepared_params, ctrl.counts = [], []
+
+    def record(limit, stage_params, xs, torque):  # type: ignore[no-untyped-def]
+        ctrl.prepared_params.append(np.array(stage_params))
+        prepare_next(limit, stage_params, xs, torque)
+    ctrl.solver.prepare_next = record
+    for k, preview in enumerate(previews):
+        t = 0.025 * k
+        state = VehicleState(t, 2.8, 1.0 + 0.07 * k, 2.0, 10.0, 10.0, 0.1, 0.1, 0.03, 0.03,
+                             3400.0, 3400.0, 150.0)
+        predicted = PredictedState(t, np.array([150.0, 10.0, 10.0, 0.1, 0.1]), np.zeros(2),
+                                   0.0, 0.0, 2.8, state.position_m)
+        assert ctrl.step(state, predicted, preview, 212.0).solver_status == "ok"
+        ctrl.counts.append(ctrl.relinearised)
+    return ctrl
+
+
+def test_the_prepared_qp_has_the_previews_last_node(setup_experiment) -> None:
+    """Shifted by one node, the preview's node N (which the step's own stages 0..N-1 do not
+    use) becomes the next step's last stage: low friction at node N only is prepared for
+    the last stage, and nowhere else."""
+    mu = np.where(np.arange(N_EXP + 1) == N_EXP, 0.3, 1.0)
+    ctrl = _split_steps(setup_experiment, [_preview(mu)])
+    (prepared,) = ctrl.prepared_params
+    assert prepared.shape == (N_EXP, P.size)
+    assert np.array_equal(prepared[:, P.mu_fl], mu[1:]) and np.array_equal(
+        prepared[:, P.mu_fr], mu[1:])
+
+
+def test_a_refused_preview_acts_on_the_step_it_arrives(setup_experiment) -> None:
+    """The prepared QP has the preview of the step before. When the map server refuses the
+    map (its preview then holds mu under the wheels now along the horizon) or takes it back,
+    that step linearises afresh instead of acting on the friction it no longer trusts;
+    previews of the same source take the prepared QP."""
+    ahead = _preview(np.where(np.arange(N_EXP + 1) > 4, 0.3, 1.0))
+    refused = _preview(np.full(N_EXP + 1, 1.0), accepted=False)
+    ctrl = _split_steps(setup_experiment, [ahead] * 3 + [refused] * 3 + [ahead] * 2)
+    assert ctrl.counts == [1, 1, 1, 2, 2, 2, 3, 3]

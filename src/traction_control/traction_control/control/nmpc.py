@@ -101,6 +101,7 @@ class TractionController:
         self.solve_log: list[SolveResult] | None = None  # set to a list to keep every solve
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self._plan_age = 0
+        self._prepared_source: bool | None = None  # split: preview.preview of the prepared QP
         self._last: TorqueCommand | None = None
 
     @property
@@ -120,6 +121,7 @@ class TractionController:
         self.relinearised = 0
         self._plan = None
         self._plan_age = 0
+        self._prepared_source = None
         self._last = None
 
     # ---------------------------------------------------------------- the step
@@ -148,7 +150,7 @@ class TractionController:
         x_in = np.concatenate([predicted.x_phys, self.e_int + predicted.e_int_increment])
         stage_params = self._stage_params(preview, state)
         split = self.settings.solver.preparation == "shift" and hasattr(self.solver, "prepare_next")
-        if split and self._prepared_for(x_in) and self.solver.prepared:
+        if split and self._prepared_for(x_in, preview) and self.solver.prepared:
             result: SolveResult = self.solver.solve_prepared(x_in, limit)
         else:
             self.relinearised += split
@@ -167,7 +169,7 @@ class TractionController:
             candidate = float(us[0, U.torque_mod])
             status = "ok"
             if split:
-                self._prepare_next(xs, us, stage_params, limit)
+                self._prepare_next(xs, us, preview, state, limit)
         else:
             self.failures += 1
             candidate = self._fallback_torque(limit, state, preview)
@@ -198,14 +200,19 @@ class TractionController:
             e_int.append(min(max(value, -limit), limit))
         self.e_int = np.array(e_int)
 
-    def _stage_params(self, preview: FrictionPreview, state: VehicleState) -> np.ndarray:
+    def _stage_params(self, preview: FrictionPreview, state: VehicleState,
+                      first: int = 0) -> np.ndarray:
+        """The parameters of stages 0..N-1: mu and sigma_ref of the preview's nodes
+        ``first``..``first``+N-1 (it has N+1; ``first`` 1: the next step's stages, the
+        preview shifted by one node) and the loads of ``state``."""
         # the two mu and the two sigma_ref are adjacent in p: filled as slices
         assert (P.mu_fr, P.sigma_ref_fr) == (P.mu_fl + 1, P.sigma_ref_fl + 1)
         n = self.ocp.dims.n  # type: ignore[union-attr]
+        nodes = slice(first, first + n)
         sp = np.empty((n, P.size))
-        np.maximum(preview.mu[:, :n].T, self.settings.reference_slip.min_mu,
+        np.maximum(preview.mu[:, nodes].T, self.settings.reference_slip.min_mu,
                    out=sp[:, P.mu_fl:P.mu_fr + 1])
-        sp[:, P.sigma_ref_fl:P.sigma_ref_fr + 1] = preview.sigma_ref[:, :n].T
+        sp[:, P.sigma_ref_fl:P.sigma_ref_fr + 1] = preview.sigma_ref[:, nodes].T
         sp[:, P.fz_fl] = state.fz_fl
         sp[:, P.fz_fr] = state.fz_fr
         return sp
@@ -230,25 +237,31 @@ class TractionController:
             xs, us = self.ocp.consistent_guess(x_in, us, stage_params)
         return self.ocp.join(xs, us)
 
-    def _prepared_for(self, x_in: np.ndarray) -> bool:
-        """Split: whether the prepared QP may take ``x_in``. It is the last step's,
-        linearised along that step's plan: used right after that step succeeded (not after a
-        reset, a passthrough or a failure) and while x_in is within
-        ``split_max_state_deviation`` nominal magnitudes of the state the plan predicted.
-        (In a spin with no friction ahead known, the model mispredicts the slip speeds by
-        more than that, and the plan is a poor linearisation point.)"""
-        if self._plan is None or self._plan_age != 0:
+    def _prepared_for(self, x_in: np.ndarray, preview: FrictionPreview) -> bool:
+        """Split: whether the prepared QP may take ``x_in`` and this step's preview. It is
+        the last step's, linearised along that step's plan with that step's preview shifted
+        by one node (as RTI schemes take parameters in their preparation: a new map acts
+        from the next step on). It is used right after that step succeeded (not after a
+        reset, a passthrough or a failure); while the friction comes from where it came
+        then (``preview.preview``: a preview refused, or accepted again, changes what mu
+        ahead is and acts on the step it arrives); and while x_in is within
+        ``split_max_state_deviation`` nominal magnitudes of the state the plan predicted
+        (in a spin with no friction ahead known, the model mispredicts the slip speeds by
+        more than that, and the plan is a poor linearisation point)."""
+        if self._plan is None or self._plan_age != 0 or preview.preview != self._prepared_source:
             return False
         predicted = self._plan[0][1]  # where _prepare_next shifted the plan to start
         deviation = np.abs(x_in - predicted) * self._inv_x_nominal
         return bool(deviation.max() <= self.settings.solver.split_max_state_deviation)
 
-    def _prepare_next(self, xs: np.ndarray, us: np.ndarray, stage_params: np.ndarray,
-                      limit: float) -> None:
+    def _prepare_next(self, xs: np.ndarray, us: np.ndarray, preview: FrictionPreview,
+                      state: VehicleState, limit: float) -> None:
         """Classic RTI split: linearise for the next step now, at the plan shifted by one
-        step with the preview shifted by one node (constant speed, as eq. 20 assumes)."""
+        step, with the preview shifted by one node (its nodes 1..N: constant speed, as
+        eq. 20 assumes) and this step's loads."""
         xs_next, us_next = shift_trajectory(xs, us, xs[1])
-        params_next = np.concatenate((stage_params[1:], stage_params[-1:]))
+        params_next = self._stage_params(preview, state, first=1)
+        self._prepared_source = preview.preview
         # min(max(T, 0), limit): np.clip's result, without its Python wrapper
         self.solver.prepare_next(limit, params_next, xs_next,
                                  np.minimum(np.maximum(us_next[:, U.torque_mod], 0.0), limit))
