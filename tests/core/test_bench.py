@@ -132,6 +132,25 @@ def test_the_table_shows_sched_fifo_alone_and_the_cpu_of_a_step() -> None:
     assert goals["closed_loop.lockstep_realtime_factor"]["measured"] == 0.5
 
 
+def test_the_table_shows_the_lockstep_graphs_floor_beside_the_graph() -> None:
+    bench = _bench(0.25, 100)
+    bench["closed_loop"].update(
+        lockstep_floor_realtime_factor=3.1, lockstep_floor_realtime_factors=[3.0, 3.1, 3.12],
+        lockstep_floor_step_latency_ms={"median": 1.55, "p99": 2.7, "max": 13.6},
+        lockstep_floor_cpu_ms_per_step={"plant_simulator": 0.58, "total": 2.39},
+        lockstep_floor_cpus_busy=1.48)
+    bench["goals"] = check_goals(bench)
+    table = format_table(bench).splitlines()
+    floor = next(i for i, line in enumerate(table) if line.startswith("lockstep graph's floor"))
+    assert table[floor] == (
+        "lockstep graph's floor (its processes, topics and QoS, callbacks that only forward): "
+        "3.10x real time (median of 3.00, 3.10, 3.12); a step's chain median 1.55 ms, p99 "
+        "2.70 ms, max 13.6 ms; CPU per step 2.39 ms (plant_simulator 0.58), 1.48 CPUs busy")
+    assert table[floor + 1].startswith("lockstep ROS graph: 0.50x real time")
+    goals = {g["goal"]: g for g in bench["goals"]}  # the goal is the graph's, not the floor's
+    assert goals["closed_loop.lockstep_realtime_factor"]["measured"] == 0.5
+
+
 def test_the_table_shows_the_timer_floor() -> None:
     bench = _bench(0.25, 100)
     bench["timer_floor"] = {"period_ms": 5.0, "duration_s": 60.0, "wakeups": 12000,

@@ -261,7 +261,9 @@ def format_table(bench: dict[str, Any]) -> str:
     low = f"with a {LOW_LATENCY_US} us CPU wake-up latency limit held by nmpc_controller"
     rt_settings = f"with that limit and every node at SCHED_FIFO {DEFAULT_PRIORITY}"
     fifo = f"with every node at SCHED_FIFO {DEFAULT_PRIORITY}, no limit"
-    for key, what in (("lockstep", "lockstep ROS graph"),
+    for key, what in (("lockstep_floor", "lockstep graph's floor (its processes, topics and "
+                                         "QoS, callbacks that only forward)"),
+                      ("lockstep", "lockstep ROS graph"),
                       ("lockstep_composed", "lockstep ROS graph, stack composed in one process"),
                       ("lockstep_low_latency", f"lockstep ROS graph {low}"),
                       ("lockstep_composed_low_latency", f"lockstep, composed, {low}"),

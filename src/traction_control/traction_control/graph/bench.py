@@ -1,5 +1,8 @@
 """The ROS graph's part of ``traction bench``: lockstep speed and realtime latency.
 
+* floor: the lockstep graph's processes, topics, types and QoS with callbacks that only
+  forward (:mod:`traction_control.graph.floor`), 2000 steps, :data:`LOCKSTEP_RUNS` runs, as
+  ``lockstep_floor_*``: what rclpy and Fast DDS alone cost the lockstep graph here;
 * lockstep: the step-mu scenario with the preview controller through the graph;
   simulated seconds per wall second from the plant's run summary, the median of
   :data:`LOCKSTEP_RUNS` runs (each run's in ``*_realtime_factors``: the graph's speed varies
@@ -59,6 +62,7 @@ from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLa
                                           held_report, system_limit_us)
 from traction_control.graph.demo import run_configuration
 from traction_control.graph.domains import DomainLease
+from traction_control.graph.floor import run_floor
 from traction_control.graph.session import (GraphSpec, isolated_environment, join_environment,
                                             restore_environment, with_cpu_wakeup_latency)
 from traction_control.nodes.timing import read_ticks
@@ -115,6 +119,9 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
         data = yaml.safe_load(scenario_file("endurance-60s").read_text(encoding="utf-8"))
         scenario.write_text(yaml.safe_dump({**data, "duration_s": float(realtime_s)}),
                             encoding="utf-8")
+        floor_dir = Path(tmp) / "lockstep_floor"
+        runs["lockstep_floor"] = median_run([run_floor(floor_dir / f"run{i + 1}")
+                                             for i in range(LOCKSTEP_RUNS)])
         for key, mode, preset, composed, latency, priority in RUNS:
             spec = GraphSpec(configuration, mode=mode, preset=preset, composed=composed,
                              sched_fifo_priority=priority)
@@ -130,13 +137,13 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
                            "cpu_wakeup_latency_system_us": system_latency,
                            "wakeup": wakeup_cost(),
                            "timer_floor": measure_in_child(realtime_s)}
-    for key, mode, preset, _, _, _ in RUNS:
-        if mode == "lockstep":
-            for field in LOCKSTEP_FIELDS:
-                closed_loop[f"{key}_{field}"] = runs[key].get(field)
-            if "refused" in runs[key]:
-                closed_loop[f"{key}_refused"] = runs[key]["refused"]
-        else:
+    for key in ("lockstep_floor", *(k for k, mode, *_ in RUNS if mode == "lockstep")):
+        for field in LOCKSTEP_FIELDS:
+            closed_loop[f"{key}_{field}"] = runs[key].get(field)
+        if "refused" in runs[key]:
+            closed_loop[f"{key}_refused"] = runs[key]["refused"]
+    for key, mode, preset, *_ in RUNS:
+        if mode == "realtime":
             out[key] = _realtime(runs[key], preset)
     return out
 
@@ -200,6 +207,13 @@ def _lockstep(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, A
     refused = next((r for r in runs if "refused" in r), None)
     if refused is not None:
         return refused
+    return median_run(runs)
+
+
+def median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Lockstep runs in one entry: the first run's summary with the median realtime factor
+    and wall time, every run's factor, the medians of the chain's latencies and the CPU a
+    step costs (:func:`cpu_per_step`)."""
     factors = [r.get("realtime_factor") for r in runs]
     if any(f is None for f in factors):
         return runs[0]
