@@ -6,7 +6,7 @@
 # the controller's internal model (eq. 1-18) derives its parameters from it
 # (traction_control.model.internal.InternalModelParams.from_vehicle).
 body:
-  mass_kg: 1310                 # VW e-up! (2020) EU kerb mass 1235 kg + 75 kg driver
+  mass_kg: 1310                 # VW e-up! (2020) EU mass in running order 1235 kg (which includes a 75 kg driver) + 75 kg: a passenger or luggage
   wheelbase_m: 2.42             # VW e-up! wheelbase
   cog_height_m: 0.55            # assumed: typical for a small hatchback with floor battery
   front_weight_fraction: 0.58   # assumed: FWD hatchback, front motor, floor battery

@@ -53,6 +53,9 @@ def base() -> dict:
     (lambda d: d.update(powertrain={"gear": 2.0}), r"powertrain: unknown key"),
     (lambda d: d.update(map={"offset": 1.0}), r"map: unknown key"),
     (lambda d: d.update(seed=-4), "seed=-4"),
+    (lambda d: d["road"].update(default_mu=float("nan")),
+     r"road: default_mu=nan: the road's friction outside its segments must be a number"),
+    (lambda d: d["road"].update(default_mu="dry"), r"road: default_mu='dry'"),
 ])
 def test_malformed_scenarios_name_the_field(base: dict, edit, message: str) -> None:
     data = copy.deepcopy(base)
@@ -69,6 +72,27 @@ def test_map_can_differ_from_the_road(base: dict) -> None:
     assert sc.controller_map.segments[1].start_m == 1.5
     assert sc.controller_map.segments[1].mu_left == pytest.approx(0.24)
     assert not math.isnan(sc.controller_map.default_mu)
+
+
+def test_a_road_without_default_mu_is_dry_tarmac_outside_its_segments(base: dict) -> None:
+    """The plant drives on the road, so its friction must be known everywhere: 1.0 unless
+    the file says otherwise. A controller's own map may stay unknown there (NaN)."""
+    data = copy.deepcopy(base)
+    data["road"].pop("default_mu")
+    data["map"] = {"segments": data["road"]["segments"]}
+    sc = parse_scenario(data, "no-default")
+    assert sc.road.default_mu == 1.0 and sc.road.sample(-5.0)[:, 0].tolist() == [1.0, 1.0]
+    assert math.isnan(sc.controller_map.default_mu)
+
+
+def test_the_plant_refuses_a_road_of_unknown_friction() -> None:
+    from traction_control.friction.map import FrictionMap
+    from traction_control.model.plant import Plant
+    from traction_control.params import load_vehicle
+    road = FrictionMap.from_dicts([{"start_m": 0.0, "end_m": 10.0, "mu_left": 0.5,
+                                    "mu_right": 0.5}])
+    with pytest.raises(ConfigError, match="plant: the road's default_mu is NaN"):
+        Plant(load_vehicle(), road, use_codegen=False)
 
 
 def test_unknown_scenario_name_lists_the_known_ones() -> None:

@@ -27,12 +27,14 @@ from __future__ import annotations
 import collections
 import dataclasses
 import itertools
+import math
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from traction_control.control.codegen import compile_functions
+from traction_control.errors import ConfigError
 from traction_control.friction.map import FrictionMap
 from traction_control.model.mathops import CASADI
 from traction_control.model.tire import full_mf_force, relaxation_length, slip_stiffness
@@ -165,7 +167,8 @@ class Plant:
 
     Args:
         vehicle: the vehicle file's parameters (delay and tau from its powertrain).
-        road: ground-truth friction per side along the road.
+        road: ground-truth friction per side along the road (its ``default_mu``, the friction
+            outside its segments, must be known: a NaN is refused).
         dt: integration step [s].
         initial_speed_mps: V at t = 0 (wheels rolling freely at that speed).
         use_codegen: run the dynamics as generated C (cached), else in CasADi's VM.
@@ -173,6 +176,9 @@ class Plant:
 
     def __init__(self, vehicle: VehicleParams, road: FrictionMap, dt: float = 5e-4,
                  initial_speed_mps: float = 0.0, use_codegen: bool = True) -> None:
+        if math.isnan(road.default_mu):
+            raise ConfigError("plant: the road's default_mu is NaN; the friction under the "
+                              "wheels must be known everywhere (give the road a default_mu)")
         self.vehicle = vehicle
         self.road = road
         self.dt = dt
@@ -211,7 +217,6 @@ class Plant:
         front = self.road.sample(position_m)[:, 0]
         rear = self.road.sample(position_m - self.vehicle.body.wheelbase_m)[:, 0]
         mu = np.array([front[0], front[1], rear[0], rear[1]])
-        mu = np.where(np.isnan(mu), 1.0, mu)
         lo, hi = self._constant_range(position_m)
         self._mu_cache = (lo, hi, mu)
         return mu

@@ -4,11 +4,13 @@ Every number crosses the graph as float64, unchanged. Times cross as ``builtin_i
 (integer nanoseconds): :func:`seconds` returns the double nearest to the stamp, which is within
 one unit in the last place of the plant's own ``steps * dt`` (the metrics of a lockstep run
 agree with the in-process loop to about 1e-13, far inside the 6 significant digits required).
-Array fields are filled from numpy arrays directly (no ``tolist()``).
+Array fields are filled with :func:`doubles`: the array's bytes, not its elements one by one
+(a message's setter iterates over a numpy array: 3.7 us for 51 values, against 0.4 us).
 """
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -43,6 +45,11 @@ SOLVER_STATUS = {"ok": TorqueCommandMsg.SOLVER_OK, "failed": TorqueCommandMsg.SO
 MODE_NAME = {v: k for k, v in COMMAND_MODE.items()}
 STATUS_NAME = {v: k for k, v in SOLVER_STATUS.items()}
 assert set(COMMAND_MODE) == set(MODES) and set(SOLVER_STATUS) == set(SOLVER_STATUSES)
+
+
+def doubles(values: np.ndarray) -> array.array:
+    """``values`` as the ``array.array('d')`` a float64[] field holds, copied as bytes."""
+    return array.array("d", np.ascontiguousarray(values, dtype=np.float64).tobytes())
 
 
 # ------------------------------------------------------------------------------ time
@@ -169,9 +176,10 @@ def preview_msg(preview: FrictionPreview, source: Time, sequence: int, *, mode: 
     msg.header.stamp = source
     msg.source_stamp = source
     msg.sequence = sequence
-    msg.distance = preview.distances_m
-    msg.mu_left, msg.mu_right = preview.mu[0], preview.mu[1]
-    msg.sigma_ref_left, msg.sigma_ref_right = preview.sigma_ref[0], preview.sigma_ref[1]
+    msg.distance = doubles(preview.distances_m)
+    msg.mu_left, msg.mu_right = doubles(preview.mu[0]), doubles(preview.mu[1])
+    msg.sigma_ref_left = doubles(preview.sigma_ref[0])
+    msg.sigma_ref_right = doubles(preview.sigma_ref[1])
     msg.mu_now_left, msg.mu_now_right = (float(v) for v in preview.mu_now)
     msg.sigma_ref_now_left, msg.sigma_ref_now_right = (float(v) for v in preview.sigma_ref_now)
     msg.dt_delay = float(preview.dt_delay)
@@ -292,13 +300,14 @@ def debug_msg(command: TorqueCommand, step_s: float, source: Time, sequence: int
     if command.plan_states is not None and command.plan_controls is not None:
         xs, us = command.plan_states, command.plan_controls
         n = us.shape[0]
-        msg.time = step_s * np.arange(n + 1, dtype=float)
-        msg.torque_mod = np.append(us[:, U.torque_mod], us[-1, U.torque_mod])
-        msg.torque = np.ascontiguousarray(xs[:, X.torque])
-        msg.slip_ratio_fl, msg.slip_ratio_fr = slip_ratio[0], slip_ratio[1]
-        msg.sigma_ref_fl, msg.sigma_ref_fr = sigma_ref[0, :n + 1], sigma_ref[1, :n + 1]
-        msg.eps_fl = np.append(us[:, U.eps_fl], us[-1, U.eps_fl])
-        msg.eps_fr = np.append(us[:, U.eps_fr], us[-1, U.eps_fr])
+        msg.time = doubles(step_s * np.arange(n + 1, dtype=float))
+        msg.torque_mod = doubles(np.append(us[:, U.torque_mod], us[-1, U.torque_mod]))
+        msg.torque = doubles(xs[:, X.torque])
+        msg.slip_ratio_fl, msg.slip_ratio_fr = doubles(slip_ratio[0]), doubles(slip_ratio[1])
+        msg.sigma_ref_fl = doubles(sigma_ref[0, :n + 1])
+        msg.sigma_ref_fr = doubles(sigma_ref[1, :n + 1])
+        msg.eps_fl = doubles(np.append(us[:, U.eps_fl], us[-1, U.eps_fl]))
+        msg.eps_fr = doubles(np.append(us[:, U.eps_fr], us[-1, U.eps_fr]))
     msg.cost = math.nan
     return msg
 

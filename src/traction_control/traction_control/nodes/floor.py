@@ -16,7 +16,6 @@ role: ``python -m traction_control.nodes.floor ROLE --ros-args -p control_dir:=D
 
 from __future__ import annotations
 
-import array
 import json
 import sys
 import time
@@ -36,7 +35,7 @@ from traction_msgs.msg import (DriverRequest, FrictionPreview, PowertrainState, 
 
 from traction_control.graph.topology import GRAPH, Topic
 from traction_control.nodes import qos, topics
-from traction_control.nodes.convert import BODY_FRAME, NS_PER_S, nanoseconds
+from traction_control.nodes.convert import BODY_FRAME, NS_PER_S, doubles, nanoseconds
 from traction_control.nodes.matching import StampMatcher
 from traction_control.nodes.params import ParamSpec
 from traction_control.nodes.runtime import run_node
@@ -104,7 +103,7 @@ class FloorNode(Node):
             if topic.name == topics.FRICTION_PREVIEW:
                 for field in ("distance", "mu_left", "mu_right", "sigma_ref_left",
                               "sigma_ref_right"):
-                    setattr(msg, field, array.array("d", [0.5] * points))
+                    setattr(msg, field, doubles(np.full(points, 0.5)))
             profile = qos.CLOCK if topic.name == topics.CLOCK else CONTROL
             publisher = self.create_publisher(TYPES[topic.name], topic.name, profile)
             self.outputs.append((publisher, msg))

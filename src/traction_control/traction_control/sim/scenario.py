@@ -23,6 +23,9 @@ from traction_control.sim.driver import DriverProfile
 _KEYS = {"description", "duration_s", "initial_speed_mps", "seed", "driver", "road", "map",
          "powertrain"}
 _POWERTRAIN_KEYS = {"time_constant_s", "delay_s"}
+ROAD_DEFAULT_MU = 1.0
+"""The road's friction outside its segments when the file gives no ``default_mu``: dry
+tarmac (the shipped scenarios say so themselves)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,7 +102,7 @@ def parse_scenario(data: Any, name: str, where: str = "scenario") -> Scenario:
         driver = from_mapping(DriverProfile, data["driver"], f"{where}: driver")
     except ConfigError as exc:
         raise ScenarioError(str(exc)) from None
-    road = _friction(data["road"], f"{where}: road")
+    road = _friction(data["road"], f"{where}: road", road=True)
     controller_map = _controller_map(data.get("map"), road, f"{where}: map")
     powertrain = data.get("powertrain") or {}
     if not isinstance(powertrain, dict):
@@ -130,13 +133,21 @@ def _number(data: dict, key: str, lo: float, hi: float, where: str,
     return float(value)
 
 
-def _friction(data: Any, where: str) -> FrictionMap:
+def _friction(data: Any, where: str, road: bool = False) -> FrictionMap:
+    """A map from its mapping. Outside its segments a controller's map may say nothing
+    (``default_mu`` NaN, unknown, the default); the road must have a friction there, as the
+    plant drives on it: :data:`ROAD_DEFAULT_MU` unless the file gives one."""
     if not isinstance(data, dict) or "segments" not in data:
         raise ScenarioError(f"{where}: expected a mapping with 'segments' (and 'default_mu')")
     bad = sorted(set(data) - {"segments", "default_mu"})
     if bad:
         raise ScenarioError(f"{where}: unknown key(s) {bad}; expected ['default_mu', 'segments']")
-    default_mu = data.get("default_mu", math.nan)
+    default_mu = data.get("default_mu", ROAD_DEFAULT_MU if road else math.nan)
+    if road and (isinstance(default_mu, bool) or not isinstance(default_mu, (int, float))
+                 or not math.isfinite(default_mu)):
+        raise ScenarioError(f"{where}: default_mu={default_mu!r}: the road's friction outside "
+                            f"its segments must be a number (default {ROAD_DEFAULT_MU}, dry "
+                            "tarmac)")
     try:
         return FrictionMap.from_dicts(data["segments"], default_mu=float(default_mu), where=where)
     except (FrictionMapError, TypeError, ValueError) as exc:
@@ -161,8 +172,7 @@ def _controller_map(data: Any, road: FrictionMap, where: str) -> FrictionMap:
             s, start_m=s.start_m + offset, end_m=s.end_m + offset,
             mu_left=min(s.mu_left * scale, 1.5), mu_right=min(s.mu_right * scale, 1.5),
             source="map") for s in road.segments],
-            default_mu=road.default_mu if math.isnan(road.default_mu)
-            else min(road.default_mu * scale, 1.5))
+            default_mu=min(road.default_mu * scale, 1.5))
     except FrictionMapError as exc:
         raise ScenarioError(f"{where}: {exc}") from None
 
