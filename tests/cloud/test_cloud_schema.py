@@ -61,6 +61,8 @@ def test_valid_observation_round_trips() -> None:
     (encode().replace(b'"mu": 0.3', b'"mu": NaN'), "non_finite"),
     (encode().replace(b'"mu": 0.3', b'"mu": Infinity'), "non_finite"),
     (encode().replace(b'"start_m": 10.0', b'"start_m": 1e999'), "non_finite"),
+    # an integer past the largest double (float() raises OverflowError)
+    (encode().replace(b'"start_m": 10.0', b'"start_m": 1' + b"0" * 400), "non_finite"),
 ])
 def test_bad_observation_is_refused_with_its_reason(payload: bytes, expected: str) -> None:
     assert reason(payload) == expected
@@ -97,3 +99,7 @@ def test_map_body_round_trips_and_refuses_overlap() -> None:
     outside = body((SideRun(9.0, 11.0, 0.3, 0.6, 1, 1.7e9, 1.8e9),))
     with pytest.raises(PayloadError, match="out_of_range"):
         parse_map_body(outside.to_json(), kind="map")
+    # an integer past Python's 4300-digit conversion limit (json.loads raises ValueError)
+    huge = good.to_json().replace(b'"seq"', b'"n": 1' + b"0" * 5000 + b', "seq"', 1)
+    with pytest.raises(PayloadError, match="malformed"):
+        parse_map_body(huge, kind="map")

@@ -43,6 +43,13 @@ def test_verifier_accepts_only_trusted_intact_envelopes() -> None:
     forged = {**json.loads(Signer(OTHER).sign(raw)), "key_id": env["key_id"]}
     with pytest.raises(SignatureError, match="does not verify"):
         verifier.open(json.dumps(forged).encode())
+    # a trusted key id (public) with a signature that is not ASCII: refused, before any check
+    bad_sig = {**env, "sig": "\u00e9" * 8}
+    with pytest.raises(SignatureError, match="sig is not base64"):
+        verifier.open(json.dumps(bad_sig).encode())
+    huge = json.dumps(env).encode().replace(b'"key_id"', b'"n": 1' + b"0" * 5000 + b', "key_id"')
+    with pytest.raises(SignatureError, match="unsigned or malformed envelope"):
+        verifier.open(huge)
 
 
 @pytest.fixture
@@ -65,6 +72,12 @@ def fake_service() -> Iterator[tuple[str, Callable[[bytes], None], zenoh.Session
     session.close()
 
 
+def non_ascii_signature() -> bytes:
+    """A trusted key id (public) with a sig that is not base64 text at all."""
+    env = json.loads(Signer(TRUSTED).sign(body().to_json()))
+    return json.dumps({**env, "sig": "\u00e9" * 8}).encode()
+
+
 def tampered() -> bytes:
     env = json.loads(Signer(TRUSTED).sign(body().to_json()))
     env["body"] = env["body"].replace('"mu":0.3', '"mu":0.9')
@@ -75,6 +88,7 @@ def tampered() -> bytes:
     (lambda: body().to_json(), "signature"),                          # unsigned
     (lambda: Signer(OTHER).sign(body().to_json()), "signature"),      # signed by another key
     (tampered, "signature"),                                          # body changed after signing
+    (non_ascii_signature, "signature"),                               # sig not even base64
     (lambda: Signer(TRUSTED).sign(body(issued_s=time.time() - 3600).to_json()), "stale"),
     (lambda: Signer(TRUSTED).sign(body(kind="update").to_json()), "unsupported_version"),
     (lambda: Signer(TRUSTED).sign(b'{"schema": "traction.friction.map", "version": 1}'),
@@ -110,3 +124,29 @@ def test_client_drops_forged_and_replayed_updates(
         wait_for(lambda: len(accepted) + len(rejected) == 4)
     assert [(b.seq, b.left[0].mu) for b in accepted] == [(5, 0.3)]
     assert [r.split(":")[0] for r in rejected] == ["signature", "signature", "replayed"]
+
+
+def test_the_bridges_link_outlives_a_refused_map_and_takes_the_next_good_one(
+        fake_service: tuple[str, Callable[[bytes], None], zenoh.Session]) -> None:
+    """The link's worker thread fetches a malformed map (refused and counted), retries,
+    and holds the genuine one once the service sends it; it never stops."""
+    from traction_control.nodes.v2x_link import CloudLink, LinkSettings
+    endpoint, set_reply, _ = fake_service
+    set_reply(non_ascii_signature())
+    link = CloudLink(lambda: client_for(endpoint, "veh-1", TRUSTED),
+                     LinkSettings(road="A1", retry_period_s=0.1))
+    link.start()
+    try:
+        link.want(0.0, 10.0, 10.0)
+        wait_for(lambda: link.snapshot().counters.get("fetch_failures", 0) >= 2, 20.0)
+        snap = link.snapshot()
+        assert snap.friction_map is None and snap.rejected.get("signature", 0) >= 2
+        assert "signature" in snap.detail and link._thread.is_alive()
+        set_reply(Signer(TRUSTED).sign(body().to_json()))
+        wait_for(lambda: link.snapshot().friction_map is not None, 20.0)
+        snap = link.snapshot()
+        assert [(s.start_m, s.end_m, s.mu_left) for s in snap.friction_map.segments] == [
+            (1.0, 2.0, 0.3)]
+        assert snap.link_up and snap.detail == "" and snap.counters.get("worker_errors", 0) == 0
+    finally:
+        link.close()

@@ -137,6 +137,9 @@ class FrictionCloudClient:
             raise self._reject("signature", str(exc)) from None
         except PayloadError as exc:
             raise self._reject(exc.reason, exc.detail) from None
+        except Exception as exc:  # untrusted bytes: whatever else they provoke is a refusal
+            raise self._reject("malformed", f"{kind}: {type(exc).__name__}: {exc}"[:300]) \
+                from None
         if body.road != road:
             raise self._reject("key_mismatch", f"{kind} of road {body.road} where {road} was asked")
         age = self.clock() - body.issued_s

@@ -109,6 +109,8 @@ def load_object(payload: bytes, *, max_bytes: int, what: str) -> dict[str, Any]:
         raise PayloadError("malformed", f"{what} is not UTF-8: {exc.reason}") from None
     except json.JSONDecodeError as exc:
         raise PayloadError("malformed", f"{what} is not JSON: {exc.msg} at {exc.pos}") from None
+    except ValueError as exc:  # e.g. an integer past Python's 4300-digit conversion limit
+        raise PayloadError("malformed", f"{what} is not usable JSON: {exc}"[:200]) from None
     except RecursionError:
         raise PayloadError("malformed", f"{what} is nested too deeply") from None
     if not isinstance(obj, dict):
@@ -158,7 +160,11 @@ def number(obj: Mapping[str, Any], name: str, lo: float, hi: float, what: str, *
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise PayloadError("bad_type", f"{what}: {name} must be a number, "
                            f"got {type(value).__name__}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond the largest double
+        raise PayloadError("non_finite", f"{what}: {name} is an integer beyond the largest "
+                           "double") from None
     if not math.isfinite(value):
         raise PayloadError("non_finite", f"{what}: {name}={value} is not finite")
     if value < lo or value > hi or (lo_open and value == lo):

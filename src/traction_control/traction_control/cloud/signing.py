@@ -16,7 +16,6 @@ envelope at all is refused with :class:`SignatureError`.
 from __future__ import annotations
 
 import base64
-import binascii
 import hashlib
 import json
 from pathlib import Path
@@ -139,7 +138,7 @@ class Verifier:
             raw_sig = base64.b64decode(sig, validate=True)
             body_bytes: bytes = body.encode("utf-8")
             key.verify(raw_sig, body_bytes)
-        except (binascii.Error, UnicodeEncodeError):
+        except ValueError:  # binascii.Error, UnicodeEncodeError, non-ASCII base64 text
             raise SignatureError("signed envelope: sig is not base64 / body not UTF-8") from None
         except InvalidSignature:
             raise SignatureError(f"signed envelope: signature does not verify with key {kid}") \

@@ -71,7 +71,8 @@ class LinkSnapshot:
         window: held stretch [start, end) [m]; (nan, nan) when none.
         counters: fetches, fetch_failures, updates, uploads_sent, uploads_accepted,
             uploads_refused (by the service), uploads_invalid (not sent), uploads_done
-            (sent or dropped), upload_failures (retried), uploads_pending, maps_rejected.
+            (sent or dropped), upload_failures (retried), uploads_pending, maps_rejected,
+            worker_errors (unexpected failures of a round; the worker retries).
         rejected: refused maps/updates per reason (signature, stale, replayed, ...).
     """
 
@@ -190,21 +191,30 @@ class CloudLink:
                 break
             if self._clock() < self._retry_at:
                 continue
-            client = self._client or self._open()
-            if client is None:
-                continue
-            up = bool(client.session.info.routers_zid())
-            if up and not self._link_up:
-                self._refresh_at = 0.0  # back (or first time): fetch again
-            with self._lock:
-                self._link_up = up
-                if not up:
-                    self._detail = "no router of the friction cloud reachable"
+            try:
+                self._work()
+            except Exception as exc:  # the worker must outlive any one failure
+                self._count("worker_errors")
+                LOG.exception("v2x link worker: %s", exc)
+                self._fail(f"worker error, retrying: {type(exc).__name__}: {exc}"[:300])
+
+    def _work(self) -> None:
+        """One round: connect if needed, follow the router, fetch, send uploads."""
+        client = self._client or self._open()
+        if client is None:
+            return
+        up = bool(client.session.info.routers_zid())
+        if up and not self._link_up:
+            self._refresh_at = 0.0  # back (or first time): fetch again
+        with self._lock:
+            self._link_up = up
             if not up:
-                continue
-            if self._needs_fetch():
-                self._fetch(client)
-            self._send_uploads(client)
+                self._detail = "no router of the friction cloud reachable"
+        if not up:
+            return
+        if self._needs_fetch():
+            self._fetch(client)
+        self._send_uploads(client)
 
     def _open(self) -> FrictionCloudClient | None:
         try:
@@ -300,6 +310,9 @@ class CloudLink:
                 self._count("upload_failures")
                 self._fail(f"upload: {exc}")
                 return
+            except Exception:  # this one cannot be sent: not retried, and not lost silently
+                self._count("uploads_invalid")
+                LOG.exception("observation not sent: %s", obs)
             else:
                 self._count("uploads_sent")
                 self._count("uploads_accepted" if ack.get("accepted") else "uploads_refused")
