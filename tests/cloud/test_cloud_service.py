@@ -107,3 +107,24 @@ def test_bad_map_queries_get_an_error_reply(cloud: InProcessService) -> None:
         assert len(replies) == 1 and replies[0].err is not None
         assert json.loads(replies[0].err.payload.to_bytes())["reason"] == "bad_type"
         assert vehicle.fetch_map("A1", 0.0, 10.0).segments == ()
+
+
+def test_the_bridges_uploads_carry_the_time_they_were_measured(cloud) -> None:
+    """Observations queued while the link was down go out later, stamped when the wheels
+    measured them: one an hour old is refused as stale by the service, one 5 s old is
+    accepted (both would have been stamped as new had the upload time been sent)."""
+    from cloud_helpers import wait_for
+    from traction_control.estimation.observations import Observation as CellObservation
+    from traction_control.nodes.v2x_link import CloudLink, LinkSettings
+    now = time.time()
+    link = CloudLink(cloud.client, LinkSettings(road="A1", retry_period_s=0.1))
+    link.upload([CellObservation(1.0, 1.25, "left", 0.3, 0.8, now - 3600.0),
+                 CellObservation(1.25, 1.5, "left", 0.3, 0.8, now - 5.0)])
+    link.start()
+    try:
+        wait_for(lambda: link.snapshot().counters.get("uploads_done", 0) == 2, 20.0)
+        counters = link.snapshot().counters
+        assert (counters.get("uploads_refused"), counters.get("uploads_accepted")) == (1, 1)
+        assert {k: n for k, n in cloud.service.refused.items() if n} == {"stale": 1}
+    finally:
+        link.close()

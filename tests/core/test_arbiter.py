@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from traction_control.estimation.observations import ObservationBuilder
 from traction_control.estimation.friction_estimator import FrictionEstimate
@@ -75,28 +76,34 @@ def _est(position: float, mu: float, confidence: float) -> FrictionEstimate:
 def test_observations_fill_back_to_the_spin_onset() -> None:
     builder = ObservationBuilder()
     # dry, no slip; then the wheel spins at 1.0 m (slip far above the 0.11 reference)
+    # measured at 1000 s + x / 2.5 (UNIX-like seconds; the position x grows at 2.5 m/s)
     for x in np.arange(0.0, 1.0, 0.05):
         builder.add((_est(x, 1.0, 0.1), _est(x, 1.0, 0.1)), (0.05, 0.05), (0.11, 0.11),
-                    (1.0, 1.0), 2.5)
+                    (1.0, 1.0), 2.5, 1000.0 + x / 2.5)
     for x in np.arange(1.0, 2.0, 0.05):
         builder.add((_est(x, 0.2, 0.0), _est(x, 0.2, 0.0)), (0.6, 0.6), (0.11, 0.11),
-                    (1.0, 1.0), 2.8)
+                    (1.0, 1.0), 2.8, 1000.0 + x / 2.5)
     for x in np.arange(2.0, 2.5, 0.05):  # recovered: confident estimates of mu 0.3
         builder.add((_est(x, 0.3, 0.8), _est(x, 0.3, 0.8)), (0.03, 0.03), (0.036, 0.036),
-                    (0.3, 0.3), 3.0)
+                    (0.3, 0.3), 3.0, 1000.0 + x / 2.5)
     obs = builder.observations()
     left = [o for o in obs if o.side == "left"]
     assert left[0].start_m == 1.0 and left[0].mu == 0.3 and left[0].confidence == 0.6
     assert max(o.end_m for o in left) == 2.5
     assert all(o.start_m >= 1.0 for o in obs)       # nothing claimed about the dry road
+    # each observation carries when it was measured: the filled cells the time of the
+    # estimate that explained the spin (x = 2.0), a measured cell its newest estimate's
+    assert left[0].stamp_s == 1000.0 + 2.0 / 2.5
+    last = next(o for o in left if o.start_m == 2.25)
+    assert last.stamp_s == pytest.approx(1000.0 + 2.45 / 2.5)
 
 
 def test_no_onset_at_launch_speed() -> None:
     builder = ObservationBuilder()
     builder.add((_est(0.1, 1.0, 0.0), _est(0.1, 1.0, 0.0)), (0.5, 0.5), (0.11, 0.11), (1.0, 1.0),
-                0.3)
+                0.3, 0.0)
     for x in np.arange(0.5, 1.0, 0.05):
         builder.add((_est(x, 0.3, 0.8), _est(x, 0.3, 0.8)), (0.03, 0.03), (0.036, 0.036),
-                    (1.0, 1.0), 2.0)
+                    (1.0, 1.0), 2.0, x)
     assert min(o.start_m for o in builder.observations()) == 0.5
     assert dataclasses.is_dataclass(builder.observations()[0])

@@ -151,12 +151,13 @@ def _drive(cloud: CloudProcess, setup: Setup, scenario: Any, configuration: str,
             if out.estimates is not None:
                 builder.add(out.estimates, (out.state.slip_ratio_fl, out.state.slip_ratio_fr),
                             tuple(out.preview.sigma_ref_now), tuple(out.preview.mu_now),
-                            out.state.speed_mps)
+                            out.state.speed_mps, time.time())
 
         result = run(setup, scenario, configuration, arbiter=arbiter, on_step=on_step)
         observations = builder.observations()
         accepted = sum(bool(client.submit(scenario.name, o.start_m, o.end_m, o.side, mu=o.mu,
-                                          confidence=o.confidence).get("accepted"))
+                                          confidence=o.confidence,
+                                          stamp_s=o.stamp_s).get("accepted"))
                        for o in observations)
     metrics = write_run(result, out_dir, extra={"vehicle": vehicle_id,
                                                 "map_segments": len(fmap.segments),

@@ -23,13 +23,15 @@ SIDES = ("left", "right")
 
 @dataclasses.dataclass(frozen=True)
 class Observation:
-    """One cell's observation: [start_m, end_m) on one wheel track."""
+    """One cell's observation: [start_m, end_m) on one wheel track, as measured at
+    ``stamp_s`` (the newest estimate in it, on the clock the builder was given) [s]."""
 
     start_m: float
     end_m: float
     side: str
     mu: float
     confidence: float
+    stamp_s: float
 
 
 class ObservationBuilder:
@@ -58,16 +60,17 @@ class ObservationBuilder:
         self.drop_mu = drop_mu
         self.onset_confidence = onset_confidence
         self.min_speed_mps = min_speed_mps
-        self._cells: dict[tuple[int, str], list[tuple[float, float]]] = (
+        # per cell and side: (mu, confidence, time) of each confident estimate
+        self._cells: dict[tuple[int, str], list[tuple[float, float, float]]] = (
             collections.defaultdict(list))
         self._onsets: list[list] = [[None], [None]]  # per side: (position, assumed mu) or None
-        self._filled: dict[tuple[int, str], tuple[float, float]] = {}
+        self._filled: dict[tuple[int, str], tuple[float, float, float]] = {}
 
     def add(self, estimates: tuple[FrictionEstimate, FrictionEstimate],
             slip_ratio: tuple[float, float], sigma_ref: tuple[float, float],
-            mu_assumed: tuple[float, float], speed_mps: float) -> None:
-        """One step: the two wheels' estimates, measured slip, reference, assumed mu and
-        the vehicle speed [m/s]."""
+            mu_assumed: tuple[float, float], speed_mps: float, time_s: float) -> None:
+        """One step: the two wheels' estimates, measured slip, reference, assumed mu, the
+        vehicle speed [m/s] and when it was measured [s] (the cloud's clock: UNIX time)."""
         for side, est in enumerate(estimates):
             onset = self._onsets[side][0]
             if onset is None and slip_ratio[side] > sigma_ref[side] + self.onset_margin \
@@ -79,12 +82,13 @@ class ObservationBuilder:
             if not (est.confidence >= self.min_confidence and math.isfinite(est.mu)
                     and est.position_m >= 0.0):
                 continue
-            self._cells[(self._cell(est.position_m), SIDES[side])].append((est.mu, est.confidence))
+            self._cells[(self._cell(est.position_m), SIDES[side])].append(
+                (est.mu, est.confidence, time_s))
             if onset is not None:
                 if est.mu <= onset[1] - self.drop_mu:
                     for cell in range(self._cell(onset[0]), self._cell(est.position_m)):
                         self._filled.setdefault((cell, SIDES[side]),
-                                                (est.mu, self.onset_confidence))
+                                                (est.mu, self.onset_confidence, time_s))
                 self._onsets[side][0] = None
 
     def _cell(self, position_m: float) -> int:
@@ -93,14 +97,15 @@ class ObservationBuilder:
     def observations(self) -> list[Observation]:
         """Observations of the cells with enough confident samples, and the filled ones."""
         out: dict[tuple[int, str], Observation] = {}
-        for (cell, side), (mu, conf) in self._filled.items():
+        for (cell, side), (mu, conf, time_s) in self._filled.items():
             out[(cell, side)] = Observation(cell * self.cell_m, (cell + 1) * self.cell_m, side,
-                                            round(mu, 4), conf)
+                                            round(mu, 4), conf, time_s)
         for (cell, side), samples in self._cells.items():
             if len(samples) < self.min_samples:
                 continue
-            weight = sum(c for _, c in samples)
-            mu = sum(m * c for m, c in samples) / weight
+            weight = sum(c for _, c, _ in samples)
+            mu = sum(m * c for m, c, _ in samples) / weight
             out[(cell, side)] = Observation(cell * self.cell_m, (cell + 1) * self.cell_m, side,
-                                            round(mu, 4), round(min(1.0, weight / len(samples)), 4))
+                                            round(mu, 4), round(min(1.0, weight / len(samples)), 4),
+                                            max(t for _, _, t in samples))
         return [out[key] for key in sorted(out)]

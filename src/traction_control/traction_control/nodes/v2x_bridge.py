@@ -186,8 +186,9 @@ class V2xBridge(Node):
         sample = v2x_messages.estimate_sample(msg)
         self.position_m, self.speed_mps = sample.estimates[0].position_m, sample.speed_mps
         if self.params["upload"]:
+            # measured now, on the cloud's clock (the message's stamp may be simulated time)
             self.builder.add(sample.estimates, sample.slip_ratio, sample.sigma_ref,
-                             sample.mu_assumed, sample.speed_mps)
+                             sample.mu_assumed, sample.speed_mps, time.time())
         self.want_window()
 
     def want_window(self) -> None:

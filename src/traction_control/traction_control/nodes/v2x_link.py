@@ -299,7 +299,7 @@ class CloudLink:
                 self._uploading = 1
             try:
                 ack = client.submit(road, obs.start_m, obs.end_m, obs.side, mu=obs.mu,
-                                    confidence=obs.confidence)
+                                    confidence=obs.confidence, stamp_s=obs.stamp_s)
             except PayloadError as exc:  # out of range here: never sent
                 self._count("uploads_invalid")
                 LOG.warning("observation not sent: %s", exc)
