@@ -150,3 +150,18 @@ def test_the_bridges_link_outlives_a_refused_map_and_takes_the_next_good_one(
         assert snap.link_up and snap.detail == "" and snap.counters.get("worker_errors", 0) == 0
     finally:
         link.close()
+
+
+def test_secrets_are_written_readable_by_their_owner_only(tmp_path) -> None:
+    """Created with mode 0600 (never readable by others, not even between the write and a
+    chmod); an existing file readable by everyone gets 0600 before the secret is in it."""
+    import stat
+    from traction_control.cloud.signing import write_key_pair, write_private
+    private, public = tmp_path / "k.key", tmp_path / "k.pub"
+    write_key_pair(private, public)
+    assert stat.S_IMODE(private.stat().st_mode) == 0o600
+    old = tmp_path / "users.txt"
+    old.write_text("old")
+    old.chmod(0o644)
+    write_private(old, b"user:secret\n")
+    assert stat.S_IMODE(old.stat().st_mode) == 0o600 and old.read_bytes() == b"user:secret\n"

@@ -36,17 +36,12 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from traction_control.cloud.errors import CloudConfigError
 from traction_control.cloud.keys import ID_PATTERN
-from traction_control.cloud.signing import write_key_pair
+from traction_control.cloud.signing import write_key_pair, write_private
 
 ROUTER_CN = "traction-friction-router"
 """Common name of the router certificate (TLS checks host names against the SAN)."""
 FILES = ("ca.pem", "ca.key", "router.pem", "router.key", "map_signing.key", "map_signing.pub",
          "users.txt", "roles.json")
-
-
-def _write_private(path: Path, data: bytes) -> None:
-    path.write_bytes(data)
-    path.chmod(0o600)
 
 
 def _key_pem(key: ec.EllipticCurvePrivateKey) -> bytes:
@@ -128,9 +123,9 @@ def make_certs(out_dir: str | Path, *, hosts: Sequence[str] = ("localhost", "127
               .sign(ca_key, hashes.SHA256()))
     paths = {name: out / name for name in FILES}
     paths["ca.pem"].write_bytes(ca.public_bytes(serialization.Encoding.PEM))
-    _write_private(paths["ca.key"], _key_pem(ca_key))
+    write_private(paths["ca.key"], _key_pem(ca_key))
     paths["router.pem"].write_bytes(router.public_bytes(serialization.Encoding.PEM))
-    _write_private(paths["router.key"], _key_pem(router_key))
+    write_private(paths["router.key"], _key_pem(router_key))
     write_key_pair(paths["map_signing.key"], paths["map_signing.pub"])
 
     lines = []
@@ -138,9 +133,9 @@ def make_certs(out_dir: str | Path, *, hosts: Sequence[str] = ("localhost", "127
         password = secrets.token_urlsafe(24)
         lines.append(f"{user}:{password}")
         cred = out / "credentials" / f"{user}.json"
-        _write_private(cred, json.dumps({"user": user, "password": password}).encode())
+        write_private(cred, json.dumps({"user": user, "password": password}).encode())
         paths[f"credentials/{user}.json"] = cred
-    _write_private(paths["users.txt"], ("\n".join(lines) + "\n").encode())
+    write_private(paths["users.txt"], ("\n".join(lines) + "\n").encode())
     paths["roles.json"].write_text(json.dumps({"services": list(services),
                                                "vehicles": list(vehicles)}, indent=2) + "\n")
     return paths

@@ -18,6 +18,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import os
 from pathlib import Path
 from typing import Iterable
 
@@ -69,14 +70,22 @@ def load_public_key(path: str | Path) -> Ed25519PublicKey:
     return key
 
 
+def write_private(path: str | Path, data: bytes) -> None:
+    """Write a secret (a private key, a password) to ``path`` with mode 0600, which it has
+    before any byte is in it (a file that exists gets that mode first)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "wb") as stream:
+        os.fchmod(stream.fileno(), 0o600)
+        stream.write(data)
+
+
 def write_key_pair(private_path: str | Path, public_path: str | Path) -> Ed25519PublicKey:
     """Make a new Ed25519 key pair; the private key file gets mode 0600."""
     key = Ed25519PrivateKey.generate()
     private_path, public_path = Path(private_path), Path(public_path)
-    private_path.write_bytes(key.private_bytes(serialization.Encoding.PEM,
-                                               serialization.PrivateFormat.PKCS8,
-                                               serialization.NoEncryption()))
-    private_path.chmod(0o600)
+    write_private(private_path, key.private_bytes(serialization.Encoding.PEM,
+                                                  serialization.PrivateFormat.PKCS8,
+                                                  serialization.NoEncryption()))
     public_path.write_bytes(key.public_key().public_bytes(
         serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo))
     return key.public_key()
