@@ -126,6 +126,34 @@ def test_client_drops_forged_and_replayed_updates(
     assert [r.split(":")[0] for r in rejected] == ["signature", "signature", "replayed"]
 
 
+def test_an_older_map_is_refused_and_a_restarted_services_updates_count_again(
+        fake_service: tuple[str, Callable[[bytes], None], zenoh.Session]) -> None:
+    endpoint, set_reply, session = fake_service
+    now = time.time()
+    accepted: list[MapBody] = []
+    rejected: list[str] = []
+    with client_for(endpoint, "veh-1", TRUSTED) as vehicle:
+        vehicle.subscribe_updates("A1", accepted.append, rejected.append)
+        time.sleep(0.2)
+        set_reply(Signer(TRUSTED).sign(body(issued_s=now - 1.0, seq=40).to_json()))
+        assert vehicle.fetch_body("A1", 0.0, 10.0).seq == 40
+        key = "traction/friction/A1/updates"
+        session.put(key, Signer(TRUSTED).sign(body(kind="update", seq=41).to_json()))
+        wait_for(lambda: len(accepted) == 1)
+        # a map signed 20 s earlier (within the 60 s age limit): a replay, refused
+        set_reply(Signer(TRUSTED).sign(body(issued_s=now - 20.0, seq=30, mu=0.9).to_json()))
+        with pytest.raises(MapRejectedError, match="replayed"):
+            vehicle.fetch_body("A1", 0.0, 10.0)
+        # the service restarted with an empty store: a newer map with a low number ...
+        set_reply(Signer(TRUSTED).sign(body(issued_s=now, seq=2).to_json()))
+        assert vehicle.fetch_body("A1", 0.0, 10.0).seq == 2
+        # ... and its next update is taken, not refused as replayed against seq 41
+        session.put(key, Signer(TRUSTED).sign(body(kind="update", seq=3).to_json()))
+        wait_for(lambda: len(accepted) == 2)
+    assert [b.seq for b in accepted] == [41, 3] and rejected == []
+    assert vehicle.rejected == {"replayed": 1}
+
+
 def test_the_bridges_link_outlives_a_refused_map_and_takes_the_next_good_one(
         fake_service: tuple[str, Callable[[bytes], None], zenoh.Session]) -> None:
     """The link's worker thread fetches a malformed map (refused and counted), retries,

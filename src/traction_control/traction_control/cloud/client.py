@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import threading
 import time
 from types import TracebackType
@@ -91,6 +92,8 @@ class FrictionCloudClient:
         self._lock = threading.RLock()
         self._last_seq = 0
         self._update_seq: dict[tuple[str, str], int] = {}
+        # (service, road): when the newest map accepted from it was issued [s, UNIX]
+        self._map_issued: dict[tuple[str, str], float] = {}
         self._subscribers: list[zenoh.Subscriber[Any]] = []
 
     @classmethod
@@ -154,6 +157,11 @@ class FrictionCloudClient:
     def fetch_body(self, road: str, start_m: float, end_m: float) -> MapBody:
         """The verified map body of ``road`` on [start_m, end_m) [m].
 
+        A map issued before the newest one this client accepted from the same service for
+        the road is rejected as ``replayed`` (a replay within the age limit, or a replica
+        that lags); a newer map whose sequence number is below the updates seen from that
+        service means it restarted afresh, and its updates count from the map's number.
+
         Raises:
             CloudRequestError: the service refused the request or nobody answered.
             MapRejectedError: every answer failed verification.
@@ -179,6 +187,21 @@ class FrictionCloudClient:
                 rejections.append(str(self._reject(
                     "key_mismatch", f"map of [{body.start_m}, {body.end_m}) where "
                     f"[{start_m}, {end_m}) was asked")))
+                continue
+            with self._lock:
+                newest = self._map_issued.get((body.service_id, road), -math.inf)
+                if body.issued_s < newest:  # a replay, or a replica that lags behind
+                    replayed = True
+                else:
+                    replayed = False
+                    self._map_issued[(body.service_id, road)] = body.issued_s
+                    if body.seq < self._update_seq.get((body.service_id, road), -1):
+                        # a newer map counting from lower: the service restarted afresh
+                        self._update_seq[(body.service_id, road)] = body.seq
+            if replayed:
+                rejections.append(str(self._reject(
+                    "replayed", f"map of {body.service_id} issued at {body.issued_s:.3f}, "
+                    f"before the one it sent at {newest:.3f}")))
                 continue
             return body
         if rejections:
