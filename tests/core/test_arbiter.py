@@ -107,3 +107,29 @@ def test_no_onset_at_launch_speed() -> None:
                     (1.0, 1.0), 2.0, x)
     assert min(o.start_m for o in builder.observations()) == 0.5
     assert dataclasses.is_dataclass(builder.observations()[0])
+
+
+def test_the_cells_left_behind_are_reported_once_and_forgotten() -> None:
+    """A long drive must not grow the builder: what lies behind is taken and dropped."""
+    builder = ObservationBuilder()
+    for x in np.arange(0.0, 10.0, 0.05):
+        builder.add((_est(x, 0.3, 0.8), _est(x, 0.3, 0.8)), (0.03, 0.03), (0.036, 0.036),
+                    (0.3, 0.3), 3.0, x)
+    assert builder.cell_count() == 80  # 40 cells of 0.25 m, two wheel tracks
+    taken = builder.take_before(5.0)
+    assert len(taken) == 40 and max(o.end_m for o in taken) == 5.0
+    assert builder.cell_count() == 40 and builder.take_before(5.0) == []
+    assert min(o.start_m for o in builder.observations()) == 5.0
+    assert len(builder.take_before(math.inf)) == 40 and builder.cell_count() == 0
+
+
+def test_the_upload_queue_keeps_the_newest_while_the_link_is_down() -> None:
+    from traction_control.estimation.observations import Observation
+    from traction_control.nodes.v2x_link import MAX_PENDING_UPLOADS, CloudLink, LinkSettings
+    link = CloudLink(lambda: None, LinkSettings(road="A1"))  # never started: no worker
+    cells = [Observation(0.25 * i, 0.25 * (i + 1), "left", 0.3, 0.8, float(i))
+             for i in range(MAX_PENDING_UPLOADS + 5)]
+    assert link.upload(cells) == MAX_PENDING_UPLOADS + 5
+    assert link.pending() == MAX_PENDING_UPLOADS
+    assert link.snapshot().counters["uploads_dropped"] == 5
+    assert link._uploads[0].stamp_s == 5.0  # the five oldest went

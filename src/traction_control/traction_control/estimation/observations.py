@@ -15,6 +15,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+from typing import Callable
 
 from traction_control.estimation.friction_estimator import FrictionEstimate
 
@@ -94,14 +95,34 @@ class ObservationBuilder:
     def _cell(self, position_m: float) -> int:
         return int(position_m // self.cell_m)
 
-    def observations(self) -> list[Observation]:
-        """Observations of the cells with enough confident samples, and the filled ones."""
+    def cell_count(self) -> int:
+        """Cells (per side) holding estimates or a fill-back, reported or not."""
+        return len(self._cells.keys() | self._filled.keys())
+
+    def take_before(self, limit_m: float) -> list[Observation]:
+        """The observations of the cells that end at or before ``limit_m`` [m], which the
+        builder then forgets (what a drive leaves behind is reported once and not kept)."""
+        def behind(key: tuple[int, str]) -> bool:
+            return (key[0] + 1) * self.cell_m <= limit_m
+        out = self.observations(behind)
+        for store in (self._cells, self._filled):
+            for key in [k for k in store if behind(k)]:
+                del store[key]
+        return out
+
+    def observations(self, select: Callable[[tuple[int, str]], bool] | None = None
+                     ) -> list[Observation]:
+        """Observations of the cells with enough confident samples, and the filled ones
+        (those whose (cell, side) key ``select`` admits, if given)."""
         out: dict[tuple[int, str], Observation] = {}
         for (cell, side), (mu, conf, time_s) in self._filled.items():
+            if select is not None and not select((cell, side)):
+                continue
             out[(cell, side)] = Observation(cell * self.cell_m, (cell + 1) * self.cell_m, side,
                                             round(mu, 4), conf, time_s)
         for (cell, side), samples in self._cells.items():
-            if len(samples) < self.min_samples:
+            if len(samples) < self.min_samples or (select is not None
+                                                   and not select((cell, side))):
                 continue
             weight = sum(c for _, c, _ in samples)
             mu = sum(m * c for m, c, _ in samples) / weight

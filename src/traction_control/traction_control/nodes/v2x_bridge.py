@@ -119,7 +119,6 @@ class V2xBridge(Node):
             road=road, refresh_period_s=float(self.params["refresh_period_s"]),
             retry_period_s=float(self.params["retry_period_s"])))
         self.builder = ObservationBuilder()
-        self.uploaded: set[tuple[float, str]] = set()  # (cell start [m], side) already queued
         self.position_m = 0.0
         self.speed_mps = 0.0
         self.published = (-1, math.inf)  # (link version, earliest valid_until [UNIX s]) shown
@@ -201,13 +200,11 @@ class V2xBridge(Node):
     # ------------------------------------------------------------------ uploads
     def queue_uploads(self, *, everything: bool) -> int:
         """Queue the observations not sent yet: the cells behind the vehicle (beyond the
-        builder's fill-back reach), or ``everything``; returns how many."""
+        builder's fill-back reach), or ``everything``; the builder forgets the cells it
+        reported (a cell the vehicle passes again is a new observation). Returns how many."""
         limit = math.inf if everything else (self.position_m - self.builder.onset_reach_m
                                              - self.builder.cell_m)
-        new: list[Observation] = [o for o in self.builder.observations()
-                                  if (o.start_m, o.side) not in self.uploaded
-                                  and o.end_m <= limit]
-        self.uploaded.update((o.start_m, o.side) for o in new)
+        new: list[Observation] = self.builder.take_before(limit)  # each cell reported once
         self.diag.count("observations_queued", len(new))
         return self.link.upload(new)
 
@@ -268,7 +265,7 @@ class V2xBridge(Node):
                        f"[{snap.window[0]:.1f}, {snap.window[1]:.1f}) m"
                        if snap.friction_map is not None else "none"),
                "map_age_s": f"{time.monotonic() - snap.received_s:.3f}",
-               "observation_cells": str(len(self.builder.observations())),
+               "observation_cells": str(self.builder.cell_count()),
                "detail": snap.detail}
         out.update({k: str(v) for k, v in snap.counters.items()})
         out.update({f"rejected {reason}": str(n) for reason, n in snap.rejected.items()})

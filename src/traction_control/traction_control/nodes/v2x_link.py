@@ -36,6 +36,10 @@ from traction_control.friction.map import FrictionMap
 
 LOG = logging.getLogger("traction_control.v2x_link")
 _POLL_S = 0.05  # [s] worker loop period when idle
+MAX_PENDING_UPLOADS = 20_000
+"""Observations kept for upload while the link is down (2.5 km of road on both wheel
+tracks at 0.25 m cells); beyond it the oldest are dropped, counted as ``uploads_dropped``
+(older than the service's ``max_observation_age_s``, 600 s, they would be refused anyway)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,7 +76,8 @@ class LinkSnapshot:
         counters: fetches, fetch_failures, updates, uploads_sent, uploads_accepted,
             uploads_refused (by the service), uploads_invalid (not sent), uploads_done
             (sent or dropped), upload_failures (retried), uploads_pending, maps_rejected,
-            worker_errors (unexpected failures of a round; the worker retries).
+            worker_errors (unexpected failures of a round; the worker retries),
+            uploads_dropped (the oldest, beyond :data:`MAX_PENDING_UPLOADS` queued).
         rejected: refused maps/updates per reason (signature, stale, replayed, ...).
     """
 
@@ -142,6 +147,11 @@ class CloudLink:
         items = list(observations)
         with self._lock:
             self._uploads.extend(items)
+            excess = len(self._uploads) - MAX_PENDING_UPLOADS
+            for _ in range(max(excess, 0)):
+                self._uploads.popleft()
+            if excess > 0:
+                self.counters["uploads_dropped"] += excess
         self._wake.set()
         return len(items)
 
