@@ -193,3 +193,34 @@ def test_secrets_are_written_readable_by_their_owner_only(tmp_path) -> None:
     old.chmod(0o644)
     write_private(old, b"user:secret\n")
     assert stat.S_IMODE(old.stat().st_mode) == 0o600 and old.read_bytes() == b"user:secret\n"
+
+
+def test_an_update_heard_while_the_map_is_fetched_is_not_lost() -> None:
+    """The service publishes update 42 while it answers the query with map 41 (issued
+    before the update): the link holds the map with the update applied."""
+    from traction_control.nodes.v2x_link import CloudLink, LinkSettings
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    session = zenoh.open(insecure_config(mode="router", listen=[endpoint]))
+    issued = time.time()
+
+    def on_query(query: zenoh.Query) -> None:
+        session.put("traction/friction/A1/updates",
+                    Signer(TRUSTED).sign(body(kind="update", seq=42, mu=0.9).to_json()))
+        time.sleep(0.3)  # the update reaches the vehicle before the map does
+        query.reply(query.key_expr, Signer(TRUSTED).sign(body(issued_s=issued, seq=41)
+                                                         .to_json()))
+    queryable = session.declare_queryable("traction/friction/A1/map", on_query)
+    link = CloudLink(lambda: client_for(endpoint, "veh-1", TRUSTED),
+                     LinkSettings(road="A1", retry_period_s=0.1))
+    try:
+        link.want(0.0, 10.0, 10.0)
+        link.start()
+        wait_for(lambda: link.snapshot().friction_map is not None, 20.0)
+        snap = link.snapshot()
+        assert snap.map_seq == 42
+        assert [(s.start_m, s.end_m, s.mu_left) for s in snap.friction_map.segments] == [
+            (1.0, 2.0, 0.9)]
+    finally:
+        link.close()
+        queryable.undeclare()
+        session.close()

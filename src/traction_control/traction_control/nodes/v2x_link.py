@@ -125,6 +125,7 @@ class CloudLink:
         self._link_up = False
         self._detail = "not connected yet"
         self._uploads: collections.deque[Observation] = collections.deque()
+        self._heard_while_fetching: list[MapBody] | None = None  # updates during a fetch
         self._uploading = 0
         self.counters: collections.Counter[str] = collections.Counter()
         self._thread = threading.Thread(target=self._run, name="v2x-link", daemon=True)
@@ -258,16 +259,29 @@ class CloudLink:
         return wanted[0] < window[0] or wanted[1] > window[1]
 
     def _fetch(self, client: FrictionCloudClient) -> None:
+        """Fetch the wanted stretch. Updates that arrive meanwhile go to the view held until
+        then, and those newer than the fetched map are applied to it as well (else the new
+        view would drop them until the next refresh)."""
         with self._lock:
             assert self._wanted is not None
             start, _, end = self._wanted
+            self._heard_while_fetching = []
         try:
             body = client.fetch_body(self.settings.road, start, end)
         except (MapRejectedError, CloudRequestError, PayloadError) as exc:
+            with self._lock:
+                self._heard_while_fetching = None
             self._count("fetch_failures")
             self._fail(f"map of [{start:.1f}, {end:.1f}) m: {exc}")
             return
         view = RoadView(body)
+        with self._lock:
+            heard, self._heard_while_fetching = self._heard_while_fetching or [], None
+            for update in sorted(heard, key=lambda u: u.seq):
+                try:
+                    view.apply(update)  # ignores those the map already has (seq not above)
+                except MapRejectedError:  # another service's update of this road
+                    pass
         fmap = view.friction_map(one_sided=self.settings.one_sided)
         with self._lock:
             self._view, self._map = view, fmap
@@ -281,6 +295,8 @@ class CloudLink:
 
     def _on_update(self, body: MapBody) -> None:  # a Zenoh thread
         with self._lock:
+            if self._heard_while_fetching is not None:
+                self._heard_while_fetching.append(body)
             view = self._view
             if view is None:
                 return
