@@ -8,8 +8,9 @@ from typing import Any
 import pytest
 
 from traction_control.cloud.errors import PayloadError
-from traction_control.cloud.schema import (MAX_OBSERVATION_BYTES, MapBody, Observation, SideRun,
-                                           check_freshness, parse_map_body, parse_observation)
+from traction_control.cloud.schema import (MAX_BODY_BYTES, MAX_OBSERVATION_BYTES, MapBody,
+                                           Observation, SideRun, check_freshness,
+                                           parse_map_body, parse_observation)
 
 GOOD: dict[str, Any] = {"schema": "traction.friction.obs", "version": 1, "vehicle_id": "veh-1",
                         "seq": 7, "stamp_s": 1.7e9, "road": "A1", "start_m": 10.0,
@@ -103,3 +104,23 @@ def test_map_body_round_trips_and_refuses_overlap() -> None:
     huge = good.to_json().replace(b'"seq"', b'"n": 1' + b"0" * 5000 + b', "seq"', 1)
     with pytest.raises(PayloadError, match="malformed"):
         parse_map_body(huge, kind="map")
+
+
+def test_the_densest_map_over_the_longest_span_fits_the_body_limit() -> None:
+    """A run of its own in every 0.25 m cell of both wheel tracks over MAX_MAP_SPAN_M,
+    signed: the client takes it (and builds its friction map from the 20 000 runs)."""
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+    from traction_control.cloud.mapping import RoadView
+    from traction_control.cloud.schema import MAX_MAP_SPAN_M
+    from traction_control.cloud.signing import Signer, Verifier
+    cells = int(MAX_MAP_SPAN_M / 0.25)
+    runs = tuple(SideRun(0.25 * i, 0.25 * (i + 1), round(0.3 + 0.0001 * i, 4), 0.8765, 12,
+                         1.7e9 + i, 1.8e9 + i) for i in range(cells))
+    dense = MapBody(kind="map", service_id="svc-1", road="A1", seq=2**40, issued_s=1.7e9,
+                    cell_m=0.25, start_m=0.0, end_m=MAX_MAP_SPAN_M, left=runs, right=runs)
+    key = Ed25519PrivateKey.generate()
+    envelope = Signer(key).sign(dense.to_json())
+    body_bytes = Verifier([key.public_key()]).open(envelope)
+    assert len(body_bytes) <= MAX_BODY_BYTES
+    parsed = parse_map_body(body_bytes, kind="map")
+    assert len(RoadView(parsed).friction_map().segments) == cells

@@ -10,6 +10,7 @@ both, with its confidence halved. Adjacent segments with equal values are merged
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import itertools
 
@@ -20,10 +21,13 @@ from traction_control.friction.map import FrictionMap, FrictionSegment
 ONE_SIDED = ("omit", "copy")
 
 
-def _covering(runs: tuple[SideRun, ...], a: float, b: float) -> SideRun | None:
-    for run in runs:
-        if run.start_m <= a and b <= run.end_m:
-            return run
+def _covering(runs: tuple[SideRun, ...], starts: list[float], a: float,
+              b: float) -> SideRun | None:
+    """The run holding [a, b), from ``runs`` sorted by start and not overlapping (as the
+    schema has them) and their ``starts``; by bisection (a dense map has 20 000 runs)."""
+    i = bisect.bisect_right(starts, a) - 1
+    if i >= 0 and runs[i].start_m <= a and b <= runs[i].end_m:
+        return runs[i]
     return None
 
 
@@ -37,9 +41,10 @@ def runs_to_friction_map(left: tuple[SideRun, ...], right: tuple[SideRun, ...], 
     if one_sided not in ONE_SIDED:
         raise MapRejectedError(f"one_sided={one_sided!r} not one of {ONE_SIDED}")
     edges = sorted({r.start_m for r in left + right} | {r.end_m for r in left + right})
+    lstarts, rstarts = [r.start_m for r in left], [r.start_m for r in right]
     segments: list[FrictionSegment] = []
     for a, b in itertools.pairwise(edges):
-        lrun, rrun = _covering(left, a, b), _covering(right, a, b)
+        lrun, rrun = _covering(left, lstarts, a, b), _covering(right, rstarts, a, b)
         if lrun is not None and rrun is not None:
             seg = FrictionSegment(a, b, lrun.mu, rrun.mu, min(lrun.confidence, rrun.confidence),
                                   "v2x", min(lrun.valid_until_s, rrun.valid_until_s))

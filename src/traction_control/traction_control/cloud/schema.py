@@ -64,6 +64,11 @@ MAX_DISTANCE_M = 1.0e7
 """Largest travelled distance on a road [m] (10 000 km)."""
 MAX_OBSERVATION_SPAN_M = 50.0
 """Longest stretch one observation may describe [m]."""
+MAX_MAP_SPAN_M = 2500.0
+"""Longest stretch one map may cover [m]: the service refuses longer queries and the bridge
+asks for no more. The densest map over it (a run of its own in every 0.25 m cell on both
+wheel tracks) is 2.6 MB, signed 2.9 MB, inside :data:`MAX_BODY_BYTES` (tested); over
+5000 m, the limit before 2026-12-14, it was 5.3 MB, which the client refused."""
 MAX_SEQ = 2**53
 """Largest sequence number (exactly representable in IEEE doubles, so in any JSON reader)."""
 SIDES = ("left", "right", "both")

@@ -35,8 +35,8 @@ import zenoh
 
 from traction_control.cloud import keys
 from traction_control.cloud.errors import CloudConfigError, PayloadError
-from traction_control.cloud.schema import (MAX_DISTANCE_M, REFUSAL_REASONS, MapBody,
-                                           check_freshness, parse_observation)
+from traction_control.cloud.schema import (MAX_DISTANCE_M, MAX_MAP_SPAN_M, REFUSAL_REASONS,
+                                           MapBody, check_freshness, parse_observation)
 from traction_control.cloud.signing import Signer
 from traction_control.cloud.store import FrictionStore
 
@@ -60,7 +60,7 @@ class ServiceSettings:
     roads: tuple[str, ...] = ()
     max_observation_age_s: float = 600.0
     max_clock_skew_s: float = 30.0
-    max_query_span_m: float = 5000.0
+    max_query_span_m: float = MAX_MAP_SPAN_M
     prune_period_s: float = 60.0
 
     def __post_init__(self) -> None:

@@ -34,6 +34,7 @@ from traction_msgs.msg import V2xStatus
 
 from traction_control.cloud import keys
 from traction_control.cloud.client import ClientSettings, FrictionCloudClient
+from traction_control.cloud.schema import MAX_MAP_SPAN_M
 from traction_control.cloud.signing import load_public_key
 from traction_control.cloud.zenoh_config import insecure_config, load_config
 from traction_control.estimation.observations import Observation, ObservationBuilder
@@ -195,7 +196,7 @@ class V2xBridge(Node):
         lookahead = float(self.params["lookahead_m"])
         start = max(0.0, self.position_m - float(self.params["behind_m"]))
         needed = self.position_m + max(self.speed_mps, 0.0) * self.reach_s + lookahead
-        self.link.want(start, needed, min(needed + lookahead, start + 5000.0))
+        self.link.want(start, needed, min(needed + lookahead, start + MAX_MAP_SPAN_M))
 
     # ------------------------------------------------------------------ uploads
     def queue_uploads(self, *, everything: bool) -> int:
