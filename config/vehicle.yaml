@@ -47,4 +47,4 @@ tire:
   # Transient behaviour: relaxation length sigma_k = K_x(F_z) / carcass stiffness,
   # about 0.16 m at nominal load (the 0.1-0.3 m range in Pacejka (2012) Ch. 7).
   carcass_stiffness_npm: 550000 # assumed: gives sigma_k ~ 0.16 m
-  carcass_damping_nspm: 3000    # assumed: damping ratio ~0.4 of the wheel-carcass mode at rest
+  carcass_damping_nspm: 3000    # assumed: damping ratio at rest ~0.43 of the front wheels' common mode, 0.62 of their antisymmetric mode, 0.66 of the rear wheels (k r / (2 sqrt(c J)))
