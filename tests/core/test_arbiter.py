@@ -37,6 +37,25 @@ def test_stale_map_and_lost_link_refuse_the_preview() -> None:
     assert not stale.preview_ok and "stale" in stale.reason
 
 
+def test_the_links_silence_is_judged_on_its_own_clock() -> None:
+    """A map server on simulated time, 20x faster than the wall clock the bridge's
+    heartbeat runs on: 10 s of simulated time are 0.5 s of wall time, and the link, heard
+    0.5 s ago, is up. On the vehicle clock it would have been silent for 10 s."""
+    wall = [100.0]
+    arb = FrictionArbiter(DEFAULT_SETTINGS, FILE, v2x_expected=True, link_clock=lambda: wall[0])
+    arb.set_v2x_map(V2X, now_s=0.0)
+    wall[0] = 100.5
+    assert arb.arbitrate(10.0, 5.0, 1.0).preview_ok
+    wall[0] = 100.5 + DEFAULT_SETTINGS.link_timeout_s + 0.1
+    down = arb.arbitrate(10.0, 5.0, 1.0)
+    assert not down.preview_ok and "link down" in down.reason
+    arb.heard_from_link(12.0)  # a heartbeat: heard now on the link's clock
+    assert arb.arbitrate(12.0, 5.0, 1.0).preview_ok
+    same_clock = FrictionArbiter(DEFAULT_SETTINGS, FILE, v2x_expected=True)
+    same_clock.set_v2x_map(V2X, now_s=0.0)
+    assert "link down" in same_clock.arbitrate(10.0, 5.0, 1.0).reason
+
+
 def test_the_merged_map_is_kept_until_a_source_changes() -> None:
     arb = FrictionArbiter(DEFAULT_SETTINGS, FILE, v2x_expected=True)
     arb.set_v2x_map(V2X, now_s=0.0)

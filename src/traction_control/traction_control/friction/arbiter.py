@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Callable
 
 import numpy as np
 
@@ -77,13 +78,20 @@ class FrictionArbiter:
         settings: thresholds.
         file_map: the map from a file (may be None).
         v2x_expected: whether a V2X link is part of the set-up (its silence then matters).
+        link_clock: the clock the link's liveness is judged on [s] (``link_timeout_s`` of
+            silence); None: the vehicle clock every call passes as ``now_s``. A node on
+            simulated time passes the wall clock here: the bridge's heartbeat runs on it,
+            and a simulation faster than real time would otherwise hear the link fall
+            silent.
     """
 
     def __init__(self, settings: ArbiterSettings = DEFAULT_SETTINGS,
-                 file_map: FrictionMap | None = None, v2x_expected: bool = False) -> None:
+                 file_map: FrictionMap | None = None, v2x_expected: bool = False,
+                 link_clock: Callable[[], float] | None = None) -> None:
         self.settings = settings
         self.file_map = file_map
         self.v2x_expected = v2x_expected
+        self._link_clock = link_clock
         self._v2x: FrictionMap | None = None
         self._v2x_received_s = -math.inf
         self._last_heard_s = -math.inf
@@ -99,11 +107,14 @@ class FrictionArbiter:
         """A verified V2X map arrived at ``now_s`` [s] (vehicle clock)."""
         self._v2x = fmap
         self._v2x_received_s = now_s
-        self._last_heard_s = now_s
+        self._last_heard_s = self._link_now(now_s)
 
     def heard_from_link(self, now_s: float) -> None:
-        """The bridge reports the link alive (a heartbeat or any update)."""
-        self._last_heard_s = now_s
+        """The bridge reports the link alive (a heartbeat or any update) at ``now_s``."""
+        self._last_heard_s = self._link_now(now_s)
+
+    def _link_now(self, now_s: float) -> float:
+        return self._link_clock() if self._link_clock is not None else now_s
 
     def observe(self, now_s: float, position_m: float, mu: tuple[float, float],
                 confidence: tuple[float, float]) -> None:
@@ -130,7 +141,8 @@ class FrictionArbiter:
     # ---------------------------------------------------------------- output
     def link_up(self, now_s: float) -> bool:
         """True unless a V2X link is expected and has been silent too long."""
-        return not self.v2x_expected or now_s - self._last_heard_s <= self.settings.link_timeout_s
+        return (not self.v2x_expected
+                or self._link_now(now_s) - self._last_heard_s <= self.settings.link_timeout_s)
 
     def v2x_fresh(self, now_s: float) -> bool:
         """True when a V2X map is held, fresh and the link is up."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+import time
 from typing import Sequence
 
 import numpy as np
@@ -111,8 +112,10 @@ class FrictionMapServer(Node):
         elif self.params["scenario_map"] and context.scenario is not None:
             file_map, self.file_source = context.controller_map, f"scenario {context.scenario.name}"
         self.v2x_enabled = bool(self.params["v2x_enabled"])
+        # the link's silence on the wall clock, as the bridge's heartbeat (the node may run
+        # on simulated time, faster than real time)
         self.arbiter = FrictionArbiter(self.arbiter_settings(), file_map=file_map,
-                                       v2x_expected=self.v2x_enabled)
+                                       v2x_expected=self.v2x_enabled, link_clock=time.monotonic)
         self.estimator = (FrictionEstimator(make_model(context.vehicle, settings),
                                             context.vehicle.tire) if self.v2x_enabled else None)
         self.v2x_source = ""          # "v2x <issuer> v<version>" of the last V2X map accepted
