@@ -140,9 +140,6 @@ class FrictionCloudClient:
             raise self._reject("signature", str(exc)) from None
         except PayloadError as exc:
             raise self._reject(exc.reason, exc.detail) from None
-        except Exception as exc:  # untrusted bytes: whatever else they provoke is a refusal
-            raise self._reject("malformed", f"{kind}: {type(exc).__name__}: {exc}"[:300]) \
-                from None
         if body.road != road:
             raise self._reject("key_mismatch", f"{kind} of road {body.road} where {road} was asked")
         age = self.clock() - body.issued_s
@@ -188,16 +185,15 @@ class FrictionCloudClient:
                     "key_mismatch", f"map of [{body.start_m}, {body.end_m}) where "
                     f"[{start_m}, {end_m}) was asked")))
                 continue
+            key = (body.service_id, road)
             with self._lock:
-                newest = self._map_issued.get((body.service_id, road), -math.inf)
-                if body.issued_s < newest:  # a replay, or a replica that lags behind
-                    replayed = True
-                else:
-                    replayed = False
-                    self._map_issued[(body.service_id, road)] = body.issued_s
-                    if body.seq < self._update_seq.get((body.service_id, road), -1):
+                newest = self._map_issued.get(key, -math.inf)
+                replayed = body.issued_s < newest  # a replay, or a replica that lags behind
+                if not replayed:
+                    self._map_issued[key] = body.issued_s
+                    if body.seq < self._update_seq.get(key, -1):
                         # a newer map counting from lower: the service restarted afresh
-                        self._update_seq[(body.service_id, road)] = body.seq
+                        self._update_seq[key] = body.seq
             if replayed:
                 rejections.append(str(self._reject(
                     "replayed", f"map of {body.service_id} issued at {body.issued_s:.3f}, "

@@ -43,13 +43,16 @@ client can drop older updates). An update carries the full state of every cell i
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping, TypeVar
 
 from traction_control.cloud.errors import PayloadError
 from traction_control.cloud.keys import check_id
 from traction_control.friction.map import MU_RANGE
+
+T = TypeVar("T")
 
 SCHEMA_VERSION = 1
 OBSERVATION_SCHEMA = "traction.friction.obs"
@@ -92,6 +95,23 @@ REFUSAL_REASONS = (
 
 def _refuse_constant(name: str) -> float:
     raise PayloadError("non_finite", f"literal {name} is not allowed")
+
+
+def _refusing(what: str) -> Callable[[Callable[..., T]], Callable[..., T]]:
+    """A parser of untrusted bytes whose every failure is a :class:`PayloadError`: whatever
+    else the input provokes in it is refused as ``malformed``."""
+    def wrap(parse: Callable[..., T]) -> Callable[..., T]:
+        @functools.wraps(parse)
+        def parse_refusing(*args: Any, **kwargs: Any) -> T:
+            try:
+                return parse(*args, **kwargs)
+            except PayloadError:
+                raise
+            except Exception as exc:
+                raise PayloadError("malformed", f"{what}: {type(exc).__name__}: "
+                                   f"{exc}"[:300]) from None
+        return parse_refusing
+    return wrap
 
 
 def load_object(payload: bytes, *, max_bytes: int, what: str) -> dict[str, Any]:
@@ -231,6 +251,7 @@ _OBSERVATION_FIELDS = frozenset({"schema", "version"}
                                 | {f.name for f in dataclasses.fields(Observation)})
 
 
+@_refusing("observation")
 def parse_observation(payload: bytes) -> Observation:
     """Parse and range-check one observation payload (freshness and replay not included).
 
@@ -356,6 +377,7 @@ _BODY_FIELDS = frozenset({"schema", "version"} | {f.name for f in dataclasses.fi
 _RUN_FIELDS = frozenset(f.name for f in dataclasses.fields(SideRun))
 
 
+@_refusing("map body")
 def parse_map_body(payload: bytes, *, kind: str) -> MapBody:
     """Parse and validate a map (``kind="map"``) or update (``kind="update"``) body.
 

@@ -146,13 +146,7 @@ class FrictionService:
         """
         try:
             road, vehicle = keys.parse_observation_key(key)
-            try:
-                obs = parse_observation(payload)
-            except PayloadError:
-                raise
-            except Exception as exc:  # untrusted bytes: whatever else they provoke is refused
-                raise PayloadError("malformed", f"observation: {type(exc).__name__}: "
-                                   f"{exc}"[:300]) from None
+            obs = parse_observation(payload)
             if obs.road != road or obs.vehicle_id != vehicle:
                 raise PayloadError("key_mismatch", f"payload road/vehicle {obs.road}/"
                                    f"{obs.vehicle_id} differ from key {road}/{vehicle}")

@@ -33,7 +33,7 @@ from sensor_msgs.msg import Imu
 from traction_msgs.msg import (DriverRequest, FrictionPreview, PowertrainState, PredictedState,
                                TorqueCommand, VehicleState, WheelSpeeds)
 
-from traction_control.graph.topology import GRAPH, Topic
+from traction_control.graph.topology import GRAPH, Topic, expected_matches
 from traction_control.nodes import qos, topics
 from traction_control.nodes.convert import BODY_FRAME, NS_PER_S, doubles, nanoseconds
 from traction_control.nodes.matching import StampMatcher
@@ -79,9 +79,9 @@ def set_stamp(msg: Any, stamp_ns: int) -> None:
 class FloorNode(Node):
     """One node of the floor: the step topics the graph gives it, its inputs joined by
     stamp, each of its messages built once. It writes ``ready-<name>`` into
-    ``control_dir`` once each of its publishers is matched to every subscriber the graph
-    has for the topic and each subscription to the topic's publisher (a message sent
-    before would be lost)."""
+    ``control_dir`` once its endpoints have the matches the graph's run waits for
+    (:func:`~traction_control.graph.topology.expected_matches`: a message sent before
+    would be lost)."""
 
     PARAMETERS = (ParamSpec("points", 51, "points of each preview array, N + 1 [-]",
                             limits=(1, 10000)),
@@ -93,6 +93,7 @@ class FloorNode(Node):
         self.control_dir = Path(str(self.declare_parameter("control_dir", "").value))
         points = int(self.declare_parameter("points", 51).value)
         self.matcher = StampMatcher(JOINED[self.ROLE])
+        expected = expected_matches()[self.ROLE]
         self.peers: list[tuple[Publisher | Subscription, int]] = []
         self.outputs: list[tuple[Publisher, Any]] = []
         published, subscribed = step_topics(self.ROLE)
@@ -107,11 +108,11 @@ class FloorNode(Node):
             profile = qos.CLOCK if topic.name == topics.CLOCK else CONTROL
             publisher = self.create_publisher(TYPES[topic.name], topic.name, profile)
             self.outputs.append((publisher, msg))
-            self.peers.append((publisher, len(topic.subscribers)))
+            self.peers.append((publisher, expected.get(f"pub {topic.name}", 0)))
         for topic in subscribed:
             subscription = self.create_subscription(TYPES[topic.name], topic.name,
                                                     self._callback(topic.name), CONTROL)
-            self.peers.append((subscription, len(topic.publishers)))
+            self.peers.append((subscription, expected.get(f"sub {topic.name}", 0)))
         self.ready = False
         # steady: a node on simulated time sees none pass before the plant starts
         self.create_timer(0.01, self.supervise, clock=Clock(clock_type=ClockType.STEADY_TIME))
