@@ -28,6 +28,11 @@ powertrain:
   motor_max_torque_nm: 212      # VW e-up! (2020) motor peak torque
   motor_max_power_w: 61000      # VW e-up! (2020) motor peak power
   motor_max_speed_radps: 1047   # 10000 rpm: assumed end of the torque-speed envelope
+brakes:
+  # assumed: front discs, rear drums, no ABS; full pedal asks for 1.1 g on dry tarmac
+  # (1.1 x 1310 kg x 9.81 m/s^2 x 0.29 m = 4100 N m at the wheels), split 75/25 front/rear
+  front_max_torque_nm: 1540     # per front wheel
+  rear_max_torque_nm: 510       # per rear wheel: locks a rear wheel on dry tarmac at full pedal
 tire:
   # Pure longitudinal Magic Formula (Pacejka 2002 form). Coefficients of the order of
   # the 205/60 R15 example passenger tyre in Pacejka, Tire and Vehicle Dynamics (2012),

@@ -62,9 +62,10 @@ def test_native_calls_equal_casadi_external_to_the_bit(setup) -> None:
     rng = np.random.default_rng(7)
     y = np.concatenate([[8.0, 3.0], rng.uniform(20.0, 30.0, 4), rng.uniform(-0.05, 0.1, 4),
                         [300.0, 1.0]])
-    mu = rng.uniform(0.2, 1.0, 4)
-    for name, args in (("plant_substep", (y, 250.0, mu)),
-                       (f"plant_steps_{BATCHES[0]}", (y, rng.uniform(0, 400, BATCHES[0]), mu)),
+    mu, brake = rng.uniform(0.2, 1.0, 4), rng.uniform(0.0, 1500.0, 4)
+    for name, args in (("plant_substep", (y, 250.0, mu, brake)),
+                       (f"plant_steps_{BATCHES[0]}",
+                        (y, rng.uniform(0, 400, BATCHES[0]), mu, brake)),
                        ("plant_outputs", (y, 250.0, mu))):
         ours = native[name](*args)
         theirs = ca.external(name, str(library))(*args)
@@ -75,8 +76,8 @@ def test_native_calls_equal_casadi_external_to_the_bit(setup) -> None:
             assert a.shape == b.shape and np.array_equal(a, np.asarray(b)), name
     with pytest.raises(SolverError, match="plant_substep: an argument of 3 values for an "
                                           r"input of shape \(12, 1\)"):
-        native["plant_substep"](np.zeros(3), 0.0, mu)
-    with pytest.raises(SolverError, match="2 arguments for 3 inputs"):
+        native["plant_substep"](np.zeros(3), 0.0, mu, brake)
+    with pytest.raises(SolverError, match="2 arguments for 4 inputs"):
         native["plant_substep"](y, 0.0)
 
 

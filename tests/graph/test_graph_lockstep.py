@@ -50,15 +50,20 @@ def _delayed_step_mu(directory: Path) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("configuration,delayed,composed",
-                         [("nmpc", False, False), ("preview", False, False),
-                          ("preview", True, False), ("preview", True, True)],
+@pytest.mark.parametrize("configuration,scenario_name,composed",
+                         [("nmpc", "step-mu", False), ("preview", "step-mu", False),
+                          ("preview", "delayed", False), ("preview", "delayed", True),
+                          ("preview", "brake-on-ice", False)],
                          ids=["nmpc", "preview", "preview-delay40ms",
-                              "preview-delay40ms-composed"])
-def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
+                              "preview-delay40ms-composed", "preview-brake-on-ice"])
+def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name: str,
                                                composed: bool, tmp_path: Path) -> None:
-    """``composed``: the four stack nodes as one traction_stack process."""
-    scenario_name = _delayed_step_mu(tmp_path) if delayed else "step-mu"
+    """``composed``: the four stack nodes as one traction_stack process; ``delayed``:
+    step-mu with a 40 ms delay; brake-on-ice: the plant's brakes, locked wheels."""
+    delayed = scenario_name == "delayed"
+    if delayed:
+        scenario_name = _delayed_step_mu(tmp_path)
+    scenario = load_scenario(scenario_name)
     spec = GraphSpec(configuration, mode="lockstep", scenario=scenario_name, composed=composed)
     with GraphSession(spec, tmp_path / "graph") as session:
         probe = GraphProbe(session.domain_id, topics=(topics.DIAGNOSTICS,))
@@ -86,9 +91,8 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
         assert 0.05 <= used <= 2.0 * wall_s + 0.02, (node, used, wall_s)
     # use_sim_time: the stack's nodes run on the plant's /clock, the plant on the wall clock
     for node in ("state_estimator", "friction_map_server", "state_predictor", "nmpc_controller"):
-        assert 0.0 < max(stamps[node]) <= 3.0, (node, max(stamps[node]))
+        assert 0.0 < max(stamps[node]) <= scenario.duration_s + 0.5, (node, max(stamps[node]))
     assert min(stamps["plant_simulator"]) > 1e9
-    scenario = load_scenario(scenario_name)
     reference = run(Setup.load(), scenario, configuration)
     expected = compute_metrics(reference.trace, reference.solver_failures)
     measured = compute_metrics(graph.trace, graph.solver_failures)
@@ -110,6 +114,10 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, delayed: bool,
                                           err_msg=column)
     if delayed:
         assert summary["sim_time_s"] == pytest.approx(scenario.duration_s)
+    diagnostics = json.loads((tmp_path / "graph" / "diagnostics.json").read_text("utf-8"))
+    not_fused = int(diagnostics["state_estimator"]["wheel_speeds_not_fused"])
+    # the locked wheels (0.7 s to 2 s of brake-on-ice) are not fused; rolling, they all are
+    assert (not_fused > 200) if scenario_name == "brake-on-ice" else (not_fused == 0)
     print(f"\n{configuration}{' delay 40 ms' if delayed else ''}: lockstep wall {wall_s:.2f} s "
           f"for {summary['sim_time_s']:.2f} s simulated, realtime factor "
           f"{summary['realtime_factor']:.2f}")

@@ -14,6 +14,7 @@ import re
 from pathlib import Path
 from typing import Any, Mapping, TypeVar
 
+import numpy as np
 import yaml
 
 from traction_control.errors import ConfigError
@@ -22,9 +23,10 @@ from traction_control.paths import config_file
 T = TypeVar("T")
 
 
-def bounded(lo: float, hi: float, doc: str = "") -> Any:
-    """A dataclass field whose value must lie in ``[lo, hi]``."""
-    return dataclasses.field(metadata={"range": (lo, hi), "doc": doc})
+def bounded(lo: float, hi: float, doc: str = "", default: Any = dataclasses.MISSING) -> Any:
+    """A dataclass field whose value must lie in ``[lo, hi]`` (optional in the file when it
+    has a ``default``)."""
+    return dataclasses.field(default=default, metadata={"range": (lo, hi), "doc": doc})
 
 
 def from_mapping(cls: type[T], data: Any, where: str) -> T:
@@ -191,6 +193,20 @@ class Powertrain:
 
 @register
 @dataclasses.dataclass(frozen=True)
+class Brakes:
+    """Friction brakes at full pedal; the torque follows the pedal linearly (no ABS)."""
+
+    front_max_torque_nm: float = bounded(0.0, 10000.0, "per front wheel at full pedal [N m]")
+    rear_max_torque_nm: float = bounded(0.0, 10000.0, "per rear wheel at full pedal [N m]")
+
+    def torques_nm(self, pedal: float) -> np.ndarray:
+        """Brake torque per wheel fl, fr, rl, rr at brake pedal ``pedal`` in [0, 1] [N m]."""
+        front, rear = pedal * self.front_max_torque_nm, pedal * self.rear_max_torque_nm
+        return np.array([front, front, rear, rear])
+
+
+@register
+@dataclasses.dataclass(frozen=True)
 class Tire:
     """Pacejka 2002 pure longitudinal Magic Formula coefficients plus transient behaviour."""
 
@@ -217,6 +233,7 @@ class VehicleParams:
     body: Body
     wheels: Wheels
     powertrain: Powertrain
+    brakes: Brakes
     tire: Tire
 
     @property

@@ -5,6 +5,18 @@ A two-state Kalman filter on x = [V, b] (speed [m/s], accelerometer bias [m/s^2]
     predict:  V <- V + T_s (a_meas - b),  b <- b
     update:   z = R (omega_RL + omega_RR) / 2  (the free rear wheels roll at about V)
 
+Braking, the free wheels are no reference: they slip backwards, and a locked wheel reads
+zero while the car slides on. A measurement slower than the estimate by more than
+``wheel_gate_mps``, or by more than ``wheel_gate_sigmas`` standard deviations of the
+innovation once the estimate has grown that uncertain, is not fused; nor is one whose
+change since the last sample departs from the accelerometer by more than
+``wheel_accel_gate_mps2`` (a wheel locking, or spinning back up after a lock: it rolls
+freely only once it follows the body again). Either is counted in ``gated``; the filter
+runs on the accelerometer alone until the wheels roll again, and the uncertainty it gathers
+meanwhile lets it take the wheels back after a long slide.
+(Forward driving; a wheel faster than the estimate passes the first test: an undriven
+wheel cannot spin up on its own.)
+
 Position S integrates V (trapezoidal). Front slip speeds follow eq. (10) and slip
 ratios eq. (9); vertical front loads come from the static load and the load transfer
 m a h / L at the estimated acceleration, passed through the first-order lag of the
@@ -32,6 +44,13 @@ class EstimatorSettings:
     accel_noise_std_mps2: float = bounded(1e-4, 100.0, "process noise [m/s^2]")
     bias_walk_std_mps2_sqrt_s: float = bounded(0.0, 10.0, "bias random walk [m/s^2/sqrt(s)]")
     speed_meas_std_mps: float = bounded(1e-5, 10.0, "measurement noise [m/s]")
+    wheel_gate_mps: float = bounded(0.0, 10.0, "rear wheels slower than V by more than "
+                                    "this are not fused [m/s]")
+    wheel_gate_sigmas: float = bounded(1.0, 100.0, "... unless within this many standard "
+                                       "deviations of the innovation [-]")
+    wheel_accel_gate_mps2: float = bounded(0.1, 1000.0, "rear wheels accelerating apart from "
+                                           "the accelerometer by more than this are not "
+                                           "fused [m/s^2]")
     slip_ratio_floor_mps: float = bounded(1e-4, 10.0, "floor of omega R in eq. (9) [m/s]")
 
 
@@ -86,6 +105,8 @@ class SpeedEstimator:
         self.load_accel_mps2 = 0.0  # acceleration as the load transfer sees it (pitch lag)
         self._last_time: float | None = None
         self.rejected = 0
+        self.gated = 0  # samples whose wheel speed was not fused (braking slip, lock)
+        self._last_wheel_mps: float | None = None  # z of the last sample
 
     def update(self, sample: SensorSample) -> VehicleState | None:
         """Fuse one sample; returns the new estimate, or None if the sample is refused.
@@ -113,13 +134,20 @@ class SpeedEstimator:
         z = self.radius * 0.5 * (omega_rl + omega_rr)
         innovation = z - self.speed_mps
         denominator = self._p_vv + s.speed_meas_std_mps**2
-        gain_v, gain_b = self._p_vv / denominator, self._p_vb / denominator
-        self.speed_mps += gain_v * innovation
-        self.bias_mps2 += gain_b * innovation
-        p_vv, p_vb = self._p_vv, self._p_vb
-        self._p_vv = p_vv - gain_v * p_vv
-        self._p_vb = p_vb - gain_v * p_vb
-        self._p_bb -= gain_b * p_vb
+        wheel_accel = (z - self._last_wheel_mps) / dt if dt > 0.0 and \
+            self._last_wheel_mps is not None else accel_meas - self.bias_mps2
+        self._last_wheel_mps = z
+        if innovation < -max(s.wheel_gate_mps, s.wheel_gate_sigmas * math.sqrt(denominator)) \
+                or abs(wheel_accel - (accel_meas - self.bias_mps2)) > s.wheel_accel_gate_mps2:
+            self.gated += 1
+        else:
+            gain_v, gain_b = self._p_vv / denominator, self._p_vb / denominator
+            self.speed_mps += gain_v * innovation
+            self.bias_mps2 += gain_b * innovation
+            p_vv, p_vb = self._p_vv, self._p_vb
+            self._p_vv = p_vv - gain_v * p_vv
+            self._p_vb = p_vb - gain_v * p_vb
+            self._p_bb -= gain_b * p_vb
         self.position_m += 0.5 * dt * (speed_before + self.speed_mps)
         accel = accel_meas - self.bias_mps2
         lag = 1.0 - math.exp(-dt / self.vehicle.body.pitch_time_constant_s)

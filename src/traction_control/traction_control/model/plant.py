@@ -6,14 +6,14 @@ What it has that the controller's model (eq. 1-18) leaves out:
 * load transfer between the axles under acceleration (m a h / L, lagged by the
   suspension's pitch), so the front loads fall as the car accelerates;
 * four wheels: the front pair driven through an open differential, whose equal
-  torque split comes with the motor rotor's inertia coupling both wheels (a 2x2
-  inertia matrix), the rear pair free; the speed of the undriven rear wheels is what
-  a real car measures V with;
+  torque split comes with the motor rotor's inertia coupling both wheels, the rear pair
+  free; the speed of the undriven rear wheels is what a real car measures V with;
 * a full Pacejka 2002 longitudinal Magic Formula per wheel with load dependency, and
   the tyre's transient response: a first-order relaxation length model with carcass
   damping, which also makes the tyre well behaved at standstill;
-* powertrain with driveline efficiency, a first-order lag tau, a pure time delay and
-  the motor's torque-speed envelope (constant torque, then constant power).
+* powertrain with a first-order lag tau, a pure time delay, the motor's torque-speed
+  envelope (constant torque, then constant power) and the driveline's efficiency in the
+  direction the power flows, the rotor's inertial torque included (:func:`gear_input_torque`).
 
 Per-wheel friction comes from the ground-truth road (front wheels at S, rear wheels
 at S - wheelbase). Integration: classical RK4 at a fixed step (0.5 ms by default),
@@ -70,7 +70,43 @@ class PlantOutputs:
     mu: np.ndarray          # per wheel [-]
 
 
-def plant_rhs(y: Any, torque_in: Any, mu: Any, vehicle: VehicleParams,
+@dataclasses.dataclass(frozen=True)
+class GearInput:
+    """What the rotor hands the reduction gear (see :func:`gear_input_torque`)."""
+
+    torque: Any      # T_g: motor torque less the rotor's inertial torque [N m]
+    efficiency: Any  # e: eta with power flowing to the wheels, 1/eta flowing back [-]
+
+
+def gear_input_torque(motor_torque: Any, net_front: Any, motor_speed: Any,
+                      vehicle: VehicleParams, ops: Any = CASADI) -> GearInput:
+    """The torque the rotor passes into the gear, with the efficiency in its power's direction.
+
+    The rotor (J_m) turns at omega_m = G (omega_L + omega_R) / 2 and hands the gear
+    T_g = T - J_m d(omega_m)/dt; the open differential gives each front wheel e G T_g / 2,
+    and each wheel obeys J_w d(omega_i)/dt = e G T_g / 2 + net_i. The gear loses (1 - eta) of
+    the power through it: e = eta when T_g omega_m >= 0 (the rotor drives the wheels: traction,
+    or its inertia pushing them while the torque falls), e = 1/eta when the wheels drive the
+    rotor. Eliminating the wheels' accelerations,
+
+        T_g = (J_w T - J_m G / 2 (net_L + net_R)) / (J_w + e J_m G^2 / 2),
+
+    whose sign does not depend on e, so the direction is found first. Both directions give
+    T_g = 0 at the switch, so the wheels' accelerations are continuous across it.
+
+    Args:
+        motor_torque: T, the motor's delivered torque [N m].
+        net_front: net_L + net_R, the tyre and rolling torques on the front wheels [N m].
+        motor_speed: omega_m [rad/s].
+    """
+    pt, j_w = vehicle.powertrain, vehicle.wheels.front_inertia_kgm2
+    numerator = j_w * motor_torque - 0.5 * pt.motor_inertia_kgm2 * pt.gear_ratio * net_front
+    efficiency = ops.if_else(numerator * motor_speed >= 0.0, pt.efficiency, 1.0 / pt.efficiency)
+    reflected = 0.5 * pt.motor_inertia_kgm2 * pt.gear_ratio**2
+    return GearInput(numerator / (j_w + efficiency * reflected), efficiency)
+
+
+def plant_rhs(y: Any, torque_in: Any, mu: Any, brake: Any, vehicle: VehicleParams,
               ops: Any = CASADI) -> tuple[Any, Any, Any, Any, Any]:
     """Right-hand side of the plant, dy/dt, for one state (CasADi symbols by default).
 
@@ -78,6 +114,10 @@ def plant_rhs(y: Any, torque_in: Any, mu: Any, vehicle: VehicleParams,
         y: state (see :class:`PlantIndex`).
         torque_in: the motor torque request reaching the powertrain now (after the delay) [N m].
         mu: road friction under fl, fr, rl, rr [-].
+        brake: brake torque the pedal asks for at fl, fr, rl, rr [N m]; it opposes the
+            wheel's rotation, as tanh(omega R / :data:`BRAKE_SMOOTHING_MPS`): a locked
+            wheel creeps at a few cm/s instead of chattering, and the wheel mode the
+            brake's slope adds stays inside RK4's stability limit at 0.5 ms.
 
     Returns:
         (dy, tyre forces per wheel [N], acceleration [m/s^2], vertical loads per wheel [N],
@@ -86,10 +126,6 @@ def plant_rhs(y: Any, torque_in: Any, mu: Any, vehicle: VehicleParams,
     b, w, pt, tire = vehicle.body, vehicle.wheels, vehicle.powertrain, vehicle.tire
     r = w.radius_m
     v = y[Y.speed]
-    g2, jm = pt.gear_ratio**2, pt.motor_inertia_kgm2
-    # front pair through the open differential: motor speed = G (w_L + w_R) / 2
-    front_inv = np.linalg.inv(np.array([[w.front_inertia_kgm2 + jm * g2 / 4.0, jm * g2 / 4.0],
-                                        [jm * g2 / 4.0, w.front_inertia_kgm2 + jm * g2 / 4.0]]))
     static = [0.5 * b.mass_kg * b.gravity_mps2 * b.front_weight_fraction] * 2 \
         + [0.5 * b.mass_kg * b.gravity_mps2 * (1.0 - b.front_weight_fraction)] * 2
     transfer = b.mass_kg * b.cog_height_m / b.wheelbase_m / 2.0
@@ -111,10 +147,11 @@ def plant_rhs(y: Any, torque_in: Any, mu: Any, vehicle: VehicleParams,
     motor_speed = pt.gear_ratio * 0.5 * (omega[0] + omega[1])
     envelope = pt.envelope_nm(motor_speed, ops)
     torque = ops.min(y[Y.torque], envelope)
-    t_wheel = pt.efficiency * pt.gear_ratio * torque / 2.0
-    net = [-force[i] * r - rolling[i] for i in range(4)]
-    d_omega = [front_inv[0, 0] * (net[0] + t_wheel) + front_inv[0, 1] * (net[1] + t_wheel),
-               front_inv[1, 0] * (net[0] + t_wheel) + front_inv[1, 1] * (net[1] + t_wheel),
+    net = [-force[i] * r - rolling[i] - brake[i] * ops.tanh(omega[i] * r / BRAKE_SMOOTHING_MPS)
+           for i in range(4)]
+    gear_in = gear_input_torque(torque, net[0] + net[1], motor_speed, vehicle, ops)
+    t_wheel = gear_in.efficiency * pt.gear_ratio * gear_in.torque / 2.0  # each front wheel
+    d_omega = [(net[0] + t_wheel) / w.front_inertia_kgm2, (net[1] + t_wheel) / w.front_inertia_kgm2,
                net[2] / w.rear_inertia_kgm2, net[3] / w.rear_inertia_kgm2]
     drag = 0.5 * b.air_density_kgpm3 * b.drag_area_m2 * v * ops.fabs(v)
     accel = (force[0] + force[1] + force[2] + force[3] - drag) / b.mass_kg
@@ -125,27 +162,32 @@ def plant_rhs(y: Any, torque_in: Any, mu: Any, vehicle: VehicleParams,
 
 
 _FUNCTIONS: dict[tuple[VehicleParams, float, bool], tuple[dict[str, Any], str]] = {}
+BRAKE_SMOOTHING_MPS = 0.3
+"""Wheel surface speed over which a brake's torque builds up from zero [m/s] (see
+:func:`plant_rhs`): its slope, up to 1540 N m x 0.29 m / (0.3 m/s x 0.9 kg m^2) = 1650 1/s
+on a front wheel, is 0.83 / dt at 0.5 ms, inside RK4's 2.78."""
 BATCHES = (10, 50)  # plant_steps_<n>: one control step of either preset at 0.5 ms
 
 
 def plant_functions(vehicle: VehicleParams, dt: float,
                     use_codegen: bool = True) -> tuple[dict[str, Any], str]:
-    """Compiled ``plant_substep`` (y, T_in, mu) -> y+ (RK4 over dt), ``plant_steps_<n>``
-    (y, T_in[n], mu) -> y after each of n substeps (the same substep, accumulated), and
-    ``plant_outputs`` (y, T_in, mu) -> (delivered torque, motor speed, acceleration,
-    loads, forces)."""
+    """Compiled ``plant_substep`` (y, T_in, mu, brake) -> y+ (RK4 over dt), ``plant_steps_<n>``
+    (y, T_in[n], mu, brake) -> y after each of n substeps (the same substep, accumulated),
+    and ``plant_outputs`` (y, T_in, mu) -> (delivered torque, motor speed, acceleration,
+    loads, forces; none depends on the brakes)."""
     key = (vehicle, dt, use_codegen)
     if key not in _FUNCTIONS:
         y = ca.SX.sym("y", Y.size)
         t_in = ca.SX.sym("t_in")
         mu = ca.SX.sym("mu", 4)
-        dy, force, accel, fz, torque = plant_rhs(y, t_in, mu, vehicle)
-        f = ca.Function("plant_rhs", [y, t_in, mu], [dy])
+        brake = ca.SX.sym("brake", 4)
+        dy, force, accel, fz, torque = plant_rhs(y, t_in, mu, brake, vehicle)
+        f = ca.Function("plant_rhs", [y, t_in, mu, brake], [dy])
         k1 = dy
-        k2 = f(y + 0.5 * dt * k1, t_in, mu)
-        k3 = f(y + 0.5 * dt * k2, t_in, mu)
-        k4 = f(y + dt * k3, t_in, mu)
-        step = ca.Function("plant_substep", [y, t_in, mu],
+        k2 = f(y + 0.5 * dt * k1, t_in, mu, brake)
+        k3 = f(y + 0.5 * dt * k2, t_in, mu, brake)
+        k4 = f(y + dt * k3, t_in, mu, brake)
+        step = ca.Function("plant_substep", [y, t_in, mu, brake],
                            [y + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
         motor_speed = vehicle.powertrain.gear_ratio * 0.5 * (y[2] + y[3])
         outputs = ca.Function("plant_outputs", [y, t_in, mu],
@@ -154,9 +196,11 @@ def plant_functions(vehicle: VehicleParams, dt: float,
         for n in BATCHES:
             y0 = ca.MX.sym("y0", Y.size)
             t_seq = ca.MX.sym("t_in", 1, n)
-            mu_mx = ca.MX.sym("mu", 4)
-            batches.append(ca.Function(f"plant_steps_{n}", [y0, t_seq, mu_mx],
-                                       [step.mapaccum(n)(y0, t_seq, ca.repmat(mu_mx, 1, n))]))
+            mu_mx, brake_mx = ca.MX.sym("mu", 4), ca.MX.sym("brake", 4)
+            batches.append(ca.Function(
+                f"plant_steps_{n}", [y0, t_seq, mu_mx, brake_mx],
+                [step.mapaccum(n)(y0, t_seq, ca.repmat(mu_mx, 1, n),
+                                  ca.repmat(brake_mx, 1, n))]))
         _FUNCTIONS[key] = compile_functions([step, *batches, outputs], "plant",
                                             use_codegen=use_codegen, native=True)
     return _FUNCTIONS[key]
@@ -192,6 +236,7 @@ class Plant:
         self.y[Y.speed] = initial_speed_mps
         self.y[Y.omega] = initial_speed_mps / self._r
         self._torque_input = 0.0
+        self._brake = np.zeros(4)  # brake torque per wheel [N m] (set_brake)
         self._mu_cache: tuple[float, float, np.ndarray] | None = None  # (lo, hi, mu) of S
         self._outputs: PlantOutputs | None = None  # of the current state, once asked for
         bounds = sorted({b for seg in road.segments for b in (seg.start_m, seg.end_m)})
@@ -222,6 +267,12 @@ class Plant:
         return mu
 
     # ------------------------------------------------------------------ stepping
+    def set_brake(self, pedal: float) -> None:
+        """Hold brake pedal ``pedal`` in [0, 1] from now on (the vehicle's brakes scale it)."""
+        if not 0.0 <= pedal <= 1.0:
+            raise ValueError(f"plant: brake pedal {pedal!r} outside [0, 1]")
+        self._brake = self.vehicle.brakes.torques_nm(pedal)
+
     def step(self, torque_command_nm: float) -> None:
         """Advance one step ``dt`` with the command sent now (it acts after the delay)."""
         if self._delay_steps:
@@ -231,7 +282,7 @@ class Plant:
             delayed = float(torque_command_nm)
         self._torque_input = delayed
         mu = self._wheel_mu(self.y[Y.position])
-        self.y = np.asarray(self._fn["plant_substep"](self.y, delayed, mu)).ravel()
+        self.y = np.asarray(self._fn["plant_substep"](self.y, delayed, mu, self._brake)).ravel()
         self.steps += 1
         self._outputs = None
 
@@ -252,7 +303,7 @@ class Plant:
         held = list(itertools.islice(self._queue, substeps)) if self._delay_steps else []
         self._queue.extend([command] * (substeps if self._delay_steps else 0))
         inputs = np.array(held + [command] * (substeps - len(held)))
-        states = np.asarray(self._fn[f"plant_steps_{substeps}"](self.y, inputs, mu))
+        states = np.asarray(self._fn[f"plant_steps_{substeps}"](self.y, inputs, mu, self._brake))
         self.y = states[:, -1].copy()
         self._torque_input = float(inputs[substeps - 1])
         self.steps += substeps

@@ -190,6 +190,7 @@ class PlantSimulator(Node):
         sample = self.sensors.sample(plant)
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         self.torque_driver = self.scenario.driver.torque_request(time_s, motor_speed, pt)
+        plant.set_brake(self.scenario.driver.brake_at(time_s))  # held until the next sample
         self.sample_ns = convert.nanoseconds(convert.stamp(time_s))
         self.sequence += 1
         accel_std = self.sensors.settings.accelerometer.noise_std_mps2

@@ -101,6 +101,7 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         if on_step is not None:
             on_step(out)
         trace.add_values(trace_values(plant, out, reference))
+        plant.set_brake(scenario.driver.brake_at(plant.time_s))
         plant.advance(out.command.torque_mod, substeps)
         if progress is not None:
             progress((k + 1) / steps)
