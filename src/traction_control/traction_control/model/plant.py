@@ -236,6 +236,7 @@ class Plant:
         self.y[Y.speed] = initial_speed_mps
         self.y[Y.omega] = initial_speed_mps / self._r
         self._torque_input = 0.0
+        self._brake_pedal = 0.0
         self._brake = np.zeros(4)  # brake torque per wheel [N m] (set_brake)
         self._mu_cache: tuple[float, float, np.ndarray] | None = None  # (lo, hi, mu) of S
         self._outputs: PlantOutputs | None = None  # of the current state, once asked for
@@ -269,8 +270,11 @@ class Plant:
     # ------------------------------------------------------------------ stepping
     def set_brake(self, pedal: float) -> None:
         """Hold brake pedal ``pedal`` in [0, 1] from now on (the vehicle's brakes scale it)."""
+        if pedal == self._brake_pedal:
+            return
         if not 0.0 <= pedal <= 1.0:
             raise ValueError(f"plant: brake pedal {pedal!r} outside [0, 1]")
+        self._brake_pedal = pedal
         self._brake = self.vehicle.brakes.torques_nm(pedal)
 
     def step(self, torque_command_nm: float) -> None:
