@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from traction_control.friction.map import FrictionMap
-from traction_control.model.plant import Plant
+from traction_control.model.plant import Plant, true_slip_ratio
 from traction_control.params import from_mapping
 from traction_control.sim.driver import DriverProfile
 from traction_control.sim.experiment import Setup, run
@@ -78,3 +78,16 @@ def test_without_the_gate_the_locked_wheels_drag_the_estimate_to_zero(setup) -> 
     trace = run(ungated, load_scenario("brake-on-ice"), "preview").trace
     t = trace["time_s"]
     assert np.max(np.abs(trace["speed_est_mps"] - trace["speed_mps"])[t < 2.0]) > 10.0
+
+
+def test_a_locked_wheel_slips_minus_one_and_a_driven_one_by_eq_9() -> None:
+    slip = true_slip_ratio(np.array([0.0, 10.0 / 0.29, 12.0 / 0.29, 1e-4]), 10.0, 0.29)
+    np.testing.assert_allclose(slip, [-1.0, 0.0, 2.0 / 12.0, (1e-4 * 0.29 - 10.0) / 10.0])
+    assert true_slip_ratio(np.array([1e-3]), 0.0, 0.29).tolist() == [0.0]  # both at rest
+
+
+def test_the_brake_on_ice_trace_reads_locked_wheels_as_minus_one(braking) -> None:
+    t = braking["time_s"]
+    locked = (t > 0.8) & (t < 2.0)
+    assert np.all(braking["slip_fr"] >= -1.0)
+    assert np.all(braking["slip_fr"][locked] < -0.99)

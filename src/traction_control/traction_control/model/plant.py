@@ -360,13 +360,16 @@ def _scalar(value: Any) -> float:
 
 
 def true_slip_ratio(omega: np.ndarray, speed_mps: float, radius_m: float) -> np.ndarray:
-    """The paper's slip ratio (9), s / (omega R), of the plant (no regularisation).
+    """The plant's slip ratio, s / max(|omega R|, |V|), without regularisation.
 
-    Defined as 0 where the wheel barely turns (omega R < 1 mm/s).
+    Driving (omega R > V) this is the paper's (9), s / (omega R); braking it is s / V, so a
+    locked wheel reads -1 instead of running off to minus infinity as (9) does. Defined as
+    0 where wheel and car both barely move (under 1 mm/s).
     """
     wr = np.asarray(omega) * radius_m
+    scale = np.maximum(np.abs(wr), abs(speed_mps))
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(np.abs(wr) > 1e-3, (wr - speed_mps) / wr, 0.0)
+        return np.where(scale > 1e-3, (wr - speed_mps) / scale, 0.0)
 
 
 
