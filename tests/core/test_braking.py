@@ -53,9 +53,22 @@ def test_full_pedal_locks_every_wheel_on_ice_and_the_rear_on_dry(setup) -> None:
 
 
 @pytest.fixture(scope="module")
-def braking(setup):
+def braking_run(setup):
     """The brake-on-ice scenario in process with the preview controller."""
-    return run(setup, load_scenario("brake-on-ice"), "preview").trace
+    return run(setup, load_scenario("brake-on-ice"), "preview")
+
+
+@pytest.fixture(scope="module")
+def braking(braking_run):
+    """Its trace."""
+    return braking_run.trace
+
+
+def test_the_controller_solves_every_step_with_the_wheels_locked(braking_run) -> None:
+    """Locked front wheels (slip speed -V, omega 0) are far from any traction state: the
+    solver still returns on every step, with the driver's zero torque."""
+    assert braking_run.solver_failures == 0
+    assert np.all(np.isfinite(braking_run.trace["torque_mod_nm"]))
 
 
 def test_the_estimator_carries_the_speed_through_a_lock_and_takes_the_wheels_back(
