@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from traction_control.analysis.trace import Trace
+from traction_control.errors import ConfigError
 from traction_control.estimation.speed import SensorSample, SpeedEstimator
 from traction_control.friction.map import FrictionMap
 from traction_control.model.plant import Plant, true_slip_ratio
@@ -29,6 +30,15 @@ def test_the_driver_lifts_off_brakes_and_releases() -> None:
         [0.0, 0.0, 0.4, 0.8, 0.0])
     never = from_mapping(DriverProfile, {"pedal": 1.0, "start_s": 0.0, "ramp_s": 0.1}, "d")
     assert never.brake_at(100.0) == 0.0 and never.pedal_at(100.0) == 1.0
+
+
+@pytest.mark.parametrize("driver,message", [
+    ({"brake_pedal": 0.5}, "brake_pedal=0.5 needs brake_start_s"),
+    ({"brake_pedal": 0.5, "brake_start_s": 2.0, "brake_release_s": 1.0},
+     "brake_release_s=1.0 must come after brake_start_s=2.0")])
+def test_a_brake_profile_that_never_brakes_is_refused(driver, message) -> None:
+    with pytest.raises(ConfigError, match=message):
+        from_mapping(DriverProfile, {"pedal": 1.0, "start_s": 0.0, "ramp_s": 0.0, **driver}, "d")
 
 
 def full_brake(setup: Setup, mu: float, seconds: float) -> tuple[Plant, float]:

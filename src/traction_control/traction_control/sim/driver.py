@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
+from traction_control.errors import ConfigError
 from traction_control.params import Powertrain, bounded, register
 
 
@@ -21,7 +23,8 @@ class DriverProfile:
         ramp_s: time to reach the final position [s] (0 = a step).
         brake_pedal: final brake pedal position, fraction of the brakes' full torque [-]
             (0: the driver never brakes).
-        brake_start_s: time the driver lifts off and starts braking [s].
+        brake_start_s: time the driver lifts off and starts braking [s] (needed with a
+            brake pedal; after it, ``brake_release_s``).
         brake_ramp_s: time to reach the final brake pedal position [s] (0 = a step).
         brake_release_s: time the driver lets the brake pedal go [s].
     """
@@ -30,9 +33,16 @@ class DriverProfile:
     start_s: float = bounded(0.0, 3600.0)
     ramp_s: float = bounded(0.0, 60.0)
     brake_pedal: float = bounded(0.0, 1.0, default=0.0)
-    brake_start_s: float = bounded(0.0, 3600.0, default=0.0)
+    brake_start_s: float = bounded(0.0, 3600.0, default=math.nan)
     brake_ramp_s: float = bounded(0.0, 60.0, default=0.0)
     brake_release_s: float = bounded(0.0, 3600.0, default=3600.0)
+
+    def __post_init__(self) -> None:
+        if self.brake_pedal > 0.0 and math.isnan(self.brake_start_s):
+            raise ConfigError(f"driver: brake_pedal={self.brake_pedal!r} needs brake_start_s")
+        if self.brake_pedal > 0.0 and self.brake_release_s <= self.brake_start_s:
+            raise ConfigError(f"driver: brake_release_s={self.brake_release_s!r} must come "
+                              f"after brake_start_s={self.brake_start_s!r}")
 
     def braking(self, time_s: float) -> bool:
         """True from ``brake_start_s`` on, when the profile brakes at all."""
