@@ -17,10 +17,19 @@ wheel_consistency_mps: 0.05
 # once the estimate has grown that uncertain.
 wheel_gate_mps: 0.05
 wheel_gate_sigmas: 3.0
-# Distrusted wheels that stay consistent for 1 s while turning at 0.5 m/s or more are taken
-# back even far from the estimate (which drifted meanwhile): the filter cannot lock itself
-# out. A locked wheel turns at a few cm/s and is never taken back this way; a wheel braked
-# at a steady slip is (there is no brake signal in the messages to tell).
-wheel_settle_s: 1.0
+# Distrusted wheels that are steady for 0.5 s are taken back even far from the estimate,
+# which drifted meanwhile, or whose bias went wrong (a grade coming up), so the filter cannot
+# lock itself out; for 0.5 s more they need only be close, and the bias is learnt anew
+# (its standard deviation reset to 1 m/s^2). Steady: their acceleration over a window is that of the window before
+# (within wheel_consistency_mps, no accelerometer involved), they turn at 0.5 m/s or more,
+# and the two differ by 0.5 m/s at most (1.4 m of track at 0.35 rad/s of yaw: cornering
+# at 3.5 m/s^2 from 36 km/h). A locked wheel, or one of the two locked, is never steady; a
+# wheel braked at a steady slip is (there is no brake signal in the messages to tell).
+wheel_settle_s: 0.5
 wheel_rolling_mps: 0.5
+wheel_spread_mps: 0.5
+# Wheels slower than 0.5 m/s are steady only while the accelerometer (less its bias) reads
+# under 0.2 m/s^2: the car stands (after a knock on the accelerometer, say). Locked wheels
+# sliding on mu 0.05 read 0.5 m/s^2 of deceleration.
+wheel_rest_accel_mps2: 0.2
 slip_ratio_floor_mps: 0.1        # floor of omega R in the reported slip ratio (9)

@@ -209,3 +209,49 @@ def test_irregular_sample_times_do_not_distrust_rolling_wheels(setup) -> None:
     times = np.cumsum([0.001 if k % 10 == 5 else 0.005 for k in range(4000)])
     drive(estimator, times, lambda t: 10.0, lambda t, v: v, lambda t: 0.0)
     assert estimator.gated == 0
+
+
+def test_a_grade_coming_up_does_not_lock_the_wheels_out(setup) -> None:
+    """The accelerometer reads 1 m/s^2 more from 5 s on (a 10 % grade, or an offset): the
+    wheels fail the accelerometer test while the bias is wrong, so they are taken back as
+    new once steady, and the bias learnt again (the first gates drifted 34 m/s in 60 s)."""
+    estimator = SpeedEstimator(setup.vehicle, setup.estimator, 10.0)
+    times = np.arange(0.0, 15.0, 0.005)
+    estimate = drive(estimator, times, lambda t: 10.0, lambda t, v: v,
+                     lambda t: 1.0 if t >= 5.0 else 0.0)
+    assert np.max(np.abs(estimate - 10.0)[times > 6.5]) < 0.05
+    assert estimator.bias_mps2 == pytest.approx(1.0, abs=0.1)
+
+
+def test_one_rear_wheel_locked_is_no_reference(setup) -> None:
+    """The rear-left wheel locked, the right one rolling: their mean changes steadily at
+    half the car's deceleration, but the two disagree, so they are never taken back (the
+    first gates read V/2 after 1 s)."""
+    estimator = SpeedEstimator(setup.vehicle, setup.estimator, 12.0)
+    times = np.arange(0.0, 6.0, 0.005)
+
+    def speed(t):
+        return 12.0 - 0.7 * max(0.0, t - 1.0)
+    radius = estimator.radius
+    rng = np.random.default_rng(3)
+    estimate = []
+    for t in times:
+        v = speed(t)
+        omega = np.array([v, v, 0.0 if t >= 1.0 else v, v]) / radius + rng.normal(0, 0.02, 4)
+        accel = (-0.7 if t >= 1.0 else 0.0) + rng.normal(0, 0.05)
+        estimator.update(SensorSample(float(t), omega, accel, 0.0))
+        estimate.append(estimator.speed_mps)
+    truth = np.array([speed(t) for t in times])
+    assert np.max(np.abs(np.array(estimate) - truth)) < 0.1
+
+
+@pytest.mark.parametrize("initial_error,knock", [(2.0, 0.0), (-1.0, 0.0), (0.0, 100.0)])
+def test_a_wrong_start_or_a_knock_at_rest_is_soon_undone(setup, initial_error, knock) -> None:
+    """An initial speed 2 m/s high or 1 m/s low; or, at rest, the accelerometer knocked
+    (100 m/s^2 for 5 ms at 2 s): the first gates kept such errors for 1-12 s."""
+    estimator = SpeedEstimator(setup.vehicle, setup.estimator, initial_error)
+    times = np.arange(0.0, 5.0, 0.005)
+    estimate = drive(estimator, times, lambda t: 0.0, lambda t, v: v,
+                     lambda t: knock if 2.0 <= t < 2.005 - 1e-9 else 0.0)
+    assert np.max(np.abs(estimate)[(times > 0.2) & (times < 2.0)]) < 0.05
+    assert np.max(np.abs(estimate)[times > 2.7]) < 0.05
