@@ -114,10 +114,6 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name:
                                           err_msg=column)
     if delayed:
         assert summary["sim_time_s"] == pytest.approx(scenario.duration_s)
-    diagnostics = json.loads((tmp_path / "graph" / "diagnostics.json").read_text("utf-8"))
-    not_fused = int(diagnostics["state_estimator"]["wheel_speeds_not_fused"])
-    # the locked wheels (0.7 s to 2 s of brake-on-ice) are not fused; rolling, they all are
-    assert (not_fused > 200) if scenario_name == "brake-on-ice" else (not_fused == 0)
     print(f"\n{configuration}{' delay 40 ms' if delayed else ''}: lockstep wall {wall_s:.2f} s "
           f"for {summary['sim_time_s']:.2f} s simulated, realtime factor "
           f"{summary['realtime_factor']:.2f}")

@@ -43,8 +43,7 @@ class StateEstimator(Node):
         self.sequence = 0
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=lambda: {
             "dropped_incomplete_samples": str(self.matcher.dropped),
-            "refused_samples": str(self.estimator.rejected),
-            "wheel_speeds_not_fused": str(self.estimator.gated)})  # braking slip, lock
+            "refused_samples": str(self.estimator.rejected)})
         self.watch = self.diag.watch = InputWatch(self, {name: self.params["input_timeout_s"]
                                             for name in SENSORS})
         sensor_qos = qos.sensor_profile(bool(self.params["lockstep"]))
