@@ -1,6 +1,6 @@
 # Braking without ABS on ice (mu 0.15) from 50 km/h: every wheel locks, the free rear wheels
-# read about 0 while the car slides on; the estimator must carry V on the accelerometer and
-# take the wheels back once the pedal is released (at 2 s, the tyres spin them up again).
+# read about 0 while the car slides on (the speed estimator follows them: README, "The
+# vehicle"), and at 2 s the pedal is released and the tyres spin the wheels up again.
 description: 50 km/h on ice (mu 0.15), full brake pedal in 0.2 s at 0.5 s, no ABS, released at 2 s
 duration_s: 3.5
 initial_speed_mps: 13.9

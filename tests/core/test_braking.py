@@ -1,8 +1,7 @@
-"""Braking (no ABS): the driver's brake pedal, the plant's brakes and the speed estimator
-carrying V on the accelerometer while the free wheels lock (scenario brake-on-ice)."""
+"""Braking (no ABS): the driver's brake pedal, the plant's brakes and locked wheels
+(scenario brake-on-ice), and the speed estimator's cases that any braking design must keep."""
 
 from __future__ import annotations
-
 
 import numpy as np
 import pytest
