@@ -29,10 +29,22 @@ powertrain:
   motor_max_power_w: 61000      # VW e-up! (2020) motor peak power
   motor_max_speed_radps: 1047   # 10000 rpm: assumed end of the torque-speed envelope
 brakes:
-  # assumed: front discs, rear drums, no ABS; full pedal asks for 1.1 g on dry tarmac
+  # assumed: front discs, rear drums; full pedal asks for 1.1 g on dry tarmac
   # (1.1 x 1310 kg x 9.81 m/s^2 x 0.29 m = 4100 N m at the wheels), split 75/25 front/rear
   front_max_torque_nm: 1540     # per front wheel
-  rear_max_torque_nm: 510       # per rear wheel: locks a rear wheel on dry tarmac at full pedal
+  rear_max_torque_nm: 510       # per rear wheel: without ABS it locks on dry tarmac at full pedal
+  antilock:
+    # assumed: the three-mode valve logic of a hydraulic ABS unit on each wheel's slip ratio
+    # (model/antilock.py). The tyre's braking peak is at slip -0.14 to -0.16 on dry tarmac
+    # (tire below, 2-5 kN), so a wheel is dumped just past it; on ice the peak is at -0.02
+    # and the unit cycles beyond it, as ABS does on ice. Rates: a full-pedal torque gone in
+    # 33 ms (an outlet valve open) and back in 0.33 s; cycles of 3-10 Hz follow.
+    enabled: true
+    dump_slip: -0.15
+    apply_slip: -0.05
+    dump_rate_per_s: 30.0
+    apply_rate_per_s: 3.0
+    min_speed_mps: 1.5          # about 5 km/h: below it the pedal acts directly
 tire:
   # Pure longitudinal Magic Formula (Pacejka 2002 form). Coefficients of the order of
   # the 205/60 R15 example passenger tyre in Pacejka, Tire and Vehicle Dynamics (2012),

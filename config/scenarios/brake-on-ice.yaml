@@ -1,7 +1,9 @@
-# Braking without ABS on ice (mu 0.15) from 50 km/h: every wheel locks, the free rear wheels
-# read about 0 while the car slides on (the speed estimator follows them: README, "The
-# vehicle"), and at 2 s the pedal is released and the tyres spin the wheels up again.
-description: 50 km/h on ice (mu 0.15), full brake pedal in 0.2 s at 0.5 s, no ABS, released at 2 s
+# Braking on ice (mu 0.15) from 50 km/h with the car's ABS (vehicle.yaml brakes.antilock):
+# it cycles each wheel's brake torque, so the wheels keep turning with slip around -0.05 to
+# -0.15, and the free rear wheels read that much under the car's speed (the speed estimator
+# follows them: README, "The vehicle"); at 2 s the pedal is released. Without ABS every
+# wheel locks (tests/core/test_braking.py).
+description: 50 km/h on ice (mu 0.15), full brake pedal in 0.2 s at 0.5 s with ABS, released at 2 s
 duration_s: 3.5
 initial_speed_mps: 13.9
 seed: 5

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from traction_control.control.nmpc import TractionController
@@ -12,6 +14,15 @@ from traction_control.sim.experiment import Setup
 def setup() -> Setup:
     """The repository's configuration, simulation preset, RTI."""
     return Setup.load(preset="simulation")
+
+
+@pytest.fixture(scope="session")
+def setup_without_abs(setup: Setup) -> Setup:
+    """The same, the car's anti-lock brakes switched off (``brakes.antilock.enabled``)."""
+    brakes = setup.vehicle.brakes
+    vehicle = dataclasses.replace(setup.vehicle, brakes=dataclasses.replace(
+        brakes, antilock=dataclasses.replace(brakes.antilock, enabled=False)))
+    return dataclasses.replace(setup, vehicle=vehicle)
 
 
 @pytest.fixture(scope="session")

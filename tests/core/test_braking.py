@@ -1,5 +1,6 @@
-"""Braking (no ABS): the driver's brake pedal, the plant's brakes and locked wheels
-(scenario brake-on-ice), and the speed estimator's cases that any braking design must keep."""
+"""Braking: the driver's brake pedal, the plant's brakes and, without the car's ABS, locked
+wheels; and the speed estimator's cases that any braking design must keep (the ABS itself:
+``test_antilock.py``)."""
 
 from __future__ import annotations
 
@@ -48,12 +49,14 @@ def full_brake(setup: Setup, mu: float, seconds: float) -> tuple[Plant, float]:
     return plant, (speed_half - plant.speed_mps) / (seconds / 2)
 
 
-def test_full_pedal_locks_every_wheel_on_ice_and_the_rear_on_dry(setup) -> None:
-    ice, decel_ice = full_brake(setup, 0.15, 1.0)
+def test_without_abs_full_pedal_locks_every_wheel_on_ice_and_the_rear_on_dry(
+        setup_without_abs) -> None:
+    ice, decel_ice = full_brake(setup_without_abs, 0.15, 1.0)
     r = ice.radius_m
     assert np.all(np.abs(ice.omega * r) < 0.1)  # locked (they creep at a few cm/s)
+    assert np.all(true_slip_ratio(ice.omega, ice.speed_mps, r) < -0.99)
     assert 0.8 < decel_ice < 0.15 * 9.81  # sliding friction is below the peak
-    dry, decel_dry = full_brake(setup, 1.0, 0.6)
+    dry, decel_dry = full_brake(setup_without_abs, 1.0, 0.6)
     slip = dry.omega * r / dry.speed_mps - 1.0
     assert np.all(slip[:2] > -0.3) and np.all(slip[2:] < -0.9)  # front rolls, rear locked
     assert decel_dry > 7.0
@@ -62,9 +65,9 @@ def test_full_pedal_locks_every_wheel_on_ice_and_the_rear_on_dry(setup) -> None:
 
 
 @pytest.fixture(scope="module")
-def braking_run(setup):
-    """The brake-on-ice scenario in process with the preview controller."""
-    return run(setup, load_scenario("brake-on-ice"), "preview")
+def braking_run(setup_without_abs):
+    """The brake-on-ice scenario in process with the preview controller, without ABS."""
+    return run(setup_without_abs, load_scenario("brake-on-ice"), "preview")
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +89,7 @@ def test_a_locked_wheel_slips_minus_one_and_a_driven_one_by_eq_9() -> None:
     assert true_slip_ratio(np.array([1e-3]), 0.0, 0.29).tolist() == [0.0]  # both at rest
 
 
-def test_the_brake_on_ice_trace_reads_locked_wheels_as_minus_one(braking) -> None:
+def test_the_brake_on_ice_trace_without_abs_reads_locked_wheels_as_minus_one(braking) -> None:
     t = braking["time_s"]
     locked = (t > 0.8) & (t < 2.0)
     assert np.all(braking["slip_fr"] >= -1.0)
@@ -109,7 +112,7 @@ def drive(estimator: SpeedEstimator, times: np.ndarray, speed, wheel, accel,
 
 
 # The speed estimator is the plain Kalman filter: it fuses the rear wheels always, so under
-# a wheel lock it follows them down (README, "The vehicle"). Three designs that left the
+# a wheel lock (no ABS) it follows them down (README, "The vehicle"). Three designs that left the
 # wheels out while braking were each found worse than it in some plausible case; the tests
 # below are the cases where the plain filter is right, and any such design must keep them.
 

@@ -59,7 +59,7 @@ def _delayed_step_mu(directory: Path) -> str:
 def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name: str,
                                                composed: bool, tmp_path: Path) -> None:
     """``composed``: the four stack nodes as one traction_stack process; ``delayed``:
-    step-mu with a 40 ms delay; brake-on-ice: the plant's brakes, locked wheels."""
+    step-mu with a 40 ms delay; brake-on-ice: the plant's brakes and the car's ABS."""
     delayed = scenario_name == "delayed"
     if delayed:
         scenario_name = _delayed_step_mu(tmp_path)
@@ -114,6 +114,7 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name:
                                           err_msg=column)
     if delayed:
         assert summary["sim_time_s"] == pytest.approx(scenario.duration_s)
+    assert (summary["antilock_cycles"] > 20) == (scenario_name == "brake-on-ice")
     print(f"\n{configuration}{' delay 40 ms' if delayed else ''}: lockstep wall {wall_s:.2f} s "
           f"for {summary['sim_time_s']:.2f} s simulated, realtime factor "
           f"{summary['realtime_factor']:.2f}")

@@ -193,11 +193,37 @@ class Powertrain:
 
 @register
 @dataclasses.dataclass(frozen=True)
+class AntiLock:
+    """The car's anti-lock brakes (ABS, :mod:`traction_control.model.antilock`): each wheel's
+    brake torque taken off, held or given back by its slip ratio (assumed values)."""
+
+    enabled: bool
+    dump_slip: float = bounded(-0.9, -0.01, "below this slip ratio a wheel's torque is taken "
+                               "off (dump) [-]")
+    apply_slip: float = bounded(-0.9, 0.0, "above this slip ratio it is given back, up to "
+                                "the pedal's demand (apply); between the two held [-]")
+    dump_rate_per_s: float = bounded(0.1, 1000.0, "torque taken off per second while dumping, "
+                                     "as a fraction of the wheel's full-pedal torque [1/s]")
+    apply_rate_per_s: float = bounded(0.1, 1000.0, "torque given back per second while "
+                                      "applying, as the same fraction [1/s]")
+    min_speed_mps: float = bounded(0.0, 50.0, "below this speed the ABS is off and the pedal "
+                                   "acts directly [m/s]")
+
+    def __post_init__(self) -> None:
+        if not self.dump_slip < self.apply_slip:
+            raise ConfigError(f"antilock: dump_slip={self.dump_slip!r} must be below "
+                              f"apply_slip={self.apply_slip!r}")
+
+
+@register
+@dataclasses.dataclass(frozen=True)
 class Brakes:
-    """Friction brakes at full pedal; the torque follows the pedal linearly (no ABS)."""
+    """Friction brakes at full pedal; the torque follows the pedal linearly, modulated per
+    wheel by the ABS (``antilock``) when a wheel starts to lock."""
 
     front_max_torque_nm: float = bounded(0.0, 10000.0, "per front wheel at full pedal [N m]")
     rear_max_torque_nm: float = bounded(0.0, 10000.0, "per rear wheel at full pedal [N m]")
+    antilock: AntiLock
 
     def torques_nm(self, pedal: float) -> np.ndarray:
         """Brake torque per wheel fl, fr, rl, rr at brake pedal ``pedal`` in [0, 1] [N m]."""

@@ -25,6 +25,13 @@ def _moving(trace: Trace, column: str) -> np.ndarray:
     return np.where(trace["speed_mps"] >= MIN_SPEED_MPS, trace[column], np.nan)
 
 
+def _slip_limits(traces: Sequence[Trace]) -> tuple[float, float]:
+    """The slip axis: traction's -0.05 to 1, reaching down to a braking run's lowest slip."""
+    lowest = min((float(np.nanmin(_moving(tr, "slip_fr"), initial=0.0)) for tr in traces),
+                 default=0.0)
+    return max(min(-0.05, lowest - 0.05), -1.05), 1.0
+
+
 def _mark_step(ax: plt.Axes, trace: Trace) -> None:
     step = friction_step_index(trace)
     if step is not None:
@@ -59,7 +66,7 @@ def plot_runs(traces: Mapping[str, Trace], path: Path, title: str) -> None:
     axes[1].set_ylabel("speed [km/h]")
     axes[2].set_ylabel(f"slip ratio FR [-]\n(shown where V >= {MIN_SPEED_MPS:g} m/s)")
     axes[2].set_xlabel("time [s]")
-    axes[2].set_ylim(-0.05, 1.0)
+    axes[2].set_ylim(*_slip_limits(list(traces.values())))
     for ax in axes:
         _mark_step(ax, first)
         ax.grid(True, alpha=0.3)
@@ -92,7 +99,7 @@ def plot_family(traces: Sequence[tuple[str, Trace]], path: Path, title: str,
     axes[0].set_ylabel("torque [N m]\n(thin: $T_{m,F,mod}$, thick: $T_{m,F}$)")
     axes[1].set_ylabel("slip ratio FR [-]")
     axes[1].set_xlabel("time [s]")
-    axes[1].set_ylim(-0.05, 1.0)
+    axes[1].set_ylim(*_slip_limits([tr for _, tr in traces]))
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)

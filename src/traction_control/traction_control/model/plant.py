@@ -13,7 +13,9 @@ What it has that the controller's model (eq. 1-18) leaves out:
   damping, which also makes the tyre well behaved at standstill;
 * powertrain with a first-order lag tau, a pure time delay, the motor's torque-speed
   envelope (constant torque, then constant power) and the driveline's efficiency in the
-  direction the power flows, the rotor's inertial torque included (:func:`gear_input_torque`).
+  direction the power flows, the rotor's inertial torque included (:func:`gear_input_torque`);
+* friction brakes per wheel from the driver's brake pedal, modulated by the car's
+  anti-lock brakes (:mod:`~traction_control.model.antilock`) on every substep.
 
 Per-wheel friction comes from the ground-truth road (front wheels at S, rear wheels
 at S - wheelbase). Integration: classical RK4 at a fixed step (0.5 ms by default),
@@ -36,6 +38,7 @@ import numpy as np
 from traction_control.control.codegen import compile_functions
 from traction_control.errors import ConfigError
 from traction_control.friction.map import FrictionMap
+from traction_control.model.antilock import AntiLockBrakes
 from traction_control.model.mathops import CASADI
 from traction_control.model.tire import full_mf_force, relaxation_length, slip_stiffness
 from traction_control.params import VehicleParams
@@ -237,7 +240,9 @@ class Plant:
         self.y[Y.omega] = initial_speed_mps / self._r
         self._torque_input = 0.0
         self._brake_pedal = 0.0
-        self._brake = np.zeros(4)  # brake torque per wheel [N m] (set_brake)
+        self._brake_demand = np.zeros(4)  # what the pedal asks per wheel [N m] (set_brake)
+        self._brake = np.zeros(4)  # what each wheel gets, after the ABS [N m]
+        self.antilock = AntiLockBrakes(vehicle.brakes, dt)
         self._mu_cache: tuple[float, float, np.ndarray] | None = None  # (lo, hi, mu) of S
         self._outputs: PlantOutputs | None = None  # of the current state, once asked for
         bounds = sorted({b for seg in road.segments for b in (seg.start_m, seg.end_m)})
@@ -275,7 +280,20 @@ class Plant:
         if not 0.0 <= pedal <= 1.0:
             raise ValueError(f"plant: brake pedal {pedal!r} outside [0, 1]")
         self._brake_pedal = pedal
-        self._brake = self.vehicle.brakes.torques_nm(pedal)
+        self._brake_demand = self.vehicle.brakes.torques_nm(pedal)
+        if not self.antilock.intervening:
+            self._brake = self._brake_demand
+
+    @property
+    def _antilock_decides(self) -> bool:
+        """The ABS judges every substep: while the pedal is down or it still intervenes."""
+        return self.antilock.settings.enabled and (self._brake_pedal > 0.0
+                                                   or self.antilock.intervening)
+
+    @property
+    def brake_torques_nm(self) -> np.ndarray:
+        """The brake torque each wheel fl, fr, rl, rr gets now, after the ABS [N m]."""
+        return self._brake.copy()
 
     def step(self, torque_command_nm: float) -> None:
         """Advance one step ``dt`` with the command sent now (it acts after the delay)."""
@@ -286,18 +304,22 @@ class Plant:
             delayed = float(torque_command_nm)
         self._torque_input = delayed
         mu = self._wheel_mu(self.y[Y.position])
+        if self._antilock_decides:
+            self._brake = self.antilock.update(self._brake_demand, self.y[Y.omega],
+                                               float(self.y[Y.speed]), self._r)
         self.y = np.asarray(self._fn["plant_substep"](self.y, delayed, mu, self._brake)).ravel()
         self.steps += 1
         self._outputs = None
 
     def advance(self, torque_command_nm: float, substeps: int) -> None:
         """``substeps`` calls of :meth:`step` with the same command, in one compiled call
-        when no wheel can reach a friction boundary meanwhile (bit-identical results:
-        the same substep code, accumulated)."""
+        when no wheel can reach a friction boundary meanwhile and the ABS has nothing to
+        judge (bit-identical results: the same substep code, accumulated)."""
         mu = self._wheel_mu(self.y[Y.position])
         reach = (abs(self.y[Y.speed]) + 20.0) * substeps * self.dt
-        if substeps not in BATCHES or not (self._mu_cache[0] <= self.y[Y.position]
-                                           and self.y[Y.position] + reach < self._mu_cache[1]):
+        constant_mu = self._mu_cache[0] <= self.y[Y.position] \
+            and self.y[Y.position] + reach < self._mu_cache[1]
+        if substeps not in BATCHES or not constant_mu or self._antilock_decides:
             for _ in range(substeps):
                 self.step(torque_command_nm)
             return

@@ -303,6 +303,7 @@ class PlantSimulator(Node):
                    "step_s": self.step_s, "sim_time_s": self.plant.time_s, "wall_time_s": wall,
                    "realtime_factor": self.plant.time_s / wall if wall > 0 else math.nan,
                    "solver_failures": self.solver_failures,
+                   "antilock_cycles": self.plant.antilock.cycles,
                    **dict(self.diag.counters), **self.recorder.missing(),
                    **self.timing_summary()}
         out = str(self.params["output_dir"])
