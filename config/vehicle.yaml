@@ -36,14 +36,16 @@ brakes:
   antilock:
     # assumed: the three-mode valve logic of a hydraulic ABS unit on each wheel's slip ratio
     # (model/antilock.py). The tyre's braking peak is at slip -0.14 to -0.16 on dry tarmac
-    # (tire below, 2-5 kN), so a wheel is dumped just past it; on ice the peak is at -0.02
-    # and the unit cycles beyond it, as ABS does on ice. Rates: a full-pedal torque gone in
-    # 33 ms (an outlet valve open) and back in 0.33 s; cycles of 3-10 Hz follow.
+    # (tire below, 5 to 2 kN), so a wheel is dumped near it; on ice the peak is at -0.02 and
+    # the unit cycles beyond it, as ABS does on ice. Rates: a full-pedal torque gone in
+    # 33 ms (an outlet valve open) and back in 0.33 s; each wheel is dumped 4-8 times a second.
     enabled: true
     dump_slip: -0.15
     apply_slip: -0.05
     dump_rate_per_s: 30.0
     apply_rate_per_s: 3.0
+    hold_s: 0.03                # then the pressure is built again slowly, in steps on a car
+    reapply_rate_per_s: 1.0     # a full-pedal torque back in 1 s
     min_speed_mps: 1.5          # about 5 km/h: below it the pedal acts directly
 tire:
   # Pure longitudinal Magic Formula (Pacejka 2002 form). Coefficients of the order of

@@ -206,8 +206,11 @@ class AntiLock:
                                      "as a fraction of the wheel's full-pedal torque [1/s]")
     apply_rate_per_s: float = bounded(0.1, 1000.0, "torque given back per second while "
                                       "applying, as the same fraction [1/s]")
-    min_speed_mps: float = bounded(0.0, 50.0, "below this speed the ABS is off and the pedal "
-                                   "acts directly [m/s]")
+    hold_s: float = bounded(0.0, 1.0, "a hold longer than this turns into a slow re-apply [s]")
+    reapply_rate_per_s: float = bounded(0.0, 1000.0, "torque given back per second in that "
+                                        "re-apply, as the same fraction [1/s]")
+    min_speed_mps: float = bounded(0.5, 50.0, "below this speed (either way) the ABS is off "
+                                   "and the pedal acts directly [m/s]")
 
     def __post_init__(self) -> None:
         if not self.dump_slip < self.apply_slip:

@@ -2,16 +2,18 @@
 
 A hydraulic ABS unit has an inlet and an outlet valve per wheel, which give three modes:
 apply (pressure from the master cylinder, up to what the pedal asks), hold (both closed)
-and dump (outlet open). The logic here is the textbook rule on each wheel's slip ratio
+and dump (outlet open). The logic here is the usual rule on each wheel's slip ratio
 lambda = (omega R - V) / V, with hysteresis:
 
 * not yet intervening: the wheel gets the pedal's torque until lambda < ``dump_slip``;
 * intervening: lambda < ``dump_slip``: dump, the torque falls at ``dump_rate_per_s`` times
   the wheel's full-pedal torque per second (to 0 at least); ``dump_slip`` <= lambda <
-  ``apply_slip``: hold; lambda >= ``apply_slip``: apply, the torque rises at
-  ``apply_rate_per_s`` times the same, up to the pedal's demand;
-* it stops intervening when the pedal asks no more than the wheel has and lambda >=
-  ``apply_slip``, and below ``min_speed_mps`` (the pedal then acts directly).
+  ``apply_slip``: hold, and after ``hold_s`` of it a slow re-apply at
+  ``reapply_rate_per_s`` (the pulsed pressure build of real units, which brings the
+  torque back where the road can take more, say from ice onto tarmac); lambda >=
+  ``apply_slip``: apply, at ``apply_rate_per_s``; every rise stops at the pedal's demand;
+* it stops intervening once the wheel has the pedal's whole demand again, and below
+  ``min_speed_mps`` either way (the pedal then acts directly).
 
 The unit is judged on the car's true speed V: a real ABS controller estimates its
 reference speed from the wheels, which is beyond this plant (the stack's own estimator,
@@ -37,12 +39,16 @@ class AntiLockBrakes:
     def __init__(self, brakes: Brakes, dt: float) -> None:
         self.settings: AntiLock = brakes.antilock
         full = brakes.torques_nm(1.0)
-        self._dump = (self.settings.dump_rate_per_s * dt * full).tolist()
-        self._apply = (self.settings.apply_rate_per_s * dt * full).tolist()
+        s = self.settings
+        self._dump = (s.dump_rate_per_s * dt * full).tolist()
+        self._apply = (s.apply_rate_per_s * dt * full).tolist()
+        self._reapply = (s.reapply_rate_per_s * dt * full).tolist()
+        self._hold_substeps = round(s.hold_s / dt)
         self.active = [False] * 4       # intervening on that wheel
         self.torques_nm = np.zeros(4)   # what each wheel gets now [N m]
-        self.cycles = 0                 # dumps begun (a wheel entering dump from apply/hold)
+        self.cycles = 0                 # dumps begun (a wheel entering dump)
         self._dumping = [False] * 4
+        self._held = [0] * 4            # substeps of the current hold
 
     @property
     def intervening(self) -> bool:
@@ -56,12 +62,12 @@ class AntiLockBrakes:
         Args:
             demand_nm: what the pedal asks per wheel [N m].
             omega: wheel speeds fl, fr, rl, rr [rad/s].
-            speed_mps: the car's speed V [m/s].
+            speed_mps: the car's speed V [m/s] (negative reversing).
             radius_m: the wheels' rolling radius [m].
         """
         s = self.settings
         demand = demand_nm.tolist()
-        if not s.enabled or speed_mps < s.min_speed_mps:
+        if not s.enabled or abs(speed_mps) < s.min_speed_mps:
             self.active = [False] * 4
             self._dumping = [False] * 4
             self.torques_nm = np.array(demand, dtype=float)
@@ -73,16 +79,23 @@ class AntiLockBrakes:
             if not self.active[i]:
                 out[i] = demand[i]
                 self.active[i] = slip < s.dump_slip and demand[i] > 0.0
+                self._held[i] = 0
             if self.active[i]:
+                torque = min(out[i], demand[i])
                 if slip < s.dump_slip:
-                    out[i] = max(0.0, min(out[i], demand[i]) - self._dump[i])
+                    torque = max(0.0, torque - self._dump[i])
                     dumping = True
+                    self._held[i] = 0
                 elif slip >= s.apply_slip:
-                    out[i] = min(demand[i], out[i] + self._apply[i])
-                    if out[i] >= demand[i]:
-                        self.active[i] = False
+                    torque += self._apply[i]
+                    self._held[i] = 0
                 else:
-                    out[i] = min(out[i], demand[i])
+                    self._held[i] += 1
+                    if self._held[i] > self._hold_substeps:
+                        torque += self._reapply[i]
+                if torque >= demand[i]:
+                    torque, self.active[i] = demand[i], dumping
+                out[i] = torque
             if dumping and not self._dumping[i]:
                 self.cycles += 1
             self._dumping[i] = dumping
