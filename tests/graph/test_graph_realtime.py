@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 from traction_msgs.msg import (DriverRequest, FrictionPreview, PredictedState, TorqueCommand,
                                VehicleState, WheelSpeeds)
@@ -89,6 +90,10 @@ def _garbage(kind: str, stamp, points: int):
     elif kind == "predicted":
         msg = PredictedState(torque=math.inf, omega_fl=1.0)
         msg.source_stamp = stamp
+    elif kind == "state_truncated":  # bytes that end in the middle of the message
+        msg = VehicleState(speed=1.0, position=1.0)
+        msg.header.stamp, msg.header.frame_id = stamp, INJECTED
+        return serialize_message(msg)[:60]
     else:
         raise ValueError(kind)
     msg.header.stamp, msg.header.frame_id = stamp, INJECTED
@@ -109,6 +114,9 @@ GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected)
                       ("state_predictor", "nmpc_controller")),
     "predicted": (topics.PREDICTED_STATE, PredictedState, qos.CONTROL_LATEST,
                   ("nmpc_controller",)),
+    "state_truncated": (topics.VEHICLE_STATE, VehicleState, qos.CONTROL_LATEST,
+                        ("friction_map_server", "state_predictor", "nmpc_controller",
+                         "plant_simulator")),
 }
 
 

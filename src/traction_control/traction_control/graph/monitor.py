@@ -6,6 +6,8 @@ off, so that Ctrl-C raises KeyboardInterrupt in the orchestrator (which then sto
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from typing import Callable
 
@@ -58,8 +60,26 @@ class GraphMonitor:
             self.received[status.name] = self.received.get(status.name, 0) + 1
 
     def spin_for(self, seconds: float) -> None:
-        """Process callbacks for ``seconds`` of wall time."""
-        spin_for(self.executor, seconds)
+        """Process callbacks for ``seconds`` of wall time.
+
+        A SIGINT or SIGTERM that arrives meanwhile is delivered once the executor has
+        returned: raised inside rclpy's conversion of a message to Python, the
+        KeyboardInterrupt of Ctrl-C came out as pybind11's RuntimeError ("Unable to convert
+        call argument"), and the run ended with a traceback instead of stopping its nodes
+        as interrupted (seen once in the suite)."""
+        if threading.current_thread() is not threading.main_thread():
+            spin_for(self.executor, seconds)
+            return
+        arrived: list[int] = []
+        previous = {sig: signal.signal(sig, lambda signum, _frame: arrived.append(signum))
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            spin_for(self.executor, seconds)
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        if arrived:
+            signal.raise_signal(arrived[0])  # to the handler that was in place
 
     def unready(self) -> list[str]:
         """What is not ready yet: nodes not reporting ready, endpoints not matched."""

@@ -19,15 +19,16 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from typing import Callable
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
-from traction_control.nodes import qos, topics
+from traction_control.nodes import qos, topics, wire
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 HARDWARE_ID = "traction_control"
@@ -99,6 +100,15 @@ class Diagnostics:
         kind = "pub" if isinstance(entity, Publisher) else "sub"
         self._endpoints.append((f"{kind} {entity.topic_name}", entity))
         return entity
+
+    def subscribe(self, msg_type: type, topic: str, callback: Callable[[Any], None],
+                  profile: QoSProfile) -> Subscription:
+        """A reported subscription that decodes its messages from their bytes
+        (:mod:`.wire`: the same message object, built without rclpy's per-field
+        conversion); bytes that are not a ``msg_type`` are refused and counted."""
+        on_bytes = wire.decoding(msg_type, callback, lambda why: self.reject(topic, why))
+        return self.endpoint(self.node.create_subscription(msg_type, topic, on_bytes, profile,
+                                                           raw=True))
 
     def tick(self, topic: str) -> None:
         """Count one message on ``topic`` for its rate."""

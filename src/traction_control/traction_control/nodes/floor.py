@@ -5,9 +5,10 @@ What the lockstep graph costs before the nodes do any work of their own: each ro
 subscribes and publishes what its node does in lockstep (``/clock`` to the four stack
 nodes under ``use_sim_time``, the three sensor streams reliable, the control chain
 reliable with depth 10, the preview with N+1 points per array), spun by the same
-executor (:func:`traction_control.nodes.runtime.make_executor`). Nothing is estimated,
-sampled, predicted or solved: each node publishes one message, built once, with the stamp
-of the step. The plant publishes step k+1 once the command of step k arrives, like the
+executor (:func:`traction_control.nodes.runtime.make_executor`), the messages read from and
+written to their bytes as the nodes do (:mod:`~traction_control.nodes.wire`). Nothing is
+estimated, sampled, predicted or solved: each node publishes one message, built once, with
+the stamp of the step. The plant publishes step k+1 once the command of step k arrives, like the
 lockstep plant, and times each step's chain.
 
 Run by :func:`traction_control.graph.floor.run_floor` (``traction bench``), one process per
@@ -34,7 +35,7 @@ from traction_msgs.msg import (DriverRequest, FrictionPreview, PowertrainState, 
                                TorqueCommand, VehicleState, WheelSpeeds)
 
 from traction_control.graph.topology import GRAPH, Topic, expected_matches
-from traction_control.nodes import qos, topics
+from traction_control.nodes import qos, topics, wire
 from traction_control.nodes.convert import BODY_FRAME, NS_PER_S, doubles, nanoseconds
 from traction_control.nodes.matching import StampMatcher
 from traction_control.nodes.params import ParamSpec
@@ -110,8 +111,10 @@ class FloorNode(Node):
             self.outputs.append((publisher, msg))
             self.peers.append((publisher, expected.get(f"pub {topic.name}", 0)))
         for topic in subscribed:
-            subscription = self.create_subscription(TYPES[topic.name], topic.name,
-                                                    self._callback(topic.name), CONTROL)
+            subscription = self.create_subscription(
+                TYPES[topic.name], topic.name,
+                wire.decoding(TYPES[topic.name], self._callback(topic.name), self._refuse),
+                CONTROL, raw=True)
             self.peers.append((subscription, expected.get(f"sub {topic.name}", 0)))
         self.ready = False
         # steady: a node on simulated time sees none pass before the plant starts
@@ -127,6 +130,9 @@ class FloorNode(Node):
                 self.on_set(stamp_ns)
         return on_message
 
+    def _refuse(self, why: str) -> None:
+        self.get_logger().error(f"undecodable message: {why}")
+
     def on_set(self, stamp_ns: int) -> None:
         """All inputs of ``stamp_ns`` are there: publish with that stamp (and as the source
         stamp, where the message has one)."""
@@ -134,7 +140,7 @@ class FloorNode(Node):
             set_stamp(msg, stamp_ns)
             if hasattr(msg, "source_stamp"):
                 msg.source_stamp = msg.header.stamp
-            publisher.publish(msg)
+            publisher.publish(wire.encoded(msg))
 
     def matched(self) -> bool:
         """True when every endpoint has all its peers."""
@@ -189,7 +195,7 @@ class FloorPlant(FloorNode):
                 msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, NS_PER_S)
             else:
                 set_stamp(msg, stamp_ns)
-            publisher.publish(msg)
+            publisher.publish(wire.encoded(msg))
 
     def on_set(self, stamp_ns: int) -> None:
         """A command: if it is the awaited step's, time its chain, then the next step (or

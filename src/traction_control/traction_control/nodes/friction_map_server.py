@@ -37,7 +37,7 @@ from traction_control.estimation.friction_estimator import FrictionEstimator
 from traction_control.friction.arbiter import DEFAULT_SETTINGS, Arbitration, FrictionArbiter
 from traction_control.friction.map import FrictionMap
 from traction_control.friction.preview import PreviewSampler
-from traction_control.nodes import convert, qos, topics, v2x_messages
+from traction_control.nodes import convert, qos, topics, v2x_messages, wire
 from traction_control.nodes.context import load_context
 from traction_control.nodes.diagnostics import OK, WARN, Diagnostics, InputWatch
 from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable, ParamSpec
@@ -137,8 +137,7 @@ class FrictionMapServer(Node):
         if self.v2x_enabled:
             self.estimate_pub = self.diag.endpoint(self.create_publisher(
                 FrictionEstimateMsg, topics.FRICTION_ESTIMATE, control))
-        self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,
-                                                    self.on_state, control))
+        self.diag.subscribe(VehicleState, topics.VEHICLE_STATE, self.on_state, control)
         self.diag.endpoint(self.create_subscription(FrictionMapMsg, topics.V2X_FRICTION_MAP,
                                                     self.on_v2x_map, qos.LATCHED))
         self.diag.endpoint(self.create_subscription(V2xStatus, topics.V2X_STATUS,
@@ -226,8 +225,8 @@ class FrictionMapServer(Node):
                     else FrictionPreviewMsg.MODE_CURRENT)
         self.note_refusal(problem)
         self.sequence += 1
-        self.preview_pub.publish(convert.preview_msg(preview, msg.header.stamp, self.sequence,
-                                                     mode=mode, reason=problem))
+        self.preview_pub.publish(wire.encoded(convert.preview_msg(
+            preview, msg.header.stamp, self.sequence, mode=mode, reason=problem)))
         self.diag.tick(topics.FRICTION_PREVIEW)
         if estimates is not None and self.estimate_pub is not None:
             self.estimate_pub.publish(v2x_messages.estimate_msg(

@@ -23,7 +23,7 @@ from traction_control.control.nmpc import TractionController
 from traction_control.cpu_latency import (MAX_US, CpuLatencyError, CpuLatencyRequest,
                                           held_report)
 from traction_control.model.internal import X, slip_ratio
-from traction_control.nodes import convert, qos, topics
+from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
 from traction_control.nodes.diagnostics import OK, WARN, Diagnostics, InputWatch
 from traction_control.nodes.matching import StampMatcher
@@ -83,7 +83,7 @@ class NmpcController(Node):
                 (VehicleState, topics.VEHICLE_STATE, self.on_state),
                 (FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview),
                 (PredictedState, topics.PREDICTED_STATE, self.on_predicted)):
-            self.diag.endpoint(self.create_subscription(msg_type, topic, callback, control))
+            self.diag.subscribe(msg_type, topic, callback, control)
         self.create_timer(timeout / 2.0, self.watchdog)
         self.diag.values.update(ready="true", state="running",
                                 configuration=context.configuration)
@@ -153,7 +153,7 @@ class NmpcController(Node):
     def publish(self, command: CoreCommand, stamp: Any) -> None:
         """Publish a command and note it for the diagnostics."""
         self.sequence += 1
-        self.command_pub.publish(convert.command_msg(command, stamp, self.sequence))
+        self.command_pub.publish(wire.encoded(convert.command_msg(command, stamp, self.sequence)))
         self.diag.tick(topics.TORQUE_COMMAND)
         self.modes[command.mode] += 1
         if command.solver_status != "not_run":

@@ -40,7 +40,7 @@ from traction_msgs.msg import (DriverRequest, FrictionPreview, GroundTruth, Powe
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.errors import ConfigError
 from traction_control.model.plant import Plant
-from traction_control.nodes import convert, qos, topics
+from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
 from traction_control.nodes.actuation import ActuationInterval
 from traction_control.nodes.diagnostics import OK, WARN, Diagnostics
@@ -127,12 +127,9 @@ class PlantSimulator(Node):
         self.driver_pub = self.diag.endpoint(
             self.create_publisher(DriverRequest, topics.DRIVER_REQUEST, control))
         self.truth_pub = self.create_publisher(GroundTruth, topics.GROUND_TRUTH, qos.RECORDED)
-        self.diag.endpoint(self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND,
-                                                    self.on_command, control))
-        self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,
-                                                    self.on_state, control))
-        self.diag.endpoint(self.create_subscription(FrictionPreview, topics.FRICTION_PREVIEW,
-                                                    self.on_preview, control))
+        self.diag.subscribe(TorqueCommand, topics.TORQUE_COMMAND, self.on_command, control)
+        self.diag.subscribe(VehicleState, topics.VEHICLE_STATE, self.on_state, control)
+        self.diag.subscribe(FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview, control)
         self.create_service(Trigger, "~/start", self.on_start)
         if self.lockstep:
             self.create_timer(0.02, self.lockstep_watchdog, clock=steady)
@@ -186,7 +183,7 @@ class PlantSimulator(Node):
         """Sample sensors and driver at the current time and publish them (step k)."""
         plant, pt = self.plant, self.vehicle.powertrain
         time_s = plant.time_s
-        self.clock_pub.publish(ClockMsg(clock=convert.stamp(time_s)))
+        self.clock_pub.publish(wire.encoded(ClockMsg(clock=convert.stamp(time_s))))
         sample = self.sensors.sample(plant)
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         self.torque_driver = self.scenario.driver.torque_request(time_s, motor_speed, pt)
@@ -194,12 +191,12 @@ class PlantSimulator(Node):
         self.sample_ns = convert.nanoseconds(convert.stamp(time_s))
         self.sequence += 1
         accel_std = self.sensors.settings.accelerometer.noise_std_mps2
-        self.wheels_pub.publish(convert.wheel_speeds_msg(sample, self.sequence))
-        self.imu_pub.publish(convert.imu_msg(sample, accel_std))
-        self.powertrain_pub.publish(convert.powertrain_msg(sample, motor_speed, self.sequence))
-        self.driver_pub.publish(convert.driver_msg(time_s, self.torque_driver,
-                                                   self.scenario.driver.pedal_at(time_s),
-                                                   self.sequence))
+        self.wheels_pub.publish(wire.encoded(convert.wheel_speeds_msg(sample, self.sequence)))
+        self.imu_pub.publish(wire.encoded(convert.imu_msg(sample, accel_std)))
+        self.powertrain_pub.publish(wire.encoded(convert.powertrain_msg(sample, motor_speed,
+                                                                        self.sequence)))
+        self.driver_pub.publish(wire.encoded(convert.driver_msg(
+            time_s, self.torque_driver, self.scenario.driver.pedal_at(time_s), self.sequence)))
         # the truth after the samples are out (the estimator works meanwhile); no reply
         # can come before it is noted: callbacks run once this method has returned
         truth = self.recorder.truth(self.sample_ns, plant)

@@ -14,7 +14,7 @@ from sensor_msgs.msg import Imu
 from traction_msgs.msg import PowertrainState, VehicleState, WheelSpeeds
 
 from traction_control.estimation.speed import SpeedEstimator
-from traction_control.nodes import convert, qos, topics
+from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
 from traction_control.nodes.diagnostics import OK, Diagnostics, InputWatch
 from traction_control.nodes.matching import StampMatcher
@@ -53,9 +53,8 @@ class StateEstimator(Node):
         for name, msg_type, topic in (("wheels", WheelSpeeds, topics.WHEEL_SPEEDS),
                                       ("imu", Imu, topics.IMU),
                                       ("powertrain", PowertrainState, topics.POWERTRAIN_STATE)):
-            self.diag.endpoint(self.create_subscription(
-                msg_type, topic, lambda msg, n=name, t=topic: self.on_sensor(n, t, msg),
-                sensor_qos))
+            self.diag.subscribe(msg_type, topic,
+                                lambda msg, n=name, t=topic: self.on_sensor(n, t, msg), sensor_qos)
         self.diag.values.update(ready="true", state="running")
         self.diag.set_status(OK, "ready")
 
@@ -72,7 +71,7 @@ class StateEstimator(Node):
             self.diag.reject("sensor sample", "non-finite value or stamp not advancing")
             return
         self.sequence += 1
-        self.publisher.publish(convert.vehicle_state_msg(state, self.sequence))
+        self.publisher.publish(wire.encoded(convert.vehicle_state_msg(state, self.sequence)))
         self.diag.tick(topics.VEHICLE_STATE)
 
 

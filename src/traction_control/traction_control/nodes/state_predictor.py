@@ -15,7 +15,7 @@ from traction_msgs.msg import FrictionPreview, PredictedState, TorqueCommand, Ve
 
 from traction_control.control.nmpc import make_model
 from traction_control.control.predictor import DelayPredictor
-from traction_control.nodes import convert, qos, topics
+from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
 from traction_control.nodes.diagnostics import OK, Diagnostics, InputWatch
 from traction_control.nodes.matching import StampMatcher
@@ -59,12 +59,9 @@ class StatePredictor(Node):
         control = qos.control_profile(self.lockstep)
         self.publisher = self.diag.endpoint(
             self.create_publisher(PredictedState, topics.PREDICTED_STATE, control))
-        self.diag.endpoint(self.create_subscription(TorqueCommand, topics.TORQUE_COMMAND,
-                                                    self.on_command, control))
-        self.diag.endpoint(self.create_subscription(VehicleState, topics.VEHICLE_STATE,
-                                                    self.on_state, control))
-        self.diag.endpoint(self.create_subscription(FrictionPreview, topics.FRICTION_PREVIEW,
-                                                    self.on_preview, control))
+        self.diag.subscribe(TorqueCommand, topics.TORQUE_COMMAND, self.on_command, control)
+        self.diag.subscribe(VehicleState, topics.VEHICLE_STATE, self.on_state, control)
+        self.diag.subscribe(FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview, control)
         self.diag.values.update(ready="true", state="running")
         self.diag.set_status(OK, "ready")
 
@@ -120,7 +117,8 @@ class StatePredictor(Node):
         predicted = self.predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
         self.awaiting_command = convert.nanoseconds(source)
         self.sequence += 1
-        self.publisher.publish(convert.predicted_msg(predicted, source, self.sequence))
+        self.publisher.publish(wire.encoded(convert.predicted_msg(predicted, source,
+                                                                  self.sequence)))
         self.diag.tick(topics.PREDICTED_STATE)
 
 
