@@ -96,6 +96,11 @@ def test_state_preview_prediction_and_command_cross_the_edge_unchanged(setup, sc
     assert "points" in convert.checked_preview(msg, hz.horizon_steps + 2)[1]
     msg.mu_right[3] = math.nan
     assert convert.checked_preview(msg, hz.horizon_steps + 1) == (None, "non-finite value")
+    msg.mu_right[3], msg.mu_now_left = 0.5, math.inf
+    assert convert.checked_preview(msg, hz.horizon_steps + 1) == (None, "non-finite value")
+    msg.distance = msg.distance[:-1]  # the plant and a bag report refuse it as well
+    with pytest.raises(ValueError, match="differ"):
+        convert.friction_preview(msg)
 
     from traction_control.control.nmpc import make_model
     predictor = DelayPredictor(make_model(vehicle, setup.controller), 0.02,

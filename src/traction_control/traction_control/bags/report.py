@@ -87,7 +87,10 @@ def trace_from_bag(bag: Bag) -> tuple[Trace, int, list[str]]:
         elif message.topic == topics.VEHICLE_STATE:
             recorder.estimate(convert.nanoseconds(msg.header.stamp), convert.vehicle_state(msg))
         else:
-            recorder.preview(stamp_ns, convert.friction_preview(msg))
+            try:
+                recorder.preview(stamp_ns, convert.friction_preview(msg))
+            except ValueError:
+                continue  # arrays of different lengths: the plant refuses it too
     missing = recorder.missing()
     if missing["rows_without_command"]:
         notes.append(f"{missing['rows_without_command']} of {len(recorder)} steps have no "

@@ -27,7 +27,7 @@ from traction_control.control.predictor import PredictedState
 from traction_control.estimation.speed import SensorSample
 from traction_control.estimation.state import VehicleState
 from traction_control.friction.map import FrictionMap, FrictionSegment
-from traction_control.friction.preview import FrictionPreview, is_finite_preview
+from traction_control.friction.preview import FrictionPreview
 from traction_control.model.internal import U, X
 
 BODY_FRAME = "base_link"
@@ -189,16 +189,28 @@ def preview_msg(preview: FrictionPreview, source: Time, sequence: int, *, mode: 
     return msg
 
 
-def friction_preview(msg: FrictionPreviewMsg) -> FrictionPreview:
-    """The preview from its message (``preview`` is True only in MODE_PREVIEW)."""
-    return FrictionPreview(
-        distances_m=np.array(msg.distance),
-        mu=np.vstack([np.array(msg.mu_left), np.array(msg.mu_right)]),
-        sigma_ref=np.vstack([np.array(msg.sigma_ref_left), np.array(msg.sigma_ref_right)]),
+def _preview_grid(msg: FrictionPreviewMsg) -> tuple[np.ndarray, FrictionPreview]:
+    """The five float64[] fields as the rows of one array (one copy of their bytes), and the
+    preview that views them."""
+    arrays = (msg.distance, msg.mu_left, msg.mu_right, msg.sigma_ref_left, msg.sigma_ref_right)
+    if any(len(a) != len(arrays[0]) for a in arrays):
+        raise ValueError(f"preview arrays of {[len(a) for a in arrays]} points differ")
+    grid = np.frombuffer(b"".join(arrays), dtype=np.float64).reshape(5, -1).copy()
+    return grid, FrictionPreview(
+        distances_m=grid[0], mu=grid[1:3], sigma_ref=grid[3:5],
         mu_now=np.array([msg.mu_now_left, msg.mu_now_right]),
         sigma_ref_now=np.array([msg.sigma_ref_now_left, msg.sigma_ref_now_right]),
         dt_delay=float(msg.dt_delay), dx_delay=float(msg.dx_delay),
         preview=msg.mode == FrictionPreviewMsg.MODE_PREVIEW)
+
+
+def friction_preview(msg: FrictionPreviewMsg) -> FrictionPreview:
+    """The preview from its message (``preview`` is True only in MODE_PREVIEW).
+
+    Raises:
+        ValueError: its arrays differ in length.
+    """
+    return _preview_grid(msg)[1]
 
 
 def checked_preview(msg: FrictionPreviewMsg, points: int) -> tuple[FrictionPreview | None, str]:
@@ -207,12 +219,14 @@ def checked_preview(msg: FrictionPreviewMsg, points: int) -> tuple[FrictionPrevi
     Args:
         points: N + 1, the number of horizon points every array must have.
     """
-    arrays = (msg.distance, msg.mu_left, msg.mu_right, msg.sigma_ref_left, msg.sigma_ref_right)
-    if any(len(a) != points for a in arrays):
-        return None, f"arrays of {[len(a) for a in arrays]} points, expected {points}"
-    preview = friction_preview(msg)
-    now = np.concatenate([preview.mu_now, preview.sigma_ref_now, preview.distances_m])
-    if not (is_finite_preview(preview) and np.isfinite(now).all()):
+    lengths = [len(a) for a in (msg.distance, msg.mu_left, msg.mu_right, msg.sigma_ref_left,
+                                msg.sigma_ref_right)]
+    if any(n != points for n in lengths):
+        return None, f"arrays of {lengths} points, expected {points}"
+    grid, preview = _preview_grid(msg)
+    scalars = (msg.mu_now_left, msg.mu_now_right, msg.sigma_ref_now_left,
+               msg.sigma_ref_now_right, preview.dt_delay, preview.dx_delay)
+    if not (all(map(math.isfinite, scalars)) and np.isfinite(grid).all()):
         return None, "non-finite value"
     return preview, ""
 

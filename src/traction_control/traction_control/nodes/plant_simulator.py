@@ -352,7 +352,12 @@ class PlantSimulator(Node):
 
     def on_preview(self, msg: FrictionPreview) -> None:
         """The preview, for the trace (the reference the controller used now)."""
-        self.recorder.preview(convert.nanoseconds(msg.source_stamp), convert.friction_preview(msg))
+        try:
+            preview = convert.friction_preview(msg)
+        except ValueError as exc:
+            self.diag.reject(topics.FRICTION_PREVIEW, str(exc))
+            return
+        self.recorder.preview(convert.nanoseconds(msg.source_stamp), preview)
 
     def timing_summary(self) -> dict[str, Any]:
         """The run's timing: latency percentiles (in lockstep: each step's chain, from its
