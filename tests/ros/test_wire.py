@@ -15,7 +15,7 @@ from sensor_msgs.msg import Imu
 from traction_msgs.msg import (DriverRequest, FrictionMap, FrictionPreview, PowertrainState,
                                PredictedState, TorqueCommand, VehicleState, WheelSpeeds)
 
-from traction_control.nodes.wire import Codec, WireError, codec_for
+from traction_control.nodes.wire import Codec, WireError, codec_for, new
 
 CONTROL_TYPES = (Clock, WheelSpeeds, Imu, PowertrainState, DriverRequest, VehicleState,
                  FrictionPreview, PredictedState, TorqueCommand)
@@ -98,3 +98,13 @@ def test_bytes_that_are_not_the_message_are_a_wire_error(msg_type) -> None:
 def test_a_type_it_cannot_read_is_refused_when_built() -> None:
     with pytest.raises(TypeError, match="FrictionMap.segments: UnboundedSequence fields"):
         Codec(FrictionMap)
+
+
+@pytest.mark.parametrize("msg_type", CONTROL_TYPES, ids=lambda t: t.__name__)
+def test_a_new_message_equals_the_constructors_and_shares_nothing(msg_type) -> None:
+    """``wire.new`` (what the converters build messages from) gives what ``msg_type()``
+    gives, with nested messages, sequences and arrays of its own."""
+    first, second = new(msg_type), new(msg_type)
+    assert type(first) is msg_type and first == msg_type()
+    fill(first, np.random.default_rng(11))
+    assert second == msg_type() and first != second

@@ -29,6 +29,7 @@ from traction_control.estimation.state import VehicleState
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import FrictionPreview
 from traction_control.model.internal import U, X
+from traction_control.nodes import wire
 
 BODY_FRAME = "base_link"
 NS_PER_S = 1_000_000_000
@@ -55,8 +56,9 @@ def doubles(values: np.ndarray) -> array.array:
 # ------------------------------------------------------------------------------ time
 def stamp(time_s: float) -> Time:
     """``builtin_interfaces/Time`` of ``time_s`` [s] (rounded to the nanosecond)."""
-    ns = round(time_s * NS_PER_S)
-    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+    t = wire.new(Time)
+    t.sec, t.nanosec = divmod(round(time_s * NS_PER_S), NS_PER_S)
+    return t
 
 
 def nanoseconds(t: Time) -> int:
@@ -72,7 +74,7 @@ def seconds(t: Time) -> float:
 # ------------------------------------------------------------------------------ sensors
 def wheel_speeds_msg(sample: SensorSample, sequence: int) -> WheelSpeeds:
     """The wheel-speed part of a sensor sample."""
-    msg = WheelSpeeds()
+    msg = wire.new(WheelSpeeds)
     msg.header.stamp = stamp(sample.time_s)
     msg.header.frame_id = BODY_FRAME
     msg.sequence = sequence
@@ -86,7 +88,7 @@ def imu_msg(sample: SensorSample, accel_noise_std_mps2: float) -> Imu:
     Orientation and angular velocity are not measured: their covariance's first element is
     -1, as sensor_msgs defines. The acceleration variance is the sensor model's.
     """
-    msg = Imu()
+    msg = wire.new(Imu)
     msg.header.stamp = stamp(sample.time_s)
     msg.header.frame_id = BODY_FRAME
     msg.linear_acceleration.x = float(sample.accel_mps2)
@@ -99,7 +101,7 @@ def imu_msg(sample: SensorSample, accel_noise_std_mps2: float) -> Imu:
 def powertrain_msg(sample: SensorSample, motor_speed_radps: float,
                    sequence: int) -> PowertrainState:
     """The measured motor torque [N m] and speed [rad/s]."""
-    msg = PowertrainState()
+    msg = wire.new(PowertrainState)
     msg.header.stamp = stamp(sample.time_s)
     msg.sequence = sequence
     msg.motor_torque = float(sample.motor_torque_nm)
@@ -128,7 +130,7 @@ def finite_sensor(msg: WheelSpeeds | Imu | PowertrainState) -> bool:
 
 def driver_msg(time_s: float, torque_nm: float, pedal: float, sequence: int) -> DriverRequest:
     """The driver's request T_m,F,driver [N m] at ``time_s`` [s]."""
-    msg = DriverRequest()
+    msg = wire.new(DriverRequest)
     msg.header.stamp = stamp(time_s)
     msg.sequence = sequence
     msg.torque = float(torque_nm)
@@ -153,7 +155,7 @@ _STATE_FIELDS = (("speed", "speed_mps"), ("position", "position_m"),
 
 def vehicle_state_msg(state: VehicleState, sequence: int) -> VehicleStateMsg:
     """The estimate as a message stamped with its sample time."""
-    msg = VehicleStateMsg()
+    msg = wire.new(VehicleStateMsg)
     msg.header.stamp = stamp(state.time_s)
     msg.header.frame_id = BODY_FRAME
     msg.sequence = sequence
@@ -172,7 +174,7 @@ def vehicle_state(msg: VehicleStateMsg) -> VehicleState:
 def preview_msg(preview: FrictionPreview, source: Time, sequence: int, *, mode: int,
                 reason: str = "") -> FrictionPreviewMsg:
     """The preview (eq. 18-21) sampled for the state stamped ``source``."""
-    msg = FrictionPreviewMsg()
+    msg = wire.new(FrictionPreviewMsg)
     msg.header.stamp = source
     msg.source_stamp = source
     msg.sequence = sequence
@@ -234,7 +236,7 @@ def checked_preview(msg: FrictionPreviewMsg, points: int) -> tuple[FrictionPrevi
 # ------------------------------------------------------------------------------ prediction
 def predicted_msg(predicted: PredictedState, source: Time, sequence: int) -> PredictedStateMsg:
     """x_in at t + dt_delay (eq. 21) for the state stamped ``source``."""
-    msg = PredictedStateMsg()
+    msg = wire.new(PredictedStateMsg)
     msg.header.stamp = source
     msg.source_stamp = source
     msg.sequence = sequence
@@ -265,7 +267,7 @@ def predicted_state(msg: PredictedStateMsg) -> PredictedState:
 # ------------------------------------------------------------------------------ command
 def command_msg(command: TorqueCommand, source: Time, sequence: int) -> TorqueCommandMsg:
     """The controller's decision for the state stamped ``source``."""
-    msg = TorqueCommandMsg()
+    msg = wire.new(TorqueCommandMsg)
     msg.header.stamp = source
     msg.source_stamp = source
     msg.sequence = sequence

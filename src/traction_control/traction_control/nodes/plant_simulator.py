@@ -183,7 +183,9 @@ class PlantSimulator(Node):
         """Sample sensors and driver at the current time and publish them (step k)."""
         plant, pt = self.plant, self.vehicle.powertrain
         time_s = plant.time_s
-        self.clock_pub.publish(wire.encoded(ClockMsg(clock=convert.stamp(time_s))))
+        clock = wire.new(ClockMsg)
+        clock.clock = convert.stamp(time_s)
+        self.clock_pub.publish(wire.encoded(clock))
         sample = self.sensors.sample(plant)
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         self.torque_driver = self.scenario.driver.torque_request(time_s, motor_speed, pt)

@@ -134,34 +134,51 @@ class _Source:
         self.names: dict[str, Any] = {"_string": _string, "_sequence": _sequence,
                                       "_array": _array, "_put_string": _put_string,
                                       "_put_sequence": _put_sequence, "_put_array": _put_array}
+        self.names["_sequence_of"] = array.array
         self.decode = ["def decode(data, pos):"]
         self.encode = ["def encode(m0, parts, offset):"]
+        self.new = ["def new():"]
         self._run: list[tuple[str, str]] = []  # (object.slot, code) of the open run
         self._objects = 0
-        self._walk(msg_type, "m0", msg_type.__name__)
+        self._walk(msg_type, "m0", msg_type.__name__, msg_type())
         self._close_run()
         self.decode.append("    return m0, pos")
         self.encode.append("    return offset")
+        self.new.append("    return m0")
 
     def name(self, value: Any) -> str:
         key = f"_k{len(self.names)}"
         self.names[key] = value
         return key
 
-    def _walk(self, msg_type: type, var: str, where: str) -> None:
+    def _walk(self, msg_type: type, var: str, where: str, prototype: Any) -> None:
+        """Emit ``var``'s fields; ``prototype`` (a default-constructed message) gives
+        :meth:`Codec.new` the defaults the message file declares."""
         cls = self.name(msg_type)
-        self.decode.append(f"    {var} = {cls}.__new__({cls}); {var}._check_fields = False")
+        create = f"    {var} = {cls}.__new__({cls}); {var}._check_fields = False"
+        self.decode.append(create)
+        self.new.append(create)
         for (name, _), kind in zip(msg_type.get_fields_and_field_types().items(),
                                    msg_type.SLOT_TYPES, strict=True):
             target, field = f"{var}._{name}", f"{where}.{name}"
-            if isinstance(kind, idl.BasicType) and kind.typename in _CODES:
-                self._run.append((target, _CODES[kind.typename]))
-            elif isinstance(kind, idl.NamespacedType):
+            default = getattr(prototype, name)
+            if isinstance(kind, idl.NamespacedType):
                 self._objects += 1
                 child = f"m{self._objects}"
                 self.encode.append(f"    {child} = {target}")
-                self._walk(_message_class(kind), child, field)
+                self._walk(_message_class(kind), child, field, default)
                 self.decode.append(f"    {target} = {child}")
+                self.new.append(f"    {target} = {child}")
+                continue
+            if isinstance(default, array.array):
+                self.new.append(f"    {target} = _sequence_of({default.typecode!r}, "
+                                f"{self.name(default)})")
+            elif isinstance(default, np.ndarray):
+                self.new.append(f"    {target} = {self.name(default)}.copy()")
+            else:  # a number or a string: immutable
+                self.new.append(f"    {target} = {self.name(default)}")
+            if isinstance(kind, idl.BasicType) and kind.typename in _CODES:
+                self._run.append((target, _CODES[kind.typename]))
             else:
                 self._close_run()
                 self._variable(kind, target, field)
@@ -217,9 +234,13 @@ class Codec:
         self.msg_type = msg_type
         source = _Source(msg_type)
         namespace = dict(source.names)
-        exec("\n".join(source.decode + source.encode), namespace)  # noqa: S102 (our own source)
+        exec("\n".join(source.decode + source.encode + source.new),  # noqa: S102 (our own)
+             namespace)
         self._decode = namespace["decode"]
         self._encode = namespace["encode"]
+        self.new: Callable[[], Any] = namespace["new"]
+        """A new message with the defaults, as ``msg_type()`` makes it, without running the
+        generated constructor and its setters."""
 
     def decode(self, data: bytes) -> Any:
         """The message in ``data`` (the bytes of a ``raw=True`` subscription).
@@ -253,6 +274,11 @@ def codec_for(msg_type: type) -> Codec:
     if codec is None:
         codec = _CODECS[msg_type] = Codec(msg_type)
     return codec
+
+
+def new(msg_type: type) -> Any:
+    """A new ``msg_type`` message (equal to ``msg_type()``, built faster)."""
+    return codec_for(msg_type).new()
 
 
 def encoded(msg: Any) -> bytes:
