@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import array
 import math
+import struct
 
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Empty
 from traction_msgs.msg import (DriverRequest, FrictionMap, FrictionPreview, PowertrainState,
                                PredictedState, TorqueCommand, VehicleState, WheelSpeeds)
 
@@ -19,7 +21,7 @@ from traction_control.nodes.wire import Codec, WireError, codec_for, new
 
 CONTROL_TYPES = (Clock, WheelSpeeds, Imu, PowertrainState, DriverRequest, VehicleState,
                  FrictionPreview, PredictedState, TorqueCommand)
-STRINGS = ("", "a", "base_link", "µ=0.3 ä", "sieben7", "12345678", "no map: v2x link down")
+CHARACTERS = "ab_:µäö€𝜇"  # of 1 to 4 bytes in UTF-8
 
 
 def fill(msg, rng: np.random.Generator):
@@ -36,8 +38,8 @@ def fill(msg, rng: np.random.Generator):
         elif kind in ("uint64", "uint32", "uint8", "int32"):
             bits = {"uint64": 64, "uint32": 32, "uint8": 8, "int32": 31}[kind]
             setattr(msg, name, int(rng.integers(0, 2**bits - 1, dtype=np.uint64)))
-        elif kind == "string":
-            setattr(msg, name, STRINGS[int(rng.integers(len(STRINGS)))])
+        elif kind == "string":  # 0 to 12 characters: every alignment after it
+            setattr(msg, name, "".join(rng.choice(list(CHARACTERS), int(rng.integers(0, 13)))))
         elif kind == "sequence<double>":
             setattr(msg, name, array.array("d", rng.normal(size=int(rng.integers(0, 60)))))
         elif kind.startswith("double["):
@@ -63,13 +65,37 @@ def test_the_codec_reads_and_writes_what_rclpy_does(msg_type) -> None:
             assert type(getattr(back, name)) is type(getattr(msg, name)), name
 
 
+def bits(value: float) -> bytes:
+    return struct.pack("<d", value)
+
+
 def test_nan_and_infinities_cross_bit_for_bit() -> None:
-    """A node must see the non-finite values it refuses, exactly as sent."""
-    msg = VehicleState(speed=math.nan, position=math.inf, acceleration=-math.inf, fz_fl=-0.0)
+    """A node must see the non-finite values it refuses, exactly as sent (a NaN's payload
+    too)."""
+    payload_nan = struct.unpack("<d", bytes.fromhex("2301000000f0ff7f"))[0]
+    values = {"speed": math.nan, "position": math.inf, "acceleration": -math.inf,
+              "fz_fl": -0.0, "fz_fr": payload_nan}
+    msg = VehicleState(**values)
     for back in (codec_for(VehicleState).decode(serialize_message(msg)),
                  deserialize_message(codec_for(VehicleState).encode(msg), VehicleState)):
-        assert math.isnan(back.speed) and back.position == math.inf
-        assert back.acceleration == -math.inf and math.copysign(1.0, back.fz_fl) == -1.0
+        for name, value in values.items():
+            assert bits(getattr(back, name)) == bits(value), name
+
+
+def test_strings_are_c_strings_as_rclpy_has_them() -> None:
+    """An embedded NUL ends the string, and invalid UTF-8 is replaced, as rclpy reads
+    them; a fixed array of the wrong length is refused, not written shifted."""
+    msg = FrictionPreview(reason="stale\x00map")
+    assert deserialize_message(codec_for(FrictionPreview).encode(msg), FrictionPreview).reason \
+        == deserialize_message(serialize_message(msg), FrictionPreview).reason == "stale"
+    data = bytearray(serialize_message(FrictionPreview(reason="mu")))
+    data[data.rindex(b"mu")] = 0xFF
+    assert codec_for(FrictionPreview).decode(bytes(data)).reason \
+        == deserialize_message(bytes(data), FrictionPreview).reason
+    imu = Imu()
+    imu._orientation_covariance = np.zeros(10)  # past the setter's check
+    with pytest.raises(ValueError, match="Imu.orientation_covariance: 10 elements"):
+        codec_for(Imu).encode(imu)
 
 
 @pytest.mark.parametrize("msg_type", (VehicleState, FrictionPreview, TorqueCommand, Imu),
@@ -98,6 +124,8 @@ def test_bytes_that_are_not_the_message_are_a_wire_error(msg_type) -> None:
 def test_a_type_it_cannot_read_is_refused_when_built() -> None:
     with pytest.raises(TypeError, match="FrictionMap.segments: UnboundedSequence fields"):
         Codec(FrictionMap)
+    with pytest.raises(TypeError, match="Empty: a message without fields"):
+        Codec(Empty)
 
 
 @pytest.mark.parametrize("msg_type", CONTROL_TYPES, ids=lambda t: t.__name__)

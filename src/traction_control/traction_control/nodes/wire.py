@@ -6,21 +6,25 @@ for the small messages of the lockstep chain that conversion is most of what a c
 costs (measured on the graph's floor, see README "Why the graph"). A :class:`Codec` does
 the same with :mod:`struct` on the serialized bytes (``raw=True`` subscriptions, and
 ``Publisher.publish(bytes)``): the wire format is unchanged, so ``ros2 topic echo``, bags
-and other nodes see the same messages, and ``tests/ros/test_wire.py`` checks every
-control message byte for byte against rclpy's own serializer.
+and other nodes see the same messages (only the padding bytes may differ: rclpy leaves them
+as they were in memory), and ``tests/ros/test_wire.py`` checks every control message both
+ways against rclpy's own serializer.
 
 The format is the one Fast DDS uses for ROS 2 messages: a 4-byte encapsulation header
 (``00 01``: plain CDR, little endian; no padding after the last field), then the fields in
 order, each primitive aligned to its size counted from the end of the header, strings as a
 uint32 length (the terminating NUL included) and their bytes, unbounded sequences as a
-uint32 count and their elements, fixed arrays as their elements. Types the control
-messages do not use (wide strings, bounded sequences, sequences of messages, byte and char
-fields) are refused when a codec is built.
+uint32 count and their elements, fixed arrays as their elements. Strings are C strings,
+as rclpy writes and reads them: up to the first NUL, invalid UTF-8 replaced. Kinds the
+control messages do not use (wide and bounded strings, bounded sequences, arrays or
+sequences of booleans, strings or messages, ``byte`` fields, messages without fields) are
+refused when a codec is built.
 
 Decoding builds an object of the message's own class without running its constructor:
 its slots are set directly (``_<field>``), as the generated ``__init__`` would set them
 (numbers, ``str``, ``array.array`` for sequences, ``numpy.ndarray`` for fixed arrays,
-messages for nested types), so every converter in :mod:`.convert` reads it unchanged.
+messages for nested types, ``_check_fields`` as ``ROS_PYTHON_CHECK_FIELDS`` says), so every
+converter in :mod:`.convert` reads it unchanged.
 """
 
 from __future__ import annotations
@@ -71,9 +75,11 @@ def _string(data: bytes, pos: int, where: str) -> tuple[int, str]:
     pos += -(pos - 4) % 4
     (length,) = _U32.unpack_from(data, pos)
     pos += 4
-    if length == 0 or pos + length > len(data) or data[pos + length - 1] != 0:
-        raise ValueError(f"string {where} of length {length} overruns or lacks its NUL")
-    return pos + length, bytes(data[pos:pos + length - 1]).decode("utf-8")
+    if pos + length > len(data):
+        raise ValueError(f"string {where} of length {length} overruns")
+    # as Fast CDR and rclpy read it: up to the first NUL, invalid UTF-8 replaced
+    text = bytes(data[pos:pos + length]).split(b"\x00", 1)[0].decode("utf-8", "replace")
+    return pos + length, text
 
 
 def _sequence(data: bytes, pos: int, code: str, size: int, where: str) -> tuple[int, array.array]:
@@ -100,7 +106,8 @@ def _array(data: bytes, pos: int, dtype: np.dtype, count: int, where: str
 
 
 def _put_string(parts: list[bytes], offset: int, value: str) -> int:
-    text = value.encode("utf-8") + b"\x00"
+    # a C string, as rclpy writes it: up to the first NUL
+    text = value.encode("utf-8").split(b"\x00", 1)[0] + b"\x00"
     pad = -offset % 4
     parts.append(b"\x00" * pad + _U32.pack(len(text)) + text)
     return offset + pad + 4 + len(text)
@@ -117,9 +124,13 @@ def _put_sequence(parts: list[bytes], offset: int, values: Any, code: str, size:
     return offset + inner + len(body)
 
 
-def _put_array(parts: list[bytes], offset: int, values: Any, dtype: np.dtype, count: int) -> int:
+def _put_array(parts: list[bytes], offset: int, values: Any, dtype: np.dtype, count: int,
+               where: str) -> int:
+    values = np.ascontiguousarray(values, dtype)
+    if values.size != count:  # every field after it would be read shifted
+        raise ValueError(f"{where}: {values.size} elements, the array has {count}")
     pad = -offset % dtype.itemsize
-    parts.append(b"\x00" * pad + np.ascontiguousarray(values, dtype).tobytes())
+    parts.append(b"\x00" * pad + values.tobytes())
     return offset + pad + count * dtype.itemsize
 
 
@@ -155,7 +166,10 @@ class _Source:
         """Emit ``var``'s fields; ``prototype`` (a default-constructed message) gives
         :meth:`Codec.new` the defaults the message file declares."""
         cls = self.name(msg_type)
-        create = f"    {var} = {cls}.__new__({cls}); {var}._check_fields = False"
+        if not msg_type.get_fields_and_field_types():  # its C struct has a dummy byte
+            raise TypeError(f"{where}: a message without fields is not handled by the codec")
+        checks = self.name(prototype._check_fields)  # as the constructor (ROS_PYTHON_CHECK_FIELDS)
+        create = f"    {var} = {cls}.__new__({cls}); {var}._check_fields = {checks}"
         self.decode.append(create)
         self.new.append(create)
         for (name, _), kind in zip(msg_type.get_fields_and_field_types().items(),
@@ -200,7 +214,7 @@ class _Source:
             self.decode.append(f"    pos, {target} = _array(data, pos, {dtype}, {kind.size}, "
                                f"{where})")
             self.encode.append(f"    offset = _put_array(parts, offset, {target}, {dtype}, "
-                               f"{kind.size})")
+                               f"{kind.size}, {where})")
             return
         size = struct.calcsize(code)
         self.decode.append(f"    pos, {target} = _sequence(data, pos, {code!r}, {size}, "
