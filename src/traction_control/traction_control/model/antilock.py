@@ -65,9 +65,9 @@ class AntiLockBrakes:
             speed_mps: the car's speed V [m/s] (negative reversing).
             radius_m: the wheels' rolling radius [m].
         """
-        s = self.settings
+        s = self.settings  # enabled: the plant calls this only then (Plant._antilock_decides)
         demand = demand_nm.tolist()
-        if not s.enabled or abs(speed_mps) < s.min_speed_mps:
+        if abs(speed_mps) < s.min_speed_mps:
             self.active = [False] * 4
             self._dumping = [False] * 4
             self.torques_nm = np.array(demand, dtype=float)

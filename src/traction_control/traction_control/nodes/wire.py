@@ -54,6 +54,8 @@ def _message_class(namespaced: idl.NamespacedType) -> type:
 
 
 def _pad(offset: int, size: int) -> int:
+    """The padding before a field of ``size`` bytes at ``offset`` (counted from the end of
+    the encapsulation header)."""
     return -offset % size
 
 
@@ -72,7 +74,7 @@ def _structs(codes: list[str]) -> list[struct.Struct]:
 
 
 def _string(data: bytes, pos: int, where: str) -> tuple[int, str]:
-    pos += -(pos - 4) % 4
+    pos += _pad(pos - 4, 4)
     (length,) = _U32.unpack_from(data, pos)
     pos += 4
     if pos + length > len(data):
@@ -83,11 +85,11 @@ def _string(data: bytes, pos: int, where: str) -> tuple[int, str]:
 
 
 def _sequence(data: bytes, pos: int, code: str, size: int, where: str) -> tuple[int, array.array]:
-    pos += -(pos - 4) % 4
+    pos += _pad(pos - 4, 4)
     (count,) = _U32.unpack_from(data, pos)
     pos += 4
     if count:
-        pos += -(pos - 4) % size
+        pos += _pad(pos - 4, size)
     end = pos + count * size
     if end > len(data):
         raise ValueError(f"sequence {where} of {count} elements overruns")
@@ -98,7 +100,7 @@ def _sequence(data: bytes, pos: int, code: str, size: int, where: str) -> tuple[
 
 def _array(data: bytes, pos: int, dtype: np.dtype, count: int, where: str
            ) -> tuple[int, np.ndarray]:
-    pos += -(pos - 4) % dtype.itemsize
+    pos += _pad(pos - 4, dtype.itemsize)
     end = pos + count * dtype.itemsize
     if end > len(data):
         raise ValueError(f"array {where} overruns")
@@ -108,7 +110,7 @@ def _array(data: bytes, pos: int, dtype: np.dtype, count: int, where: str
 def _put_string(parts: list[bytes], offset: int, value: str) -> int:
     # a C string, as rclpy writes it: up to the first NUL
     text = value.encode("utf-8").split(b"\x00", 1)[0] + b"\x00"
-    pad = -offset % 4
+    pad = _pad(offset, 4)
     parts.append(b"\x00" * pad + _U32.pack(len(text)) + text)
     return offset + pad + 4 + len(text)
 
@@ -117,9 +119,9 @@ def _put_sequence(parts: list[bytes], offset: int, values: Any, code: str, size:
     if not (isinstance(values, array.array) and values.typecode == code):
         values = array.array(code, values)
     body = values.tobytes()
-    pad = -offset % 4
+    pad = _pad(offset, 4)
     offset += pad + 4
-    inner = -offset % size if body else 0
+    inner = _pad(offset, size) if body else 0
     parts.append(b"\x00" * pad + _U32.pack(len(values)) + b"\x00" * inner + body)
     return offset + inner + len(body)
 
@@ -129,7 +131,7 @@ def _put_array(parts: list[bytes], offset: int, values: Any, dtype: np.dtype, co
     values = np.ascontiguousarray(values, dtype)
     if values.size != count:  # every field after it would be read shifted
         raise ValueError(f"{where}: {values.size} elements, the array has {count}")
-    pad = -offset % dtype.itemsize
+    pad = _pad(offset, dtype.itemsize)
     parts.append(b"\x00" * pad + values.tobytes())
     return offset + pad + count * dtype.itemsize
 
