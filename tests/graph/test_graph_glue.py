@@ -34,7 +34,7 @@ from traction_control.nodes import convert
 from traction_control.nodes.matching import StampMatcher
 from traction_control.nodes.params import CONFIGURATION, INPUT_TIMEOUT, ParamSpec
 from traction_control.nodes.recording import TraceRecorder
-from traction_control.nodes.timing import TimingStats
+from traction_control.nodes.timing import RECENT_SAMPLES, TimingStats, sorted_percentile
 from traction_control.sim.experiment import Setup
 from traction_control.sim.loop import PLANT_STEP_S, trace_row
 from traction_control.sim.scenario import load_scenario
@@ -123,6 +123,13 @@ def test_state_preview_prediction_and_command_cross_the_edge_unchanged(setup, sc
         assert (again.torque_mod, again.torque_driver, again.mode, again.solver_status,
                 again.solve_time_s, again.solver_failures) == (87.25, 212.0, mode, status,
                                                                0.0031, 4)
+        # what it was computed for (the plant's trace takes it from there), NaN without
+        assert all(math.isnan(v) for v in (cmsg.state_speed, cmsg.state_position,
+                                           cmsg.sigma_ref_fl, cmsg.sigma_ref_fr))
+        based = convert.command_msg(command, msg.source_stamp, 9, state, preview)
+        assert (based.state_speed, based.state_position, based.sigma_ref_fl,
+                based.sigma_ref_fr) == (state.speed_mps, state.position_m,
+                                        *preview.sigma_ref_now)
     cmsg.torque_mod = math.nan
     assert convert.command_problem(cmsg) == "non-finite torque"
     cmsg.torque_mod = -1.0
@@ -154,12 +161,14 @@ def test_recorded_rows_equal_the_in_process_trace_rows(setup, scenario) -> None:
                          setup.estimator)
     reference = ReferenceSlipMap(vehicle.tire, setup.controller.reference_slip)
     recorder = TraceRecorder(reference)
+    from_commands = TraceRecorder(reference)  # as the plant node: the command's basis
     expected = []
     substeps = int(round(setup.controller.horizon.step_s / PLANT_STEP_S))
     for _ in range(12):
         sample = sensors.sample(plant)
         stamp_ns = convert.nanoseconds(convert.stamp(plant.time_s))
         recorder.truth(stamp_ns, plant)
+        from_commands.truth(stamp_ns, plant)
         torque_driver = scenario.driver.torque_request(
             plant.time_s, vehicle.powertrain.gear_ratio * 0.5 * plant.omega[:2].sum(),
             vehicle.powertrain)
@@ -168,14 +177,23 @@ def test_recorded_rows_equal_the_in_process_trace_rows(setup, scenario) -> None:
         recorder.preview(stamp_ns, out.preview)
         recorder.command(stamp_ns, out.command)
         recorder.estimate(stamp_ns, out.state)
+        cmsg = convert.command_msg(out.command, convert.stamp(plant.time_s), 1, out.state,
+                                   out.preview)
+        from_commands.command(stamp_ns, convert.torque_command(cmsg))
+        from_commands.command_basis(stamp_ns, cmsg.state_speed, cmsg.state_position,
+                                    (cmsg.sigma_ref_fl, cmsg.sigma_ref_fr))
         for _ in range(substeps):
             plant.step(out.command.torque_mod)
-    trace = recorder.trace()
-    assert recorder.missing() == {"rows_without_command": 0, "rows_without_estimate": 0}
     assert any(row["solver_ok"] == 1 for row in expected)
-    for column in expected[0]:
-        assert _same(trace[column], np.array([row[column] for row in expected],
-                                             dtype=float)), column
+    for rec in (recorder, from_commands):
+        trace = rec.trace()
+        assert rec.missing() == {"rows_without_command": 0, "rows_without_estimate": 0}
+        for column in expected[0]:
+            assert _same(trace[column], np.array([row[column] for row in expected],
+                                                 dtype=float)), column
+    nan = math.nan
+    from_commands.command_basis(stamp_ns, nan, nan, (nan, nan))  # passed through: not noted
+    assert from_commands.trace()["speed_est_mps"][-1] == expected[-1]["speed_est_mps"]
 
 
 def test_stamp_matcher_joins_by_stamp_whatever_the_order() -> None:
@@ -226,6 +244,37 @@ def test_timing_stats_percentiles_and_deadlines(tmp_path: Path) -> None:
     assert [float(r["interval_ms"]) for r in rows[1:4]] == pytest.approx([5.2, 4.8, 5.2])
     assert [r["on_time"] for r in rows[:5]] == ["0", "1", "1", "1", "0"]
     assert [float(r["latency_ms"]) for r in rows[:3]] == pytest.approx([1.0, 2.0, 3.0])
+
+
+def test_sorted_percentile_equals_numpys_default() -> None:
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 3, 10, 999, 1000):
+        values = np.sort(rng.standard_normal(n))
+        for q in (0, 1, 25, 50, 73.5, 99, 100):
+            assert sorted_percentile(values, q) == pytest.approx(np.percentile(values, q),
+                                                                 rel=1e-12, abs=1e-15)
+            assert sorted_percentile(list(values), q) == sorted_percentile(values, q)
+    assert math.isnan(sorted_percentile([], 50))
+
+
+def test_timing_stats_recent_window_for_the_diagnostics() -> None:
+    stats = TimingStats(0.005)
+    n = RECENT_SAMPLES + 500
+    for k in range(n):  # the first 500 samples slow (9 ms, 6 ms ticks), the rest 2 ms, 5 ms
+        slow = k < 500
+        stats.published(k, 0.005 * k)
+        stats.command(k, 0.005 * k + (0.009 if slow else 0.002))
+        stats.tick(0.005 * k + (0.001 * (k % 2) if slow else 0.0))
+        stats.applied(k, on_time=not slow)
+    whole, recent = stats.summary(), stats.summary(recent=True)
+    assert whole["latency_ms_max"] == pytest.approx(9.0)
+    assert recent["latency_ms_max"] == pytest.approx(2.0)       # only the last 1000
+    assert recent["latency_ms_p50"] == pytest.approx(2.0)
+    assert recent["jitter_ms_p99"] == pytest.approx(0.0, abs=1e-9)
+    assert whole["jitter_ms_p99"] == pytest.approx(1.0)
+    for summary in (whole, recent):                              # counts: the whole run's
+        assert summary["deadline_misses"] == 500 and summary["deadline_ticks"] == n
+        assert summary["commands_timed"] == n
 
 
 def test_misses_are_matched_with_the_host_steal_around_their_tick(tmp_path: Path) -> None:
@@ -283,7 +332,8 @@ def test_topology_names_every_node_and_matches_are_consistent() -> None:
             "/diagnostics", "/clock"} <= names
     matches = expected_matches()
     assert set(matches) == set(NODES)
-    assert matches["state_estimator"]["pub /vehicle/state"] == 4
+    assert matches["state_estimator"]["pub /vehicle/state"] == 3
+    assert "sub /vehicle/state" not in matches["plant_simulator"]  # the command carries it
     assert matches["nmpc_controller"]["sub /traction/predicted_state"] == 1
     assert markdown_table().count("\n") == len(GRAPH) + 1
     readme = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")

@@ -62,6 +62,8 @@ FIELDS: dict[str, list[tuple[str, str]]] = {
         ("torque_mod", "double"), ("torque_driver", "double"),
         ("mode", "uint8"), ("solver_status", "uint8"),
         ("solve_time", "double"), ("solver_failures", "uint32"),
+        ("state_speed", "double"), ("state_position", "double"),
+        ("sigma_ref_fl", "double"), ("sigma_ref_fr", "double"),
     ],
     "ControllerDebug": [
         HEADER, ("sequence", "uint64"),

@@ -26,3 +26,10 @@ uint8 mode                                  # one of MODE_*
 uint8 solver_status                         # one of SOLVER_*
 float64 solve_time                          # [s] wall time of the solve (0 when not run)
 uint32 solver_failures                      # [-] solver failures since the node started
+
+# what the command was computed for, so that a log of commands alone shows it (NaN when
+# the driver's torque was passed through without a state)
+float64 state_speed                         # [m/s] vehicle speed V of that VehicleState
+float64 state_position                      # [m] travelled distance S of that VehicleState
+float64 sigma_ref_fl                        # [-] front-left reference slip ratio it tracks now (the preview's)
+float64 sigma_ref_fr                        # [-] front-right reference slip ratio it tracks now

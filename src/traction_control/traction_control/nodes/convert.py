@@ -265,9 +265,18 @@ def predicted_state(msg: PredictedStateMsg) -> PredictedState:
 
 
 # ------------------------------------------------------------------------------ command
-def command_msg(command: TorqueCommand, source: Time, sequence: int) -> TorqueCommandMsg:
-    """The controller's decision for the state stamped ``source``."""
+def command_msg(command: TorqueCommand, source: Time, sequence: int,
+                state: VehicleState | None = None,
+                preview: FrictionPreview | None = None) -> TorqueCommandMsg:
+    """The controller's decision for the state stamped ``source``, with the estimate's speed
+    and distance and the reference slip now it was computed for (NaN without them)."""
     msg = wire.new(TorqueCommandMsg)
+    msg.state_speed = msg.state_position = msg.sigma_ref_fl = msg.sigma_ref_fr = math.nan
+    if state is not None:
+        msg.state_speed, msg.state_position = float(state.speed_mps), float(state.position_m)
+    if preview is not None:
+        msg.sigma_ref_fl = float(preview.sigma_ref_now[0])
+        msg.sigma_ref_fr = float(preview.sigma_ref_now[1])
     msg.header.stamp = source
     msg.source_stamp = source
     msg.sequence = sequence

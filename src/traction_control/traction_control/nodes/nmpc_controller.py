@@ -28,6 +28,7 @@ from traction_control.nodes.context import load_context
 from traction_control.nodes.diagnostics import OK, WARN, Diagnostics, InputWatch
 from traction_control.nodes.matching import StampMatcher
 from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable, ParamSpec
+from traction_control.nodes.timing import sorted_percentile
 
 PUBLISH_DEBUG = ParamSpec("publish_debug", True, "publish the plan on /traction/controller_debug")
 CPU_WAKEUP_LATENCY = ParamSpec(
@@ -137,7 +138,7 @@ class NmpcController(Node):
         command = self.controller.step(complete["state"], complete["predicted"],
                                        complete["preview"], torque_driver)
         self.last_step_ns = self.get_clock().now().nanoseconds
-        self.publish(command, stamp)
+        self.publish(command, stamp, complete["state"], complete["preview"])
         # the plan is built only for someone (volatile QoS: unmatched, it reaches nobody)
         if self.params["publish_debug"] and self.debug_pub.get_subscription_count() > 0:
             self.publish_debug(command, stamp, complete["preview"].sigma_ref)
@@ -150,10 +151,13 @@ class NmpcController(Node):
         return self.driver_torque
 
     # ------------------------------------------------------------------ outputs
-    def publish(self, command: CoreCommand, stamp: Any) -> None:
-        """Publish a command and note it for the diagnostics."""
+    def publish(self, command: CoreCommand, stamp: Any, state: Any = None,
+                preview: Any = None) -> None:
+        """Publish a command (with the state and preview it was computed for, when there
+        are) and note it for the diagnostics."""
         self.sequence += 1
-        self.command_pub.publish(wire.encoded(convert.command_msg(command, stamp, self.sequence)))
+        self.command_pub.publish(wire.encoded(convert.command_msg(command, stamp, self.sequence,
+                                                                  state, preview)))
         self.diag.tick(topics.TORQUE_COMMAND)
         self.modes[command.mode] += 1
         if command.solver_status != "not_run":
@@ -227,9 +231,9 @@ class NmpcController(Node):
         out = {f"mode {k}": str(v) for k, v in self.modes.items()}
         out["solver_failures"] = str(self.controller.failures)
         if self.solve_ms:
-            ms = np.array(self.solve_ms)
-            out.update(solve_ms_p50=f"{np.median(ms):.3f}",
-                       solve_ms_p99=f"{np.percentile(ms, 99):.3f}", solve_ms_max=f"{ms.max():.3f}")
+            ms = sorted(self.solve_ms)
+            out.update(solve_ms_p50=f"{sorted_percentile(ms, 50):.3f}",
+                       solve_ms_p99=f"{sorted_percentile(ms, 99):.3f}", solve_ms_max=f"{ms[-1]:.3f}")
         return out
 
 

@@ -34,8 +34,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
-from traction_msgs.msg import (DriverRequest, FrictionPreview, GroundTruth, PowertrainState,
-                               TorqueCommand, VehicleState, WheelSpeeds)
+from traction_msgs.msg import (DriverRequest, GroundTruth, PowertrainState, TorqueCommand,
+                               WheelSpeeds)
 
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.errors import ConfigError
@@ -47,7 +47,7 @@ from traction_control.nodes.diagnostics import OK, WARN, Diagnostics
 from traction_control.nodes.ground_truth import ground_truth_msg
 from traction_control.nodes.params import COMMON, ParameterTable, ParamSpec
 from traction_control.nodes.recording import TraceRecorder
-from traction_control.nodes.timing import TimingStats
+from traction_control.nodes.timing import RECENT_SAMPLES, TimingStats
 from traction_control.sim.loop import PLANT_STEP_S
 from traction_control.sim.sensors import Sensors
 
@@ -73,8 +73,9 @@ class PlantSimulator(Node):
 
     Publishes /clock, /vehicle/wheel_speeds, /vehicle/imu, /powertrain/state (sensor QoS),
     /driver/torque_request, /sim/ground_truth (for bags and reports); subscribes
-    /powertrain/torque_command, and /vehicle/state and /traction/friction_preview for the
-    trace. Service ~/start (std_srvs/Trigger) starts the
+    /powertrain/torque_command (whose message also carries the estimate and the reference
+    it was computed for: the trace's stack columns). Service ~/start (std_srvs/Trigger)
+    starts the
     scenario. A non-finite or negative command is refused and counted; a command above the
     driver's current request is clamped to it and counted.
     """
@@ -128,8 +129,6 @@ class PlantSimulator(Node):
             self.create_publisher(DriverRequest, topics.DRIVER_REQUEST, control))
         self.truth_pub = self.create_publisher(GroundTruth, topics.GROUND_TRUTH, qos.RECORDED)
         self.diag.subscribe(TorqueCommand, topics.TORQUE_COMMAND, self.on_command, control)
-        self.diag.subscribe(VehicleState, topics.VEHICLE_STATE, self.on_state, control)
-        self.diag.subscribe(FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview, control)
         self.create_service(Trigger, "~/start", self.on_start)
         if self.lockstep:
             self.create_timer(0.02, self.lockstep_watchdog, clock=steady)
@@ -327,6 +326,8 @@ class PlantSimulator(Node):
         command = convert.torque_command(msg)
         self.solver_failures = max(self.solver_failures, command.solver_failures)
         self.recorder.command(stamp_ns, command)
+        self.recorder.command_basis(stamp_ns, msg.state_speed, msg.state_position,
+                                    (msg.sigma_ref_fl, msg.sigma_ref_fr))
         self.timing.command(stamp_ns, now)
         torque = command.torque_mod
         if torque > self.torque_driver:
@@ -348,19 +349,6 @@ class PlantSimulator(Node):
         self.use_controller()
         self.advance(torque)
 
-    def on_state(self, msg: VehicleState) -> None:
-        """The estimate, for the trace."""
-        self.recorder.estimate(convert.nanoseconds(msg.header.stamp), convert.vehicle_state(msg))
-
-    def on_preview(self, msg: FrictionPreview) -> None:
-        """The preview, for the trace (the reference the controller used now)."""
-        try:
-            preview = convert.friction_preview(msg)
-        except ValueError as exc:
-            self.diag.reject(topics.FRICTION_PREVIEW, str(exc))
-            return
-        self.recorder.preview(convert.nanoseconds(msg.source_stamp), preview)
-
     def timing_summary(self) -> dict[str, Any]:
         """The run's timing: latency percentiles (in lockstep: each step's chain, from its
         sample going out to its command), and in realtime also jitter, deadline misses and
@@ -371,12 +359,15 @@ class PlantSimulator(Node):
         return {**summary, "first_sample_monotonic_s": self.timing.first_published_s()}
 
     def report(self) -> dict[str, Any]:
-        """Progress and timing for the diagnostics."""
+        """Progress and timing for the diagnostics; in realtime the latency and jitter of
+        the last :data:`~traction_control.nodes.timing.RECENT_SAMPLES` samples (the whole
+        run's are in run.json at the end), the counts since the start."""
         out = {"step": str(self.k), "sim_time_s": f"{self.plant.time_s:.4f}",
                "torque_source": self.torque_source}
         if not self.lockstep:
+            out["timing_window_samples"] = str(RECENT_SAMPLES)
             out.update({k: f"{v:.6g}" if isinstance(v, float) else str(v)
-                        for k, v in self.timing.summary().items()})
+                        for k, v in self.timing.summary(recent=True).items()})
         return out
 
 

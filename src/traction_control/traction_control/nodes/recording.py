@@ -108,18 +108,28 @@ class TraceRecorder:
 
     def estimate(self, stamp_ns: int, state: VehicleState) -> None:
         """The estimate of the sample ``stamp_ns``."""
-        step = self._steps.get(stamp_ns)
-        if step is not None:
-            step.estimate = {**(step.estimate or {}), "speed_est_mps": state.speed_mps,
-                             "position_est_m": state.position_m}
+        self._note(stamp_ns, speed_est_mps=state.speed_mps, position_est_m=state.position_m)
 
     def preview(self, stamp_ns: int, preview: FrictionPreview) -> None:
         """The controller's reference now, from the preview of ``stamp_ns``."""
+        self._note(stamp_ns, ctrl_sigma_ref_fl=preview.sigma_ref_now[0],
+                   ctrl_sigma_ref_fr=preview.sigma_ref_now[1])
+
+    def command_basis(self, stamp_ns: int, speed_mps: float, position_m: float,
+                      sigma_ref: tuple[float, float]) -> None:
+        """What the command of ``stamp_ns`` was computed for, as its message carries it (the
+        estimate's V and S, the reference slip now), standing for :meth:`estimate` and
+        :meth:`preview`; NaN values (a command passed through without a state) are not
+        noted."""
+        if math.isfinite(speed_mps) and math.isfinite(position_m):
+            self._note(stamp_ns, speed_est_mps=speed_mps, position_est_m=position_m)
+        if math.isfinite(sigma_ref[0]) and math.isfinite(sigma_ref[1]):
+            self._note(stamp_ns, ctrl_sigma_ref_fl=sigma_ref[0], ctrl_sigma_ref_fr=sigma_ref[1])
+
+    def _note(self, stamp_ns: int, **columns: float) -> None:
         step = self._steps.get(stamp_ns)
         if step is not None:
-            step.estimate = {**(step.estimate or {}),
-                             "ctrl_sigma_ref_fl": preview.sigma_ref_now[0],
-                             "ctrl_sigma_ref_fr": preview.sigma_ref_now[1]}
+            step.estimate = {**(step.estimate or {}), **columns}
 
     def __len__(self) -> int:
         return len(self._steps)

@@ -12,12 +12,19 @@ command in), and a sample closed without its command is one whose wait ran out.
 
 from __future__ import annotations
 
+import collections
 import csv
 import math
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
+
+
+RECENT_SAMPLES = 1000
+"""How many of the latest latencies and tick intervals :meth:`TimingStats.summary` reads
+with ``recent=True`` (5 s at 200 Hz): what the plant reports on /diagnostics."""
 
 
 class TimingStats:
@@ -32,6 +39,10 @@ class TimingStats:
         self._published: dict[int, float] = {}  # every sample's publication (monotonic [s])
         self.latency_by_stamp: dict[int, float] = {}  # [s], in the order the commands came
         self.intervals_s: list[float] = []
+        self._recent_latency_s: collections.deque[float] = collections.deque(
+            maxlen=RECENT_SAMPLES)
+        self._recent_intervals_s: collections.deque[float] = collections.deque(
+            maxlen=RECENT_SAMPLES)
         self._last_tick: float | None = None
         self.on_time = 0
         self.misses = 0
@@ -46,11 +57,13 @@ class TimingStats:
         sent = self._published.get(stamp_ns)
         if sent is not None and stamp_ns not in self.latency_by_stamp:  # the first one only
             self.latency_by_stamp[stamp_ns] = now - sent
+            self._recent_latency_s.append(now - sent)
 
     def tick(self, now: float) -> None:
         """The plant's timer fired at ``now`` (monotonic [s])."""
         if self._last_tick is not None:
             self.intervals_s.append(now - self._last_tick)
+            self._recent_intervals_s.append(now - self._last_tick)
         self._last_tick = now
 
     def applied(self, sample_ns: int | None, on_time: bool) -> None:
@@ -67,21 +80,24 @@ class TimingStats:
         ``tick_s`` in :meth:`write_csv` (the samples are kept in the order they went out)."""
         return next(iter(self._published.values()), math.nan)
 
-    def summary(self) -> dict[str, float | int]:
-        """Percentiles [ms] and counts."""
-        lat = np.fromiter(self.latency_by_stamp.values(), float) * 1e3
-        dev = np.abs(np.array(self.intervals_s) - self.step_s) * 1e3
-
-        def pct(a: np.ndarray, q: float) -> float:
-            return float(np.percentile(a, q)) if a.size else math.nan
-
-        return {"latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
-                "latency_ms_max": float(lat.max()) if lat.size else math.nan,
-                "jitter_ms_std": float(np.std(np.array(self.intervals_s) * 1e3)) if dev.size
-                else math.nan,
-                "jitter_ms_p99": pct(dev, 99), "deadline_misses": self.misses,
+    def summary(self, recent: bool = False) -> dict[str, float | int]:
+        """Percentiles [ms] and counts: of the whole run, or with ``recent`` of the last
+        :data:`RECENT_SAMPLES` latencies and tick intervals (the counts stay the run's).
+        ``recent`` costs the same at any point of a run; the whole run's grows with it
+        (1.2 ms after 12 000 samples in a loop here), too slow for a node's periodic status
+        on the thread that publishes the samples."""
+        latencies = self._recent_latency_s if recent else self.latency_by_stamp.values()
+        lat = np.sort(np.fromiter(latencies, float)) * 1e3
+        intervals = np.fromiter(self._recent_intervals_s if recent else self.intervals_s,
+                                float) * 1e3
+        dev = np.sort(np.abs(intervals - self.step_s * 1e3))
+        return {"latency_ms_p50": sorted_percentile(lat, 50),
+                "latency_ms_p99": sorted_percentile(lat, 99),
+                "latency_ms_max": sorted_percentile(lat, 100),
+                "jitter_ms_std": float(np.std(intervals)) if intervals.size else math.nan,
+                "jitter_ms_p99": sorted_percentile(dev, 99), "deadline_misses": self.misses,
                 "deadline_ticks": self.on_time + self.misses,
-                "commands_timed": int(lat.size)}
+                "commands_timed": len(self.latency_by_stamp)}
 
     def write_csv(self, path: Path) -> None:
         """One row per sample, in order: when it went out (its tick, from the first sample's
@@ -101,6 +117,20 @@ class TimingStats:
                                  f"{(sample_ns or 0) * 1e-9:.6f}", int(on_time),
                                  f"{latency * 1e3:.3f}"))
                 previous = tick
+
+
+def sorted_percentile(ascending: Sequence[float], q: float) -> float:
+    """The ``q``-th percentile (0-100) of values sorted in ascending order, interpolated
+    linearly between the two nearest ranks as ``numpy.percentile`` does by default (NaN
+    when empty): a few microseconds, where ``numpy.percentile`` takes about 30 on a
+    thousand values here, which a node's periodic status pays on its callback thread."""
+    n = len(ascending)
+    if n == 0:
+        return math.nan
+    position = (n - 1) * q / 100.0
+    low = int(position)
+    high = min(low + 1, n - 1)
+    return float(ascending[low] + (ascending[high] - ascending[low]) * (position - low))
 
 
 def read_ticks(path: Path) -> tuple[np.ndarray, np.ndarray]:
