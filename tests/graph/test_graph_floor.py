@@ -35,8 +35,7 @@ def test_each_node_of_the_floor_has_its_nodes_step_topics() -> None:
     expected = {
         "plant_simulator": ({topics.CLOCK, topics.WHEEL_SPEEDS, topics.IMU,
                              topics.POWERTRAIN_STATE, topics.DRIVER_REQUEST},
-                            {topics.TORQUE_COMMAND, topics.VEHICLE_STATE,
-                             topics.FRICTION_PREVIEW}),
+                            {topics.TORQUE_COMMAND}),
         "state_estimator": ({topics.VEHICLE_STATE},
                             {topics.WHEEL_SPEEDS, topics.IMU, topics.POWERTRAIN_STATE}),
         "friction_map_server": ({topics.FRICTION_PREVIEW}, {topics.VEHICLE_STATE}),

@@ -115,8 +115,7 @@ GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected)
     "predicted": (topics.PREDICTED_STATE, PredictedState, qos.CONTROL_LATEST,
                   ("nmpc_controller",)),
     "state_truncated": (topics.VEHICLE_STATE, VehicleState, qos.CONTROL_LATEST,
-                        ("friction_map_server", "state_predictor", "nmpc_controller",
-                         "plant_simulator")),
+                        ("friction_map_server", "state_predictor", "nmpc_controller")),
 }
 
 

@@ -233,7 +233,8 @@ class NmpcController(Node):
         if self.solve_ms:
             ms = sorted(self.solve_ms)
             out.update(solve_ms_p50=f"{sorted_percentile(ms, 50):.3f}",
-                       solve_ms_p99=f"{sorted_percentile(ms, 99):.3f}", solve_ms_max=f"{ms[-1]:.3f}")
+                       solve_ms_p99=f"{sorted_percentile(ms, 99):.3f}",
+                       solve_ms_max=f"{ms[-1]:.3f}")
         return out
 
 
