@@ -82,7 +82,7 @@ def test_a_bag_of_other_message_types_is_read_and_refused_for_what_it_lacks(
              "The bag has: /chatter (std_msgs/msg/String, 3)")
     _refused(_traction(venv_bin, "replay", str(bag), "--inputs-for", "controller", "--out",
                        str(tmp_path / "c"), "--configuration", "nmpc", "--scenario", "step-mu"),
-             "/vehicle/state (traction_msgs/msg/VehicleState) is missing", "/chatter")
+             "/traction/predicted_state (traction_msgs/msg/PredictedState) is missing", "/chatter")
     _refused(_traction(venv_bin, "replay", str(bag), "--topics", "/nope"),
              "no topic ['/nope'] in the bag", "/chatter")
 

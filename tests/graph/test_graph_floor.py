@@ -13,7 +13,7 @@ from traction_control.graph.floor import run_floor
 from traction_control.graph.processes import GraphError
 from traction_control.graph.topology import NODES
 from traction_control.nodes import topics
-from traction_control.nodes.floor import step_topics
+from traction_control.nodes.floor import JOINED, step_topics
 
 
 def test_the_floor_runs_every_step_in_lockstep_and_says_what_a_step_costs(tmp_path) -> None:
@@ -43,11 +43,12 @@ def test_each_node_of_the_floor_has_its_nodes_step_topics() -> None:
                             {topics.VEHICLE_STATE, topics.FRICTION_PREVIEW,
                              topics.TORQUE_COMMAND}),
         "nmpc_controller": ({topics.TORQUE_COMMAND},
-                            {topics.DRIVER_REQUEST, topics.VEHICLE_STATE,
-                             topics.FRICTION_PREVIEW, topics.PREDICTED_STATE})}
+                            {topics.DRIVER_REQUEST, topics.FRICTION_PREVIEW,
+                             topics.PREDICTED_STATE})}
     for node in NODES:
         published, subscribed = step_topics(node)
         assert ({t.name for t in published}, {t.name for t in subscribed}) == expected[node]
+        assert set(JOINED[node]) <= expected[node][1]  # a join it can never complete: stalls
 
 
 def test_a_floor_process_that_dies_stops_the_run_naming_it(tmp_path, monkeypatch) -> None:

@@ -108,7 +108,10 @@ def test_state_preview_prediction_and_command_cross_the_edge_unchanged(setup, sc
     predictor.record_command(state.time_s - 0.02, 120.0)
     predicted = predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
     assert predicted.dt_delay > 0.0
-    back_predicted = convert.predicted_state(convert.predicted_msg(predicted, msg.source_stamp, 1))
+    state_msg = convert.vehicle_state_msg(state, 4)
+    pmsg = convert.predicted_msg(predicted, msg.source_stamp, 1, state_msg)
+    back_predicted = convert.predicted_state(pmsg)
+    assert convert.vehicle_state(pmsg.state) == state  # the controller's state input
     assert _same(back_predicted.x_phys, predicted.x_phys)
     assert _same(back_predicted.e_int_increment, predicted.e_int_increment)
     assert (back_predicted.dt_delay, back_predicted.dx_delay, back_predicted.speed_mps,
@@ -332,8 +335,9 @@ def test_topology_names_every_node_and_matches_are_consistent() -> None:
             "/diagnostics", "/clock"} <= names
     matches = expected_matches()
     assert set(matches) == set(NODES)
-    assert matches["state_estimator"]["pub /vehicle/state"] == 3
+    assert matches["state_estimator"]["pub /vehicle/state"] == 2
     assert "sub /vehicle/state" not in matches["plant_simulator"]  # the command carries it
+    assert "sub /vehicle/state" not in matches["nmpc_controller"]  # the prediction carries it
     assert matches["nmpc_controller"]["sub /traction/predicted_state"] == 1
     assert markdown_table().count("\n") == len(GRAPH) + 1
     readme = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")

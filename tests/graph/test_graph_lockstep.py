@@ -203,5 +203,5 @@ def test_a_publisher_of_another_graph_on_the_domain_stops_the_run_before_it_star
         assert session.step()[0] == 0  # never started
     message = str(refused.value)
     assert f"another ROS 2 graph publishes on DDS domain {session.domain_id}" in message
-    for node in ("friction_map_server", "state_predictor", "nmpc_controller"):
+    for node in ("friction_map_server", "state_predictor"):
         assert f"{node} sub {topics.VEHICLE_STATE} 2/1" in message

@@ -107,7 +107,7 @@ GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected)
     "driver_negative": (topics.DRIVER_REQUEST, DriverRequest, qos.CONTROL_LATEST,
                         ("nmpc_controller",)),
     "state": (topics.VEHICLE_STATE, VehicleState, qos.CONTROL_LATEST,
-              ("friction_map_server", "state_predictor", "nmpc_controller")),
+              ("friction_map_server", "state_predictor")),
     "preview": (topics.FRICTION_PREVIEW, FrictionPreview, qos.CONTROL_LATEST,
                 ("state_predictor", "nmpc_controller")),
     "preview_short": (topics.FRICTION_PREVIEW, FrictionPreview, qos.CONTROL_LATEST,
@@ -115,7 +115,7 @@ GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected)
     "predicted": (topics.PREDICTED_STATE, PredictedState, qos.CONTROL_LATEST,
                   ("nmpc_controller",)),
     "state_truncated": (topics.VEHICLE_STATE, VehicleState, qos.CONTROL_LATEST,
-                        ("friction_map_server", "state_predictor", "nmpc_controller")),
+                        ("friction_map_server", "state_predictor")),
 }
 
 

@@ -34,7 +34,7 @@ FIELDS: dict[str, list[tuple[str, str]]] = {
         ("slip_speed_fl", "double"), ("slip_speed_fr", "double"),
         ("e_int_increment_fl", "double"), ("e_int_increment_fr", "double"),
         ("dt_delay", "double"), ("dx_delay", "double"),
-        ("speed", "double"), ("position", "double"),
+        ("state", "traction_msgs/VehicleState"),
     ],
     "FrictionSegment": [
         ("start", "double"), ("end", "double"),

@@ -17,5 +17,7 @@ float64 e_int_increment_fr                  # [s] change of the front-right slip
 float64 dt_delay                            # [s] delay the prediction covers (0 = no compensation)
 float64 dx_delay                            # [m] distance travelled over the delay (eq. 21)
 
-float64 speed                               # [m/s] vehicle speed V at t (the source state), as eq. (20)-(21) use it
-float64 position                            # [m] travelled distance S at t (the source state)
+# the estimate it was predicted from (stamped source_stamp): V and S at t, as eq. (20)-(21)
+# use them, and the wheel speeds, slips and loads now, which the controller's integral
+# update (17) and its stage parameters take; so the controller needs no /vehicle/state
+VehicleState state

@@ -60,7 +60,7 @@ GRAPH = (
     Topic(topics.DRIVER_REQUEST, "traction_msgs/msg/DriverRequest", ("plant_simulator",),
           ("nmpc_controller",), "reliable, keep last 10 (realtime: 1)", "step"),
     Topic(topics.VEHICLE_STATE, "traction_msgs/msg/VehicleState", ("state_estimator",),
-          ("friction_map_server", "state_predictor", "nmpc_controller"),
+          ("friction_map_server", "state_predictor"),
           "reliable, keep last 10 (realtime: 1)", "step"),
     Topic(topics.FRICTION_PREVIEW, "traction_msgs/msg/FrictionPreview", ("friction_map_server",),
           ("state_predictor", "nmpc_controller"),

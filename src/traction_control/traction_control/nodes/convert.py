@@ -234,8 +234,10 @@ def checked_preview(msg: FrictionPreviewMsg, points: int) -> tuple[FrictionPrevi
 
 
 # ------------------------------------------------------------------------------ prediction
-def predicted_msg(predicted: PredictedState, source: Time, sequence: int) -> PredictedStateMsg:
-    """x_in at t + dt_delay (eq. 21) for the state stamped ``source``."""
+def predicted_msg(predicted: PredictedState, source: Time, sequence: int,
+                  state: VehicleStateMsg) -> PredictedStateMsg:
+    """x_in at t + dt_delay (eq. 21) for the state stamped ``source`` (``state``, its
+    message, travels with it)."""
     msg = wire.new(PredictedStateMsg)
     msg.header.stamp = source
     msg.source_stamp = source
@@ -247,8 +249,7 @@ def predicted_msg(predicted: PredictedState, source: Time, sequence: int) -> Pre
     msg.e_int_increment_fl, msg.e_int_increment_fr = (float(v) for v in predicted.e_int_increment)
     msg.dt_delay = float(predicted.dt_delay)
     msg.dx_delay = float(predicted.dx_delay)
-    msg.speed = float(predicted.speed_mps)
-    msg.position = float(predicted.position_m)
+    msg.state = state
     return msg
 
 
@@ -260,8 +261,8 @@ def predicted_state(msg: PredictedStateMsg) -> PredictedState:
     return PredictedState(
         source_time_s=seconds(msg.source_stamp), x_phys=x,
         e_int_increment=np.array([msg.e_int_increment_fl, msg.e_int_increment_fr]),
-        dt_delay=float(msg.dt_delay), dx_delay=float(msg.dx_delay), speed_mps=float(msg.speed),
-        position_m=float(msg.position))
+        dt_delay=float(msg.dt_delay), dx_delay=float(msg.dx_delay),
+        speed_mps=float(msg.state.speed), position_m=float(msg.state.position))
 
 
 # ------------------------------------------------------------------------------ command

@@ -52,13 +52,12 @@ TYPES: dict[str, type] = {
     topics.VEHICLE_STATE: VehicleState, topics.FRICTION_PREVIEW: FrictionPreview,
     topics.PREDICTED_STATE: PredictedState, topics.TORQUE_COMMAND: TorqueCommand}
 JOINED = {  # the inputs each node joins by stamp before it publishes; the others it only
-    # hears (the predictor the command, the plant the state and the preview, as the real
-    # ones record them)
+    # hears (the predictor the command, as the real one records it)
     "plant_simulator": (topics.TORQUE_COMMAND,),
     "state_estimator": (topics.WHEEL_SPEEDS, topics.IMU, topics.POWERTRAIN_STATE),
     "friction_map_server": (topics.VEHICLE_STATE,),
     "state_predictor": (topics.VEHICLE_STATE, topics.FRICTION_PREVIEW),
-    "nmpc_controller": (topics.DRIVER_REQUEST, topics.VEHICLE_STATE, topics.FRICTION_PREVIEW,
+    "nmpc_controller": (topics.DRIVER_REQUEST, topics.FRICTION_PREVIEW,
                         topics.PREDICTED_STATE)}
 
 

@@ -15,7 +15,7 @@ from typing import Any, Sequence
 import numpy as np
 from rclpy.node import Node
 from traction_msgs.msg import (ControllerDebug, DriverRequest, FrictionPreview, PredictedState,
-                               TorqueCommand, VehicleState)
+                               TorqueCommand)
 
 from traction_control.control.command import TorqueCommand as CoreCommand
 from traction_control.control.command import admissible_driver_torque
@@ -41,12 +41,12 @@ CPU_WAKEUP_LATENCY = ParamSpec(
 class NmpcController(Node):
     """Decides the motor torque command T_mod from state, prediction, preview and driver.
 
-    Subscribes /vehicle/state, /traction/predicted_state, /traction/friction_preview and
-    /driver/torque_request; publishes /powertrain/torque_command and
-    /traction/controller_debug. Lockstep: the four inputs of one stamp are joined exactly.
-    Realtime: state, prediction and preview are joined by stamp, with the latest driver
-    request. Inputs stale for longer than ``input_timeout_s``: the driver's torque is passed
-    through (MODE_PASSTHROUGH).
+    Subscribes /traction/predicted_state (which carries the state estimate it was predicted
+    from), /traction/friction_preview and /driver/torque_request; publishes
+    /powertrain/torque_command and /traction/controller_debug. Lockstep: the three inputs of
+    one stamp are joined exactly. Realtime: prediction and preview are joined by stamp, with
+    the latest driver request. Inputs stale for longer than ``input_timeout_s``: the
+    driver's torque is passed through (MODE_PASSTHROUGH).
     """
 
     PARAMETERS = COMMON + (INPUT_TIMEOUT, PUBLISH_DEBUG, CPU_WAKEUP_LATENCY)
@@ -63,7 +63,7 @@ class NmpcController(Node):
         self.controller = TractionController(context.vehicle, self.settings, context.configuration)
         self.controller.reset()
         self.points = self.settings.horizon.horizon_steps + 1
-        names = ("state", "predicted", "preview") + (("driver",) if self.lockstep else ())
+        names = ("predicted", "preview") + (("driver",) if self.lockstep else ())
         self.matcher = StampMatcher(names)
         self.driver_torque = 0.0      # latest admissible request [N m] (realtime)
         self.last_step_ns: int | None = None  # node clock of the last controller step [ns]
@@ -73,7 +73,7 @@ class NmpcController(Node):
         self.sequence = 0
         timeout = self.params["input_timeout_s"]
         self.watch = self.diag.watch = InputWatch(self, {n: timeout for n in
-                                            ("state", "predicted", "preview", "driver")})
+                                            ("predicted", "preview", "driver")})
         control = qos.control_profile(self.lockstep)
         self.command_pub = self.diag.endpoint(
             self.create_publisher(TorqueCommand, topics.TORQUE_COMMAND, control))
@@ -81,7 +81,6 @@ class NmpcController(Node):
             self.create_publisher(ControllerDebug, topics.CONTROLLER_DEBUG, control))
         for msg_type, topic, callback in (
                 (DriverRequest, topics.DRIVER_REQUEST, self.on_driver),
-                (VehicleState, topics.VEHICLE_STATE, self.on_state),
                 (FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview),
                 (PredictedState, topics.PREDICTED_STATE, self.on_predicted)):
             self.diag.subscribe(msg_type, topic, callback, control)
@@ -109,13 +108,6 @@ class NmpcController(Node):
         if not stepped and self.inputs_stale():
             self.pass_through(msg.header.stamp)
 
-    def on_state(self, msg: VehicleState) -> None:
-        """A state estimate (joined with its prediction and preview)."""
-        state = convert.vehicle_state(msg)
-        if not self.diag.accept(topics.VEHICLE_STATE, state.is_finite(), "state"):
-            return
-        self.offer("state", msg.header.stamp, state)
-
     def on_preview(self, msg: FrictionPreview) -> None:
         """A friction preview (joined with its state)."""
         preview, problem = convert.checked_preview(msg, self.points)
@@ -123,11 +115,13 @@ class NmpcController(Node):
             self.offer("preview", msg.source_stamp, preview)
 
     def on_predicted(self, msg: PredictedState) -> None:
-        """A delay-compensated state (joined with its state)."""
-        predicted = convert.predicted_state(msg)
-        if not self.diag.accept(topics.PREDICTED_STATE, predicted.is_finite(), "predicted"):
+        """A delay-compensated state with the estimate it came from (joined with its
+        preview)."""
+        predicted, state = convert.predicted_state(msg), convert.vehicle_state(msg.state)
+        if not self.diag.accept(topics.PREDICTED_STATE,
+                                predicted.is_finite() and state.is_finite(), "predicted"):
             return
-        self.offer("predicted", msg.source_stamp, predicted)
+        self.offer("predicted", msg.source_stamp, (state, predicted))
 
     def offer(self, name: str, stamp: Any, value: Any) -> bool:
         """Step the controller once every input of one stamp is there; True when it did."""
@@ -135,10 +129,10 @@ class NmpcController(Node):
         if complete is None:
             return False
         torque_driver = complete["driver"] if self.lockstep else self.fresh_driver_torque()
-        command = self.controller.step(complete["state"], complete["predicted"],
-                                       complete["preview"], torque_driver)
+        state, predicted = complete["predicted"]
+        command = self.controller.step(state, predicted, complete["preview"], torque_driver)
         self.last_step_ns = self.get_clock().now().nanoseconds
-        self.publish(command, stamp, complete["state"], complete["preview"])
+        self.publish(command, stamp, state, complete["preview"])
         # the plan is built only for someone (volatile QoS: unmatched, it reaches nobody)
         if self.params["publish_debug"] and self.debug_pub.get_subscription_count() > 0:
             self.publish_debug(command, stamp, complete["preview"].sigma_ref)

@@ -27,7 +27,8 @@ class StatePredictor(Node):
     """Predicts x_in at t + dt_delay for every state estimate and its preview.
 
     Subscribes /vehicle/state, /traction/friction_preview (joined by stamp) and
-    /powertrain/torque_command; publishes /traction/predicted_state. In lockstep the
+    /powertrain/torque_command; publishes /traction/predicted_state, which carries the
+    estimate it was predicted from (the controller's only state input). In lockstep the
     prediction for step k waits for the command of step k-1 (as in the in-process loop),
     unless step k+1 arrives first. Non-finite inputs and commands whose stamp does not
     advance are refused and counted.
@@ -70,7 +71,7 @@ class StatePredictor(Node):
         state = convert.vehicle_state(msg)
         if not self.diag.accept(topics.VEHICLE_STATE, state.is_finite(), "state"):
             return
-        self.offer("state", convert.nanoseconds(msg.header.stamp), (state, msg.header.stamp))
+        self.offer("state", convert.nanoseconds(msg.header.stamp), (state, msg))
 
     def on_preview(self, msg: FrictionPreview) -> None:
         """Keep a preview until its state is there."""
@@ -112,13 +113,14 @@ class StatePredictor(Node):
 
     def predict(self, inputs: dict[str, Any]) -> None:
         """Predict and publish for one (state, preview) pair."""
-        state, source = inputs["state"]
+        state, state_msg = inputs["state"]
         preview = inputs["preview"]
         predicted = self.predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
+        source = state_msg.header.stamp
         self.awaiting_command = convert.nanoseconds(source)
         self.sequence += 1
         self.publisher.publish(wire.encoded(convert.predicted_msg(predicted, source,
-                                                                  self.sequence)))
+                                                                  self.sequence, state_msg)))
         self.diag.tick(topics.PREDICTED_STATE)
 
 
