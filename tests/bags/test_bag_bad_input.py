@@ -128,3 +128,28 @@ def test_sequence_is_read_from_cdr_and_gaps_are_counted() -> None:
     assert counter.lines()[0] == ("/powertrain/torque_command: 6 received, sequence 1..9, "
                                   "4 missed, 1 not advancing")
     assert sequence_of(b"\x00\x01\x00\x00") is None
+
+
+def test_a_topic_recorded_with_another_definition_of_a_traction_type_is_refused(
+        tmp_path: Path) -> None:
+    """Bytes of another version of traction_msgs would not decode, or decode into the
+    wrong fields: refused naming the topic and both type hashes, before any is read."""
+    from traction_control.bags.reader import open_bag
+    from traction_control.bags.typestore import definition
+    from traction_control.errors import BagError
+    text, installed = definition("traction_msgs/msg/TorqueCommand")
+    other = "RIHS01_" + "0" * 64
+    for rihs01, name in ((installed, "same"), (other, "older")):
+        with Writer(tmp_path / name, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+            connection = writer.add_connection("/powertrain/torque_command",
+                                               "traction_msgs/msg/TorqueCommand",
+                                               msgdef=text, rihs01=rihs01)
+            writer.write(connection, 1000, serialize_message(TorqueCommand(torque_mod=1.0)))
+    with open_bag(tmp_path / "same") as bag:
+        assert [m.topic for m in bag.messages()] == ["/powertrain/torque_command"]
+    with open_bag(tmp_path / "older") as bag, pytest.raises(BagError) as refused:
+        list(bag.messages())
+    assert "/powertrain/torque_command was recorded with another definition of " \
+        "traction_msgs/msg/TorqueCommand" in str(refused.value)
+    assert other[:19] in str(refused.value) and installed[:19] in str(refused.value)
+

@@ -32,6 +32,7 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.rosbag2.metadata import parse_qos
 
+from traction_control.bags.typestore import definition
 from traction_control.bags.writer import EARLY_METADATA
 from traction_control.errors import BagError
 
@@ -171,17 +172,40 @@ class _RosbagsBag(Bag):
             raise BagError(f"{path}: serialization {sorted(encodings - {'cdr'})}, expected cdr")
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+        """As :meth:`Bag.messages`; refused up front (:class:`BagError`) when a topic of
+        this stack's own types was recorded with another definition of its type than the
+        installed one (another version of traction_msgs): those bytes would not decode, or
+        would decode into the wrong fields."""
         wanted = None if topics is None else set(topics)
         connections = [c for c in self._reader.connections
                        if wanted is None or c.topic in wanted]
         if not connections:
             return
+        for connection in connections:
+            _check_definition(self.path, connection.topic, connection.msgtype,
+                              str(connection.digest or ""))
         for connection, timestamp, data in self._reader.messages(connections=connections):
             yield BagMessage(connection.topic, connection.msgtype, timestamp, bytes(data))
 
     def close(self) -> None:
         if self._reader.is_open:
             self._reader.close()
+
+
+OWN_PACKAGE = "traction_msgs"
+
+
+def _check_definition(path: Path, topic: str, msgtype: str, recorded_hash: str) -> None:
+    """Refuse a topic of a traction_msgs type whose recorded RIHS01 type hash differs from
+    the installed definition's (nothing to check for a bag without type hashes)."""
+    if not msgtype.startswith(f"{OWN_PACKAGE}/") or not recorded_hash.startswith("RIHS01_"):
+        return
+    installed = definition(msgtype)[1]
+    if recorded_hash != installed:
+        raise BagError(f"{path}: {topic} was recorded with another definition of {msgtype} "
+                       f"(type hash {recorded_hash[:19]}..., this installation's "
+                       f"{installed[:19]}...): another version of {OWN_PACKAGE} recorded it; "
+                       "read it with that version, or record the run again")
 
 
 def _storage_of(path: Path) -> str:
