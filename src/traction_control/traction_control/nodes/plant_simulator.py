@@ -75,9 +75,8 @@ class PlantSimulator(Node):
     /driver/torque_request, /sim/ground_truth (for bags and reports); subscribes
     /powertrain/torque_command (whose message also carries the estimate and the reference
     it was computed for: the trace's stack columns). Service ~/start (std_srvs/Trigger)
-    starts the
-    scenario. A non-finite or negative command is refused and counted; a command above the
-    driver's current request is clamped to it and counted.
+    starts the scenario. A non-finite or negative command is refused and counted; a command
+    above the driver's current request is clamped to it and counted.
     """
 
     PARAMETERS = PARAMETERS
