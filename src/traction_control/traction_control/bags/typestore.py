@@ -79,8 +79,10 @@ def ensure_type(store: Typestore, msgtype: str) -> None:
                        f"no {package}/msg/*.msg in {[str(d) for d in share_dirs(package)]})")
 
 
+@functools.lru_cache(maxsize=None)
 def definition(msgtype: str) -> tuple[str, str]:
-    """The message definition and RIHS01 type hash of ``msgtype`` for a bag.
+    """The message definition and RIHS01 type hash of ``msgtype`` for a bag (computed once
+    per type: the writer asks per topic, the reader per read of a topic).
 
     Returns:
         (definition in ROS 2's concatenated .msg format with every nested type, type hash).

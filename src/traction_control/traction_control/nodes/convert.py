@@ -191,12 +191,15 @@ def preview_msg(preview: FrictionPreview, source: Time, sequence: int, *, mode: 
     return msg
 
 
-def _preview_grid(msg: FrictionPreviewMsg) -> tuple[np.ndarray, FrictionPreview]:
-    """The five float64[] fields as the rows of one array (one copy of their bytes), and the
-    preview that views them."""
-    arrays = (msg.distance, msg.mu_left, msg.mu_right, msg.sigma_ref_left, msg.sigma_ref_right)
-    if any(len(a) != len(arrays[0]) for a in arrays):
-        raise ValueError(f"preview arrays of {[len(a) for a in arrays]} points differ")
+def _preview_arrays(msg: FrictionPreviewMsg) -> tuple[array.array, ...]:
+    """The five float64[] fields, in the order of :func:`_preview_grid`'s rows."""
+    return (msg.distance, msg.mu_left, msg.mu_right, msg.sigma_ref_left, msg.sigma_ref_right)
+
+
+def _preview_grid(msg: FrictionPreviewMsg, arrays: tuple[array.array, ...]
+                  ) -> tuple[np.ndarray, FrictionPreview]:
+    """``arrays`` (of equal length) as the rows of one array (one copy of their bytes), and
+    the preview that views them."""
     grid = np.frombuffer(b"".join(arrays), dtype=np.float64).reshape(5, -1).copy()
     return grid, FrictionPreview(
         distances_m=grid[0], mu=grid[1:3], sigma_ref=grid[3:5],
@@ -212,7 +215,10 @@ def friction_preview(msg: FrictionPreviewMsg) -> FrictionPreview:
     Raises:
         ValueError: its arrays differ in length.
     """
-    return _preview_grid(msg)[1]
+    arrays = _preview_arrays(msg)
+    if any(len(a) != len(arrays[0]) for a in arrays):
+        raise ValueError(f"preview arrays of {[len(a) for a in arrays]} points differ")
+    return _preview_grid(msg, arrays)[1]
 
 
 def checked_preview(msg: FrictionPreviewMsg, points: int) -> tuple[FrictionPreview | None, str]:
@@ -221,11 +227,10 @@ def checked_preview(msg: FrictionPreviewMsg, points: int) -> tuple[FrictionPrevi
     Args:
         points: N + 1, the number of horizon points every array must have.
     """
-    lengths = [len(a) for a in (msg.distance, msg.mu_left, msg.mu_right, msg.sigma_ref_left,
-                                msg.sigma_ref_right)]
-    if any(n != points for n in lengths):
-        return None, f"arrays of {lengths} points, expected {points}"
-    grid, preview = _preview_grid(msg)
+    arrays = _preview_arrays(msg)
+    if any(len(a) != points for a in arrays):
+        return None, f"arrays of {[len(a) for a in arrays]} points, expected {points}"
+    grid, preview = _preview_grid(msg, arrays)
     scalars = (msg.mu_now_left, msg.mu_now_right, msg.sigma_ref_now_left,
                msg.sigma_ref_now_right, preview.dt_delay, preview.dx_delay)
     if not (all(map(math.isfinite, scalars)) and np.isfinite(grid).all()):

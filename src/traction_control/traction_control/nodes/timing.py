@@ -12,8 +12,8 @@ command in), and a sample closed without its command is one whose wait ran out.
 
 from __future__ import annotations
 
-import collections
 import csv
+import itertools
 import math
 import time
 from pathlib import Path
@@ -39,10 +39,6 @@ class TimingStats:
         self._published: dict[int, float] = {}  # every sample's publication (monotonic [s])
         self.latency_by_stamp: dict[int, float] = {}  # [s], in the order the commands came
         self.intervals_s: list[float] = []
-        self._recent_latency_s: collections.deque[float] = collections.deque(
-            maxlen=RECENT_SAMPLES)
-        self._recent_intervals_s: collections.deque[float] = collections.deque(
-            maxlen=RECENT_SAMPLES)
         self._last_tick: float | None = None
         self.on_time = 0
         self.misses = 0
@@ -57,13 +53,11 @@ class TimingStats:
         sent = self._published.get(stamp_ns)
         if sent is not None and stamp_ns not in self.latency_by_stamp:  # the first one only
             self.latency_by_stamp[stamp_ns] = now - sent
-            self._recent_latency_s.append(now - sent)
 
     def tick(self, now: float) -> None:
         """The plant's timer fired at ``now`` (monotonic [s])."""
         if self._last_tick is not None:
             self.intervals_s.append(now - self._last_tick)
-            self._recent_intervals_s.append(now - self._last_tick)
         self._last_tick = now
 
     def applied(self, sample_ns: int | None, on_time: bool) -> None:
@@ -86,10 +80,13 @@ class TimingStats:
         ``recent`` costs the same at any point of a run; the whole run's grows with it
         (1.2 ms after 12 000 samples in a loop here), too slow for a node's periodic status
         on the thread that publishes the samples."""
-        latencies = self._recent_latency_s if recent else self.latency_by_stamp.values()
+        latencies = self.latency_by_stamp.values()
+        intervals_s = self.intervals_s
+        if recent:  # the newest, in any order: the percentiles sort them
+            latencies = itertools.islice(reversed(latencies), RECENT_SAMPLES)
+            intervals_s = intervals_s[-RECENT_SAMPLES:]
         lat = np.sort(np.fromiter(latencies, float)) * 1e3
-        intervals = np.fromiter(self._recent_intervals_s if recent else self.intervals_s,
-                                float) * 1e3
+        intervals = np.fromiter(intervals_s, float) * 1e3
         dev = np.sort(np.abs(intervals - self.step_s * 1e3))
         return {"latency_ms_p50": sorted_percentile(lat, 50),
                 "latency_ms_p99": sorted_percentile(lat, 99),
