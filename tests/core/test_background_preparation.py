@@ -185,15 +185,17 @@ def _preview(mu_row: np.ndarray, accepted: bool = True) -> FrictionPreview:
                            np.array([0.11, 0.11]), 0.0, 0.0, accepted)
 
 
-def _split_steps(setup_experiment: Setup, previews: list[FrictionPreview]) -> TractionController:
-    """A split preview controller (its state check off) after one step per preview; what
-    it prepared each time is in its ``prepared_params`` and ``counts`` (``relinearised``
-    after each step)."""
+def _split_steps(setup_experiment: Setup, previews: list[FrictionPreview],
+                 prepare: bool = True) -> TractionController:
+    """A split preview controller (its state check off) after one step per preview, each
+    followed by ``prepare()`` as the node does after publishing (``prepare`` False: never
+    called); what it prepared each time is in its ``prepared_params``, ``counts``
+    (``relinearised`` after each step) and ``commands`` (T_mod of each step)."""
     settings = setup_experiment.controller.replace(solver=dataclasses.replace(
         setup_experiment.controller.solver, preparation="shift", split_max_state_deviation=1e9))
     ctrl = TractionController(setup_experiment.vehicle, settings, "preview")
     prepare_next = ctrl.solver.prepare_next
-    ctrl.prepared_params, ctrl.counts = [], []
+    ctrl.prepared_params, ctrl.counts, ctrl.commands = [], [], []
 
     def record(limit, stage_params, xs, torque):  # type: ignore[no-untyped-def]
         ctrl.prepared_params.append(np.array(stage_params))
@@ -205,9 +207,34 @@ def _split_steps(setup_experiment: Setup, previews: list[FrictionPreview]) -> Tr
                              3400.0, 3400.0, 150.0)
         predicted = PredictedState(t, np.array([150.0, 10.0, 10.0, 0.1, 0.1]), np.zeros(2),
                                    0.0, 0.0, 2.8, state.position_m)
-        assert ctrl.step(state, predicted, preview, 212.0).solver_status == "ok"
+        command = ctrl.step(state, predicted, preview, 212.0)
+        assert command.solver_status == "ok"
+        ctrl.commands.append(command.torque_mod)
+        if prepare:
+            ctrl.prepare()
         ctrl.counts.append(ctrl.relinearised)
     return ctrl
+
+
+def test_the_preparation_follows_the_command_and_the_commands_do_not_depend_on_it(
+        setup_experiment) -> None:
+    """step() is the RTI's feedback: it returns the command and leaves the next step's
+    preparation pending; prepare() runs it (the node calls it after publishing), and a
+    step that finds it still pending runs it first. The commands are the same to the bit
+    whether prepare() is called or not."""
+    ahead = _preview(np.where(np.arange(N_EXP + 1) > 4, 0.3, 1.0))
+    previews = [ahead] * 4
+    called = _split_steps(setup_experiment, previews)
+    lazy = _split_steps(setup_experiment, previews, prepare=False)
+    assert len(called.prepared_params) == 4 and len(lazy.prepared_params) == 3
+    assert called.commands == lazy.commands
+    assert len(set(called.commands)) > 1  # the steps did act (not one passed-through value)
+    assert all(np.array_equal(a, b) for a, b in zip(called.prepared_params,
+                                                    lazy.prepared_params, strict=False))
+    lazy.prepare()
+    assert len(lazy.prepared_params) == 4
+    lazy.prepare()  # nothing pending: nothing prepared
+    assert len(lazy.prepared_params) == 4
 
 
 def test_the_prepared_qp_has_the_previews_last_node(setup_experiment) -> None:

@@ -102,6 +102,9 @@ class TractionController:
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self._plan_age = 0
         self._prepared_source: bool | None = None  # split: preview.preview of the prepared QP
+        # split: the arguments of _prepare_next that the last step left to prepare()
+        self._pending: tuple[np.ndarray, np.ndarray, FrictionPreview, VehicleState,
+                             float] | None = None
         self._last: TorqueCommand | None = None
 
     @property
@@ -122,12 +125,18 @@ class TractionController:
         self._plan = None
         self._plan_age = 0
         self._prepared_source = None
+        self._pending = None
         self._last = None
 
     # ---------------------------------------------------------------- the step
     def step(self, state: VehicleState, predicted: PredictedState, preview: FrictionPreview,
              torque_driver: float) -> TorqueCommand:
-        """Decide T_mod for the current step.
+        """Decide T_mod for the current step: the RTI's feedback phase.
+
+        With the classic split (``preparation: shift``) the preparation for the next step
+        is left pending, to run once the command is out: :meth:`prepare`. A step that finds
+        it still pending runs it first, so the commands do not depend on whether, or when,
+        the caller calls :meth:`prepare` (tested).
 
         Args:
             state: the current estimate (for the integral update).
@@ -138,6 +147,7 @@ class TractionController:
         Returns:
             A command with 0 <= torque_mod <= max(torque_driver, 0), finite, always.
         """
+        self.prepare()
         limit = admissible_driver_torque(torque_driver)
         if self.configuration == "passive":
             return self._finish(TorqueCommand(state.time_s, limit, limit, "passive", "not_run"))
@@ -169,7 +179,7 @@ class TractionController:
             candidate = float(us[0, U.torque_mod])
             status = "ok"
             if split:
-                self._prepare_next(xs, us, preview, state, limit)
+                self._pending = (xs, us, preview, state, limit)
         else:
             self.failures += 1
             candidate = self._fallback_torque(limit, state, preview)
@@ -179,6 +189,16 @@ class TractionController:
             state.time_s, safety_gate(candidate, limit), limit, mode, status,
             solve_time_s=result.solve_time_s, solver_failures=self.failures,
             plan_states=xs, plan_controls=us))
+
+    def prepare(self) -> None:
+        """The RTI's preparation phase for the next step, if the last step left one
+        pending (:meth:`_prepare_next`); nothing otherwise. Call it after the command went
+        out: the node does after publishing, so that the linearisation (posted to the C
+        step's worker with ``background_preparation``) is not between the inputs and
+        the command."""
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            self._prepare_next(*pending)
 
     # ---------------------------------------------------------------- pieces
     def _finish(self, cmd: TorqueCommand) -> TorqueCommand:

@@ -35,6 +35,15 @@ HARDWARE_ID = "traction_control"
 _MIN_EVENT_INTERVAL_S = 0.05  # [s] status published at most this often on events
 
 
+def now_ns(node: Node) -> int:
+    """The node's clock now [ns] (sim time under ``use_sim_time``): what rclpy's
+    ``Clock.now().nanoseconds`` reads, from the clock's handle without building a ``Time``
+    (0.85 against 2.4 us a call in a loop here; the nodes read it on every input)."""
+    handle = node.get_clock().handle
+    with handle:
+        return handle.get_now().nanoseconds
+
+
 class InputWatch:
     """Receipt times of a node's inputs on the node's clock, and which of them are stale.
 
@@ -44,20 +53,20 @@ class InputWatch:
     """
 
     def __init__(self, node: Node, timeouts_s: dict[str, float]) -> None:
-        self._clock = node.get_clock()
+        self._node = node
         self.timeouts_s = dict(timeouts_s)
         self._last_ns: dict[str, int] = {}
 
     def received(self, name: str) -> None:
         """Note that ``name`` arrived now."""
-        self._last_ns[name] = self._clock.now().nanoseconds
+        self._last_ns[name] = now_ns(self._node)
 
     def age_s(self, name: str) -> float:
         """Time since ``name`` last arrived [s] (inf when never)."""
         last = self._last_ns.get(name)
         if last is None:
             return float("inf")
-        return (self._clock.now().nanoseconds - last) * 1e-9
+        return (now_ns(self._node) - last) * 1e-9
 
     def stale(self) -> list[str]:
         """Inputs received before but not within their timeout."""

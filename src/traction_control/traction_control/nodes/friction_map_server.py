@@ -39,7 +39,7 @@ from traction_control.friction.map import FrictionMap
 from traction_control.friction.preview import PreviewSampler
 from traction_control.nodes import convert, qos, topics, v2x_messages, wire
 from traction_control.nodes.context import load_context
-from traction_control.nodes.diagnostics import OK, WARN, Diagnostics, InputWatch
+from traction_control.nodes.diagnostics import OK, WARN, Diagnostics, InputWatch, now_ns
 from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable, ParamSpec
 from traction_control.params import load_yaml
 from traction_control.sim.stack import compensated_delay
@@ -159,7 +159,7 @@ class FrictionMapServer(Node):
 
     def now_s(self) -> float:
         """The node's clock [s] (sim time under use_sim_time)."""
-        return self.get_clock().now().nanoseconds * 1e-9
+        return now_ns(self) * 1e-9
 
     def arbitrate(self, reach_m: float) -> Arbitration:
         """The arbiter's answer at the last position, with the current thresholds."""

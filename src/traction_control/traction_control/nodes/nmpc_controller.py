@@ -25,7 +25,7 @@ from traction_control.cpu_latency import (MAX_US, CpuLatencyError, CpuLatencyReq
 from traction_control.model.internal import X, slip_ratio
 from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
-from traction_control.nodes.diagnostics import OK, WARN, Diagnostics, InputWatch
+from traction_control.nodes.diagnostics import OK, WARN, Diagnostics, InputWatch, now_ns
 from traction_control.nodes.matching import StampMatcher
 from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable, ParamSpec
 from traction_control.nodes.timing import sorted_percentile
@@ -99,7 +99,7 @@ class NmpcController(Node):
                              f"torque={msg.torque}, pedal={msg.pedal}: treated as 0 N m")
         self.watch.received("driver")
         if self.first_driver_ns is None:
-            self.first_driver_ns = self.get_clock().now().nanoseconds
+            self.first_driver_ns = now_ns(self)
         self.driver_torque = admissible_driver_torque(msg.torque) if valid else 0.0
         # lockstep: offered even while stale, or a controller whose inputs went stale
         # would never complete a set again and pass the torque through to the end
@@ -131,8 +131,9 @@ class NmpcController(Node):
         torque_driver = complete["driver"] if self.lockstep else self.fresh_driver_torque()
         state, predicted = complete["predicted"]
         command = self.controller.step(state, predicted, complete["preview"], torque_driver)
-        self.last_step_ns = self.get_clock().now().nanoseconds
+        self.last_step_ns = now_ns(self)
         self.publish(command, stamp, state, complete["preview"])
+        self.controller.prepare()  # RTI: the next step's preparation once the command is out
         # the plan is built only for someone (volatile QoS: unmatched, it reaches nobody)
         if self.params["publish_debug"] and self.debug_pub.get_subscription_count() > 0:
             self.publish_debug(command, stamp, complete["preview"].sigma_ref)
@@ -179,7 +180,7 @@ class NmpcController(Node):
         if reference is None:
             return False
         timeout_ns = self.params["input_timeout_s"] * 1e9
-        return self.get_clock().now().nanoseconds - reference > timeout_ns
+        return now_ns(self) - reference > timeout_ns
 
     def pass_through(self, stamp: Any) -> None:
         """Inputs stale: pass the driver's (admissible) torque through, never more."""

@@ -102,6 +102,7 @@ class VehicleStack:
         predicted = self.predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
         command = self.controller.step(state, predicted, preview, torque_driver)
         self.predictor.record_command(state.time_s, command.torque_mod)
+        self.controller.prepare()  # the command is decided: the next step's preparation
         return StackOutput(state, preview, predicted, command, estimates, arbitration)
 
     def _arbitrate(self, state: VehicleState) -> tuple[tuple[FrictionEstimate, FrictionEstimate]
