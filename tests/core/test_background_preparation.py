@@ -186,14 +186,19 @@ def _preview(mu_row: np.ndarray, accepted: bool = True) -> FrictionPreview:
 
 
 def _split_steps(setup_experiment: Setup, previews: list[FrictionPreview],
-                 prepare: bool = True) -> TractionController:
+                 prepare: bool = True, warm: bool = False) -> TractionController:
     """A split preview controller (its state check off) after one step per preview, each
     followed by ``prepare()`` as the node does after publishing (``prepare`` False: never
     called); what it prepared each time is in its ``prepared_params``, ``counts``
-    (``relinearised`` after each step) and ``commands`` (T_mod of each step)."""
+    (``relinearised`` after each step) and ``commands`` (T_mod of each step). ``warm``:
+    ``warm_up()`` first, as the node does (its solve is in ``warm_solves``)."""
     settings = setup_experiment.controller.replace(solver=dataclasses.replace(
         setup_experiment.controller.solver, preparation="shift", split_max_state_deviation=1e9))
     ctrl = TractionController(setup_experiment.vehicle, settings, "preview")
+    if warm:
+        ctrl.solve_log = []
+        ctrl.warm_up()
+        ctrl.warm_solves, ctrl.solve_log = ctrl.solve_log, None
     prepare_next = ctrl.solver.prepare_next
     ctrl.prepared_params, ctrl.counts, ctrl.commands = [], [], []
 
@@ -235,6 +240,20 @@ def test_the_preparation_follows_the_command_and_the_commands_do_not_depend_on_i
     assert len(lazy.prepared_params) == 4
     lazy.prepare()  # nothing pending: nothing prepared
     assert len(lazy.prepared_params) == 4
+
+
+def test_a_warmed_up_controller_steps_as_one_that_never_stepped(setup_experiment) -> None:
+    """warm_up() (one solve on a rolling car, then a reset; the node's first command is
+    then not late) leaves nothing behind: the next steps, with no reset between, are a
+    fresh controller's, bit for bit."""
+    ahead = _preview(np.where(np.arange(N_EXP + 1) > 4, 0.3, 1.0))
+    previews = [ahead] * 3 + [_preview(np.full(N_EXP + 1, 1.0), accepted=False)]
+    fresh = _split_steps(setup_experiment, previews)
+    warmed = _split_steps(setup_experiment, previews, warm=True)
+    assert [r.status for r in warmed.warm_solves] == ["ok"]
+    assert warmed.commands == fresh.commands and warmed.counts == fresh.counts
+    assert all(np.array_equal(a, b) for a, b in zip(warmed.prepared_params,
+                                                    fresh.prepared_params, strict=True))
 
 
 def test_the_prepared_qp_has_the_previews_last_node(setup_experiment) -> None:

@@ -128,6 +128,28 @@ class TractionController:
         self._pending = None
         self._last = None
 
+    def warm_up(self) -> None:
+        """Step once on a car at 10 m/s rolling without slip on mu = 1 with 100 N m asked,
+        then forget it (:meth:`reset`). The first step in a process runs code and touches
+        memory for the first time (0.6 ms in the controller node here, against 0.1-0.2 ms
+        after); the node warms up before its first input, so that its first command is not
+        late. Later steps are those of a controller that never stepped (tested)."""
+        if self.ocp is None:
+            return
+        n, step_s = self.ocp.dims.n, self.step_s
+        speed, fz = 10.0, 0.25 * self.model.mass * 9.81  # a quarter of the weight a wheel
+        omega = speed / self.model.radius
+        state = VehicleState(0.0, speed, 0.0, 0.0, omega, omega, 0.0, 0.0, 0.0, 0.0, fz, fz,
+                             0.0)
+        predicted = PredictedState(0.0, np.array([0.0, omega, omega, 0.0, 0.0]), np.zeros(2),
+                                   0.0, 0.0, speed, 0.0)
+        preview = FrictionPreview(np.arange(n + 1) * speed * step_s, np.ones((2, n + 1)),
+                                  np.full((2, n + 1), 0.1), np.ones(2), np.full(2, 0.1),
+                                  0.0, 0.0, True)
+        self.step(state, predicted, preview, 100.0)
+        self.prepare()
+        self.reset()
+
     # ---------------------------------------------------------------- the step
     def step(self, state: VehicleState, predicted: PredictedState, preview: FrictionPreview,
              torque_driver: float) -> TorqueCommand:

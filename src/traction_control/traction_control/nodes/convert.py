@@ -54,9 +54,12 @@ def doubles(values: np.ndarray) -> array.array:
 
 
 # ------------------------------------------------------------------------------ time
+_new_time = wire.codec_for(Time).new  # built at import, not at a node's first sample
+
+
 def stamp(time_s: float) -> Time:
     """``builtin_interfaces/Time`` of ``time_s`` [s] (rounded to the nanosecond)."""
-    t = wire.new(Time)
+    t = _new_time()
     t.sec, t.nanosec = divmod(round(time_s * NS_PER_S), NS_PER_S)
     return t
 

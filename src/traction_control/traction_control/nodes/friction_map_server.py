@@ -129,8 +129,8 @@ class FrictionMapServer(Node):
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=self.report)
         self.watch = self.diag.watch = InputWatch(self, {"state": self.params["input_timeout_s"]})
         control = qos.control_profile(bool(self.params["lockstep"]))
-        self.preview_pub = self.diag.endpoint(self.create_publisher(
-            FrictionPreviewMsg, topics.FRICTION_PREVIEW, control))
+        self.preview_pub = self.diag.endpoint(wire.publisher(
+            self, FrictionPreviewMsg, topics.FRICTION_PREVIEW, control))
         self.map_pub = self.diag.endpoint(self.create_publisher(
             FrictionMapMsg, topics.FRICTION_MAP, qos.LATCHED))
         self.estimate_pub = None

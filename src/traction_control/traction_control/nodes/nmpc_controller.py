@@ -61,7 +61,7 @@ class NmpcController(Node):
         self.diag.values["state"] = "building the solver"
         self.cpu_latency, self.cpu_latency_problem = self.request_cpu_latency()
         self.controller = TractionController(context.vehicle, self.settings, context.configuration)
-        self.controller.reset()
+        self.controller.warm_up()  # one step and a reset: the first command not late
         self.points = self.settings.horizon.horizon_steps + 1
         names = ("predicted", "preview") + (("driver",) if self.lockstep else ())
         self.matcher = StampMatcher(names)
@@ -76,7 +76,7 @@ class NmpcController(Node):
                                             ("predicted", "preview", "driver")})
         control = qos.control_profile(self.lockstep)
         self.command_pub = self.diag.endpoint(
-            self.create_publisher(TorqueCommand, topics.TORQUE_COMMAND, control))
+            wire.publisher(self, TorqueCommand, topics.TORQUE_COMMAND, control))
         self.debug_pub = self.diag.endpoint(
             self.create_publisher(ControllerDebug, topics.CONTROLLER_DEBUG, control))
         for msg_type, topic, callback in (

@@ -49,7 +49,7 @@ class StateEstimator(Node):
         sensor_qos = qos.sensor_profile(bool(self.params["lockstep"]))
         control = qos.control_profile(bool(self.params["lockstep"]))
         self.publisher = self.diag.endpoint(
-            self.create_publisher(VehicleState, topics.VEHICLE_STATE, control))
+            wire.publisher(self, VehicleState, topics.VEHICLE_STATE, control))
         for name, msg_type, topic in (("wheels", WheelSpeeds, topics.WHEEL_SPEEDS),
                                       ("imu", Imu, topics.IMU),
                                       ("powertrain", PowertrainState, topics.POWERTRAIN_STATE)):

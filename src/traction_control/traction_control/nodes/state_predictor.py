@@ -59,7 +59,7 @@ class StatePredictor(Node):
                                             "command": timeout})
         control = qos.control_profile(self.lockstep)
         self.publisher = self.diag.endpoint(
-            self.create_publisher(PredictedState, topics.PREDICTED_STATE, control))
+            wire.publisher(self, PredictedState, topics.PREDICTED_STATE, control))
         self.diag.subscribe(TorqueCommand, topics.TORQUE_COMMAND, self.on_command, control)
         self.diag.subscribe(VehicleState, topics.VEHICLE_STATE, self.on_state, control)
         self.diag.subscribe(FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview, control)

@@ -302,6 +302,15 @@ def encoded(msg: Any) -> bytes:
     return codec_for(type(msg)).encode(msg)
 
 
+def publisher(node: Any, msg_type: type, topic: str, profile: Any) -> Any:
+    """``node.create_publisher(msg_type, topic, profile)`` for messages published as their
+    bytes (:func:`encoded`), with the type's codec built now rather than at the first
+    publish: generating one took 0.9-4.1 ms there, and each node's first message then made
+    the first command of a realtime run 9-14 ms late (2-3 missed ticks at 200 Hz)."""
+    codec_for(msg_type)
+    return node.create_publisher(msg_type, topic, profile)
+
+
 def decoding(msg_type: type, callback: Callable[[Any], None],
              refuse: Callable[[str], None]) -> Callable[[bytes], None]:
     """A ``raw=True`` subscription's callback: ``callback(message)`` for every message that
