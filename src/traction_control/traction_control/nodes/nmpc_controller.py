@@ -46,7 +46,9 @@ class NmpcController(Node):
     /powertrain/torque_command and /traction/controller_debug. Lockstep: the three inputs of
     one stamp are joined exactly. Realtime: prediction and preview are joined by stamp, with
     the latest driver request. Inputs stale for longer than ``input_timeout_s``: the
-    driver's torque is passed through (MODE_PASSTHROUGH).
+    driver's torque is passed through (MODE_PASSTHROUGH). Each command is published before
+    the solver's preparation for the next step is posted (RTI's split); the solver is warmed
+    up by one step and a reset before the first input.
     """
 
     PARAMETERS = COMMON + (INPUT_TIMEOUT, PUBLISH_DEBUG, CPU_WAKEUP_LATENCY)
