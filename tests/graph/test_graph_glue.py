@@ -109,7 +109,7 @@ def test_state_preview_prediction_and_command_cross_the_edge_unchanged(setup, sc
     predicted = predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
     assert predicted.dt_delay > 0.0
     state_msg = convert.vehicle_state_msg(state, 4)
-    pmsg = convert.predicted_msg(predicted, msg.source_stamp, 1, state_msg)
+    pmsg = convert.predicted_msg(predicted, 1, state_msg)
     back_predicted = convert.predicted_state(pmsg)
     assert convert.vehicle_state(pmsg.state) == state  # the controller's state input
     assert _same(back_predicted.x_phys, predicted.x_phys)

@@ -106,6 +106,7 @@ class TractionController:
         self._pending: tuple[np.ndarray, np.ndarray, FrictionPreview, VehicleState,
                              float] | None = None
         self._last: TorqueCommand | None = None
+        self._static_fz = vehicle.static_front_wheel_load_n  # warm_up's loads [N]
 
     @property
     def uses_preview(self) -> bool:
@@ -136,8 +137,8 @@ class TractionController:
         late. Later steps are those of a controller that never stepped (tested)."""
         if self.ocp is None:
             return
-        n, step_s = self.ocp.dims.n, self.step_s
-        speed, fz = 10.0, 0.25 * self.model.mass * 9.81  # a quarter of the weight a wheel
+        n, step_s, fz = self.ocp.dims.n, self.step_s, self._static_fz
+        speed = 10.0
         omega = speed / self.model.radius
         state = VehicleState(0.0, speed, 0.0, 0.0, omega, omega, 0.0, 0.0, 0.0, 0.0, fz, fz,
                              0.0)

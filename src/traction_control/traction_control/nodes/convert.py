@@ -242,13 +242,13 @@ def checked_preview(msg: FrictionPreviewMsg, points: int) -> tuple[FrictionPrevi
 
 
 # ------------------------------------------------------------------------------ prediction
-def predicted_msg(predicted: PredictedState, source: Time, sequence: int,
+def predicted_msg(predicted: PredictedState, sequence: int,
                   state: VehicleStateMsg) -> PredictedStateMsg:
-    """x_in at t + dt_delay (eq. 21) for the state stamped ``source`` (``state``, its
-    message, travels with it)."""
+    """x_in at t + dt_delay (eq. 21) for the estimate ``state`` (its message, which
+    travels with it and stamps it)."""
     msg = wire.new(PredictedStateMsg)
-    msg.header.stamp = source
-    msg.source_stamp = source
+    msg.header.stamp = state.header.stamp
+    msg.source_stamp = state.header.stamp
     msg.sequence = sequence
     x = predicted.x_phys
     msg.torque = float(x[X.torque])

@@ -116,11 +116,10 @@ class StatePredictor(Node):
         state, state_msg = inputs["state"]
         preview = inputs["preview"]
         predicted = self.predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
-        source = state_msg.header.stamp
-        self.awaiting_command = convert.nanoseconds(source)
+        self.awaiting_command = convert.nanoseconds(state_msg.header.stamp)
         self.sequence += 1
-        self.publisher.publish(wire.encoded(convert.predicted_msg(predicted, source,
-                                                                  self.sequence, state_msg)))
+        self.publisher.publish(wire.encoded(convert.predicted_msg(predicted, self.sequence,
+                                                                  state_msg)))
         self.diag.tick(topics.PREDICTED_STATE)
 
 
