@@ -18,6 +18,7 @@
     lockstep: false              # true: the plant waits for every command (demo and tests)
     diagnostics_period_s: 0.5    # [s] /diagnostics status period (wall clock)
     sched_fifo_priority: 0       # 0: system scheduling; 1-99: SCHED_FIFO, every thread (root)
+    timeline_dir: ""             # '' = off; a folder: each node's callbacks and publishes timed
 
 plant_simulator:
   ros__parameters:

@@ -75,6 +75,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.v2x and args.inprocess:
         raise TractionError("demo: --v2x runs the v2x_bridge node: it needs the node graph, "
                             "not --inprocess")
+    if args.timeline and args.inprocess:
+        raise TractionError("demo: --timeline times the nodes' callbacks: it needs the node "
+                            "graph, not --inprocess")
     if args.sched_fifo_priority and args.inprocess:
         raise TractionError("demo: --sched-fifo-priority is for the node graph, not "
                             "--inprocess")
@@ -95,7 +98,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                    preset=args.preset, show_progress=not args.quiet, v2x=args.v2x,
                    record=not args.no_record, composed=args.composed,
                    cpu_wakeup_latency_us=args.cpu_wakeup_latency_us,
-                   sched_fifo_priority=args.sched_fifo_priority)
+                   sched_fifo_priority=args.sched_fifo_priority, timeline=args.timeline)
     print(f"wrote {args.out}/report.md, fig3_compare.png and per configuration metrics.json, "
           "trace.csv, fig3.png")
     return 0
@@ -117,6 +120,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     bench = run_bench(out, min_steps=args.steps, graph=graph, show_progress=not args.quiet)
     print(format_table(bench))
     print(f"wrote {args.out}/bench.json")
+    return 0
+
+
+def _cmd_timeline(args: argparse.Namespace) -> int:
+    from traction_control.analysis.timeline import write_report
+
+    run = Path(args.run)
+    out = Path(args.out) if args.out else run
+    print(write_report(run, out, skip_steps=args.skip_steps), end="")
+    print(f"wrote {out}/timeline.md and timeline.png")
     return 0
 
 
@@ -197,6 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every node process's threads under SCHED_FIFO at priority P (1-99; "
                         "needs root or CAP_SYS_NICE; 50 as ros2_control's controller "
                         "manager); 0, the default: the system's scheduling")
+    p.add_argument("--timeline", action="store_true",
+                   help="every node notes the start, end and CPU time of its callbacks and "
+                        "publishes (DIR/<configuration>/timeline/); each run gets "
+                        "timeline.md and timeline.png, its typical step node by node")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
 
@@ -226,6 +243,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-graph", action="store_true", help="skip the ROS graph figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("timeline", help="one step of a graph run, node by node",
+                       description="Read the node timelines of a graph run (traction demo "
+                       "--timeline, or the nodes' parameter timeline_dir) and show its "
+                       "typical step: each callback's and publish's start, end, wall and CPU "
+                       "time after the step's /clock publish (medians over the steps), and "
+                       "each node's share. Prints the table; writes timeline.md and "
+                       "timeline.png.")
+    p.add_argument("run", help="a run folder holding timeline/, or the timeline folder")
+    p.add_argument("--out", default="", help="where to write (default: RUN)")
+    p.add_argument("--skip-steps", type=int_between(0, 1_000_000), default=20, metavar="N",
+                   help="steps left out at the start (start-up, first solves)")
+    p.set_defaults(func=_cmd_timeline)
 
     try:
         from traction_control.bags.cli import add_parsers as add_bag_parsers

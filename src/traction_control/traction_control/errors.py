@@ -27,3 +27,7 @@ class SolverError(TractionError):
 
 class BagError(TractionError):
     """A bag is missing, unreadable, cut short beyond use, or lacks what was asked of it."""
+
+
+class TimelineError(TractionError):
+    """A node timeline (``timeline_dir``) is missing, malformed or has no steps to show."""

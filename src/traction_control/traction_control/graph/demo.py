@@ -7,7 +7,8 @@ exactly as ``traction sim`` writes them, plus the nodes' logs, parameters, final
 rosbag2 with MCAP storage; ``traction report`` on it gives the same metrics). Then a
 comparison plot and ``DIR/report.md`` with the paper's numbers, and the graph's timing:
 realtime factor in lockstep; sensor-to-command latency, jitter and deadline misses in
-realtime.
+realtime. With ``--timeline`` each run also gets ``timeline.md`` and ``timeline.png``: its
+typical step, node by node (:mod:`traction_control.analysis.timeline`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from tqdm import tqdm
 
 from traction_control.analysis.plots import plot_runs
 from traction_control.analysis.report import write_step_mu_report
+from traction_control.analysis.timeline import write_report as write_timeline_report
 from traction_control.analysis.trace import Trace
 from traction_control.graph.session import GraphSession, GraphSpec, with_cpu_wakeup_latency
 from traction_control.sim.experiment import Setup, write_run
@@ -81,6 +83,10 @@ def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None
         added = after(session) if after is not None else {}
         added["node_cpu_s"] = session.node_cpu_s()
     timing = {k: summary[k] for k in TIMING_KEYS if k in summary}
+    if spec.timeline:
+        write_timeline_report(out_dir, title=f"{spec.configuration} ({spec.mode}, "
+                              f"{'composed' if spec.composed else 'five processes'}): one "
+                              "step of the graph")
     return write_run(result, out_dir, extra={
         "preset": setup.controller.preset, "solver": setup.controller.solver.kind,
         "runner": "ros2 graph", "timing_mode": spec.mode, **timing, **added})
@@ -106,7 +112,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
                    show_progress: bool = True, record: bool = True,
                    v2x: bool = False, composed: bool = False,
                    cpu_wakeup_latency_us: int | None = None,
-                   sched_fifo_priority: int = 0) -> dict[str, dict[str, Any]]:
+                   sched_fifo_priority: int = 0,
+                   timeline: bool = False) -> dict[str, dict[str, Any]]:
     """Run ``configurations`` through the graph; write per-run results, plot and report.
 
     Args:
@@ -118,6 +125,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
             parameter file's).
         sched_fifo_priority: every node's ``sched_fifo_priority`` (0: the system's
             scheduling).
+        timeline: the nodes time their callbacks and publishes; each run gets
+            ``timeline.md`` and ``timeline.png``.
 
     Returns:
         Metrics (with timing) per configuration.
@@ -129,7 +138,8 @@ def run_graph_demo(out_dir: Path, *, mode: str = "lockstep",
         for configuration in configurations:
             spec = with_cpu_wakeup_latency(GraphSpec(
                 configuration, mode=mode, scenario=scenario, preset=preset, record=record,
-                composed=composed, sched_fifo_priority=sched_fifo_priority),
+                composed=composed, sched_fifo_priority=sched_fifo_priority,
+                timeline=timeline),
                 cpu_wakeup_latency_us)
             with tqdm(desc=f"{configuration} ({mode})", unit="step",
                       disable=not show_progress) as bar:

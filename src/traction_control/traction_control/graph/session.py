@@ -61,6 +61,8 @@ class GraphSpec:
         sched_fifo_priority: every node's ``sched_fifo_priority`` (0: the system's
             scheduling; 1-99: each node process's threads under SCHED_FIFO, see
             :mod:`traction_control.sched_fifo`).
+        timeline: every node times its callbacks and publishes into ``out_dir/timeline``
+            (parameter ``timeline_dir``, :mod:`traction_control.nodes.timeline`).
     """
 
     configuration: str
@@ -75,6 +77,7 @@ class GraphSpec:
     record: bool = False
     composed: bool = False
     sched_fifo_priority: int = 0
+    timeline: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in TIMING_MODES:
@@ -114,7 +117,8 @@ def run_parameters(spec: GraphSpec, out_dir: Path) -> dict[str, Any]:
     shared = {"scenario": spec.scenario, "preset": spec.preset or "",
               "solver": spec.solver or "", "configuration": spec.configuration,
               "lockstep": lockstep, "use_sim_time": lockstep, "diagnostics_period_s": 0.25,
-              "sched_fifo_priority": spec.sched_fifo_priority}
+              "sched_fifo_priority": spec.sched_fifo_priority,
+              "timeline_dir": str((out_dir / "timeline").resolve()) if spec.timeline else ""}
     plant = {"use_sim_time": False, "autostart": False, "output_dir": str(out_dir.resolve())}
     data: dict[str, Any] = {"/**": {"ros__parameters": shared},
                             "plant_simulator": {"ros__parameters": plant}}

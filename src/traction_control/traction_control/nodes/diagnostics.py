@@ -13,12 +13,16 @@ the level changes. Its key/values:
   (``mode``, ``solve_ms_p50`` ...);
 * ``stale``: inputs not received for longer than their timeout (the level is then at least
   WARN), ``waiting``: inputs never received yet.
+
+With the node's parameter ``timeline_dir`` set it also keeps the node's
+:class:`~.timeline.Timeline`: its subscriptions' callbacks and its endpoints' publishes.
 """
 
 from __future__ import annotations
 
 import time
 from collections import Counter
+from pathlib import Path
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -29,6 +33,7 @@ from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
 from traction_control.nodes import qos, topics, wire
+from traction_control.nodes.timeline import Timeline, TimedPublisher
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 HARDWARE_ID = "traction_control"
@@ -95,6 +100,9 @@ class Diagnostics:
         self.level = OK
         self.message = "starting"
         self.watch: InputWatch | None = None
+        directory = str(getattr(node, "params", {}).get("timeline_dir", ""))
+        self.timeline = (Timeline(Path(directory) / f"{node.get_name()}.csv") if directory
+                         else None)
         self._endpoints: list[tuple[str, Publisher | Subscription]] = []
         self._rates: Counter[str] = Counter()
         self._rate_since = time.monotonic()
@@ -104,10 +112,14 @@ class Diagnostics:
         self._timer = node.create_timer(period_s, self.publish,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def endpoint(self, entity: Publisher | Subscription) -> Publisher | Subscription:
-        """Report ``entity``'s matched count; returns it (wrap create_publisher/subscription)."""
+    def endpoint(self, entity: Publisher | Subscription
+                 ) -> Publisher | Subscription | TimedPublisher:
+        """Report ``entity``'s matched count; returns it (wrap create_publisher/subscription),
+        a publisher on the timeline when there is one."""
         kind = "pub" if isinstance(entity, Publisher) else "sub"
         self._endpoints.append((f"{kind} {entity.topic_name}", entity))
+        if self.timeline is not None and isinstance(entity, Publisher):
+            return self.timeline.publisher(entity)
         return entity
 
     def subscribe(self, msg_type: type, topic: str, callback: Callable[[Any], None],
@@ -116,6 +128,8 @@ class Diagnostics:
         (:mod:`.wire`: the same message object, built without rclpy's per-field
         conversion); bytes that are not a ``msg_type`` are refused and counted."""
         on_bytes = wire.decoding(msg_type, callback, lambda why: self.reject(topic, why))
+        if self.timeline is not None:
+            on_bytes = self.timeline.callback(topic, on_bytes)
         return self.endpoint(self.node.create_subscription(msg_type, topic, on_bytes, profile,
                                                            raw=True))
 

@@ -108,8 +108,12 @@ SCHED_FIFO_PRIORITY = ParamSpec(
     "process runs under SCHED_FIFO at this priority (Linux; needs root, CAP_SYS_NICE or an "
     "rtprio limit; a refusal is reported on /diagnostics as 'scheduling' and the node runs "
     "on); ros2_control's controller manager uses 50", limits=(0, 99))
+TIMELINE_DIR = ParamSpec(
+    "timeline_dir", "", "'' (the default): off; a directory: the node notes the start, end "
+    "and thread CPU time of every callback and publish and writes them to "
+    "<dir>/<node name>.csv at shutdown (traction timeline reads them)")
 COMMON = (SCENARIO, PRESET, SOLVER, CONFIGURATION, LOCKSTEP, DIAGNOSTICS_PERIOD,
-          SCHED_FIFO_PRIORITY)
+          SCHED_FIFO_PRIORITY, TIMELINE_DIR)
 
 
 class ParameterTable(Mapping[str, Value]):

@@ -118,7 +118,8 @@ class PlantSimulator(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         sensor_qos = qos.sensor_profile(self.lockstep)
         control = qos.control_profile(self.lockstep)
-        self.clock_pub = wire.publisher(self, ClockMsg, topics.CLOCK, qos.CLOCK)
+        self.clock_pub = self.diag.endpoint(wire.publisher(self, ClockMsg, topics.CLOCK,
+                                                           qos.CLOCK))
         self.wheels_pub = self.diag.endpoint(
             wire.publisher(self, WheelSpeeds, topics.WHEEL_SPEEDS, sensor_qos))
         self.imu_pub = self.diag.endpoint(wire.publisher(self, Imu, topics.IMU, sensor_qos))
@@ -126,7 +127,9 @@ class PlantSimulator(Node):
             wire.publisher(self, PowertrainState, topics.POWERTRAIN_STATE, sensor_qos))
         self.driver_pub = self.diag.endpoint(
             wire.publisher(self, DriverRequest, topics.DRIVER_REQUEST, control))
-        self.truth_pub = self.create_publisher(GroundTruth, topics.GROUND_TRUTH, qos.RECORDED)
+        self.truth_pub = self.diag.endpoint(self.create_publisher(GroundTruth,
+                                                                  topics.GROUND_TRUTH,
+                                                                  qos.RECORDED))
         self.diag.subscribe(TorqueCommand, topics.TORQUE_COMMAND, self.on_command, control)
         self.create_service(Trigger, "~/start", self.on_start)
         if self.lockstep:

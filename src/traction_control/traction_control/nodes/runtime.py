@@ -97,6 +97,16 @@ def _stop_between_callbacks() -> threading.Event:
     return stop
 
 
+def write_timeline(node: Node) -> None:
+    """Write ``node``'s timeline (parameter ``timeline_dir``), if it keeps one."""
+    timeline = getattr(getattr(node, "diag", None), "timeline", None)
+    if timeline is not None:
+        path = timeline.write()
+        node.get_logger().info(f"timeline: {len(timeline)} events in {path}"
+                               + (f", {timeline.dropped} past the limit not kept"
+                                  if timeline.dropped else ""))
+
+
 def run_node(node_class: type[Node], executable: str,
              args: Sequence[str] | None = None) -> int:
     """Run one node until Ctrl-C or shutdown; returns the exit status."""
@@ -134,6 +144,7 @@ def run_nodes(node_classes: Sequence[type[Node]], executable: str,
         return EXIT_CONFIG_ERROR
     finally:
         for node in nodes:
+            write_timeline(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

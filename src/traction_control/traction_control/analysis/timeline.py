@@ -1,0 +1,292 @@
+"""One control step of the node graph on a timeline: which node works when, for how long.
+
+Reads the files the nodes write with their parameter ``timeline_dir``
+(:mod:`traction_control.nodes.timeline`: one CSV per node, each callback and publish with
+its start and end on the machine's monotonic clock and its thread's CPU time). The run is
+cut into steps at the plant's publishes on ``/clock`` (one per sample, in lockstep and in
+realtime). Within a step each node's events are numbered per kind and topic in the order
+they start, and an event is assigned to the step it starts in: so the plant's callback for
+the command of step k, which publishes step k+1's sample, belongs to step k.
+
+:func:`step_profile` gives, per event that occurs in at least half of the steps, the
+medians over the steps of its start and end after the step's start and of its wall and CPU
+time; :func:`node_shares` the medians of each node's per-step sums. A wall time above the
+CPU time is time the thread waited for a CPU (or, for a publish, inside a blocking call).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from collections import defaultdict
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from traction_control.errors import TimelineError
+
+CLOCK_TOPIC = "/clock"
+PLANT_NODE = "plant_simulator"
+KINDS = ("callback", "publish")
+NODE_ORDER = ("plant_simulator", "state_estimator", "friction_map_server", "state_predictor",
+              "nmpc_controller")
+
+
+@dataclasses.dataclass(frozen=True)
+class Event:
+    """One callback or publish of a node; times in ns on CLOCK_MONOTONIC."""
+
+    node: str
+    kind: str
+    topic: str
+    start_ns: int
+    end_ns: int
+    cpu_ns: int
+
+
+@dataclasses.dataclass(frozen=True)
+class StepEvent:
+    """An event of the typical step: medians over the steps it occurs in [us].
+
+    ``occurrence`` numbers the node's events of this kind and topic within a step (0: the
+    first); ``steps`` is how many steps had it.
+    """
+
+    node: str
+    kind: str
+    topic: str
+    occurrence: int
+    steps: int
+    start_us: float
+    end_us: float
+    wall_us: float
+    cpu_us: float
+
+
+@dataclasses.dataclass(frozen=True)
+class NodeShare:
+    """A node's time in a step: medians over the steps of its per-step sums [us]."""
+
+    node: str
+    callback_wall_us: float
+    callback_cpu_us: float
+    publish_wall_us: float
+    publish_cpu_us: float
+
+
+def read_node_file(path: Path) -> list[Event]:
+    """The events of one node's file (the node is the file's stem).
+
+    Raises:
+        TimelineError: the file cannot be read, or a row is not ``kind,topic,start_ns,
+            end_ns,cpu_ns`` with a known kind and integer times, end >= start, cpu >= 0.
+    """
+    node = path.stem
+    events = []
+    try:
+        with open(path, encoding="utf-8", newline="") as stream:
+            rows = csv.reader(stream)
+            header = next(rows, None)
+            if header != ["kind", "topic", "start_ns", "end_ns", "cpu_ns"]:
+                raise TimelineError(f"{path}: header {header}: expected kind,topic,start_ns,"
+                                    "end_ns,cpu_ns")
+            for line, row in enumerate(rows, start=2):
+                events.append(_event(node, row, f"{path}:{line}"))
+    except OSError as exc:
+        raise TimelineError(f"{path}: cannot read the timeline: {exc}") from exc
+    return events
+
+
+def _event(node: str, row: list[str], where: str) -> Event:
+    if len(row) != 5:
+        raise TimelineError(f"{where}: {len(row)} fields: expected 5")
+    kind, topic = row[0], row[1]
+    if kind not in KINDS:
+        raise TimelineError(f"{where}: kind={kind!r}: expected one of {KINDS}")
+    try:
+        start, end, cpu = (int(v) for v in row[2:])
+    except ValueError as exc:
+        raise TimelineError(f"{where}: start_ns, end_ns, cpu_ns must be integers [ns]: "
+                            f"{row[2:]}") from exc
+    if end < start or cpu < 0:
+        raise TimelineError(f"{where}: end_ns={end} before start_ns={start} or cpu_ns={cpu} "
+                            "< 0: expected start_ns <= end_ns and cpu_ns >= 0")
+    return Event(node, kind, topic, start, end, cpu)
+
+
+def timeline_dir(path: Path) -> Path:
+    """The folder of node files: ``path`` itself, or a run folder's ``timeline``."""
+    return path / "timeline" if (path / "timeline").is_dir() else path
+
+
+def read_timeline(path: Path) -> list[Event]:
+    """Every node's events under ``path`` (see :func:`timeline_dir`), sorted by start.
+
+    Raises:
+        TimelineError: no ``*.csv`` there, or one is malformed.
+    """
+    folder = timeline_dir(path)
+    files = sorted(folder.glob("*.csv")) if folder.is_dir() else []
+    if not files:
+        raise TimelineError(f"{path}: no node timeline (*.csv) here or in its timeline/ "
+                            "folder: run the graph with timeline_dir set (traction demo "
+                            "--timeline)")
+    events = [e for f in files for e in read_node_file(f)]
+    events.sort(key=lambda e: e.start_ns)
+    return events
+
+
+def step_starts(events: Sequence[Event]) -> np.ndarray:
+    """Start of each step [ns]: the plant's publishes on /clock, in order."""
+    return np.array([e.start_ns for e in events if e.node == PLANT_NODE
+                     and e.kind == "publish" and e.topic == CLOCK_TOPIC], dtype=np.int64)
+
+
+def _by_step(events: Sequence[Event], starts: np.ndarray, skip_steps: int
+             ) -> dict[tuple[str, str, str, int], dict[int, Event]]:
+    """Events of the steps from ``skip_steps`` on (the last step, open-ended, left out),
+    keyed by (node, kind, topic, occurrence), then by step."""
+    if len(starts) < skip_steps + 2:
+        raise TimelineError(f"{len(starts)} steps (plant publishes on {CLOCK_TOPIC}): "
+                            f"expected at least {skip_steps + 2} to leave out the first "
+                            f"{skip_steps} and the last")
+    keyed: dict[tuple[str, str, str, int], dict[int, Event]] = defaultdict(dict)
+    seen: dict[tuple[int, str, str, str], int] = defaultdict(int)
+    for e in events:
+        step = int(np.searchsorted(starts, e.start_ns, side="right")) - 1
+        if step < skip_steps or step >= len(starts) - 1:
+            continue
+        name = (step, e.node, e.kind, e.topic)
+        keyed[(e.node, e.kind, e.topic, seen[name])][step] = e
+        seen[name] += 1
+    return keyed
+
+
+def step_profile(events: Sequence[Event], skip_steps: int = 20) -> list[StepEvent]:
+    """The typical step: every event in at least half of the steps, by median start.
+
+    Args:
+        skip_steps: steps left out at the start (start-up, the first solves).
+
+    Raises:
+        TimelineError: too few steps.
+    """
+    starts = step_starts(events)
+    keyed = _by_step(events, starts, skip_steps)
+    counted = len(starts) - 1 - skip_steps
+    out = []
+    for (node, kind, topic, occurrence), steps in keyed.items():
+        if 2 * len(steps) < counted:
+            continue
+        rel = np.array([(e.start_ns - starts[k], e.end_ns - starts[k], e.cpu_ns)
+                        for k, e in steps.items()], dtype=float) * 1e-3
+        out.append(StepEvent(node, kind, topic, occurrence, len(steps),
+                             start_us=float(np.median(rel[:, 0])),
+                             end_us=float(np.median(rel[:, 1])),
+                             wall_us=float(np.median(rel[:, 1] - rel[:, 0])),
+                             cpu_us=float(np.median(rel[:, 2]))))
+    out.sort(key=lambda s: s.start_us)
+    return out
+
+
+def step_length_us(events: Sequence[Event], skip_steps: int = 20) -> float:
+    """Median time from one step's start to the next [us]."""
+    starts = step_starts(events)[skip_steps:]
+    if len(starts) < 2:
+        raise TimelineError(f"{len(starts)} steps after the first {skip_steps}: expected 2 "
+                            "or more")
+    return float(np.median(np.diff(starts))) * 1e-3
+
+
+def node_shares(events: Sequence[Event], skip_steps: int = 20) -> list[NodeShare]:
+    """Each node's callback and publish time per step (medians of per-step sums), in the
+    order of the chain, other nodes after."""
+    starts = step_starts(events)
+    keyed = _by_step(events, starts, skip_steps)
+    steps = range(skip_steps, len(starts) - 1)
+    sums: dict[str, np.ndarray] = {}
+    for (node, kind, _topic, _occ), by_step in keyed.items():
+        table = sums.setdefault(node, np.zeros((len(steps), 4)))
+        column = 0 if kind == "callback" else 2
+        for k, e in by_step.items():
+            table[k - skip_steps, column] += (e.end_ns - e.start_ns) * 1e-3
+            table[k - skip_steps, column + 1] += e.cpu_ns * 1e-3
+    order = [n for n in NODE_ORDER if n in sums] + sorted(set(sums) - set(NODE_ORDER))
+    return [NodeShare(n, *(float(v) for v in np.median(sums[n], axis=0))) for n in order]
+
+
+def format_profile(profile: Sequence[StepEvent], shares: Sequence[NodeShare],
+                   step_us: float) -> str:
+    """Markdown: the typical step's events, then each node's share of it."""
+    lines = [f"Typical step: {step_us:.0f} us from one /clock to the next (median).", "",
+             "| start us | end us | wall us | CPU us | node | event | steps |",
+             "|---|---|---|---|---|---|---|"]
+    for s in profile:
+        name = f"{s.kind} {s.topic}" + (f" #{s.occurrence + 1}" if s.occurrence else "")
+        lines.append(f"| {s.start_us:.0f} | {s.end_us:.0f} | {s.wall_us:.0f} | "
+                     f"{s.cpu_us:.0f} | {s.node} | {name} | {s.steps} |")
+    lines += ["", "Per node and step (medians of the per-step sums):", "",
+              "| node | callbacks wall us | callbacks CPU us | publishes wall us | "
+              "publishes CPU us |", "|---|---|---|---|---|"]
+    for n in shares:
+        lines.append(f"| {n.node} | {n.callback_wall_us:.0f} | {n.callback_cpu_us:.0f} | "
+                     f"{n.publish_wall_us:.0f} | {n.publish_cpu_us:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_profile(profile: Sequence[StepEvent], step_us: float, path: Path, title: str) -> None:
+    """PNG: one row per node; callbacks as bars (the CPU part dark), publishes as thin bars
+    inside them, the median step length as a dashed line."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    nodes = [n for n in NODE_ORDER if any(s.node == n for s in profile)]
+    nodes += sorted({s.node for s in profile} - set(nodes))
+    row = {n: len(nodes) - 1 - i for i, n in enumerate(nodes)}
+    fig, ax = plt.subplots(figsize=(11.0, 1.0 + 0.8 * len(nodes)))
+    for s in profile:
+        y = row[s.node]
+        if s.kind == "callback":
+            ax.barh(y, s.wall_us, left=s.start_us, height=0.6, color="tab:blue", alpha=0.35,
+                    edgecolor="tab:blue")
+            ax.barh(y, min(s.cpu_us, s.wall_us), left=s.start_us, height=0.6,
+                    color="tab:blue", alpha=0.8)
+            ax.text(s.start_us, y + 0.34, s.topic.rsplit("/", 1)[-1], fontsize=6,
+                    rotation=30, ha="left", va="bottom")
+        else:
+            ax.barh(y - 0.2, s.wall_us, left=s.start_us, height=0.2, color="tab:orange",
+                    alpha=0.5)
+            ax.barh(y - 0.2, min(s.cpu_us, s.wall_us), left=s.start_us, height=0.2,
+                    color="tab:orange")
+    ax.axvline(step_us, color="k", linestyle="--", linewidth=1.0)
+    ax.set_yticks(list(row.values()), list(row.keys()))
+    ax.set_ylim(-0.7, len(nodes) - 0.1)
+    ax.set_xlabel("time after the step's /clock publish [us] (medians over the steps)")
+    ax.set_title(title, fontsize=10)
+    handles = [plt.Rectangle((0, 0), 1, 1, color="tab:blue", alpha=0.8),
+               plt.Rectangle((0, 0), 1, 1, color="tab:blue", alpha=0.35),
+               plt.Rectangle((0, 0), 1, 1, color="tab:orange"),
+               plt.Line2D([0], [0], color="k", linestyle="--")]
+    ax.legend(handles, ["callback, CPU", "callback, waiting", "publish (CPU dark)",
+                        "next step"], fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(path: Path, out_dir: Path | None = None, skip_steps: int = 20,
+                 title: str = "") -> str:
+    """Read the timeline under ``path``, write ``timeline.md`` and ``timeline.png`` into
+    ``out_dir`` (default: ``path``); returns the markdown."""
+    events = read_timeline(path)
+    profile = step_profile(events, skip_steps)
+    step_us = step_length_us(events, skip_steps)
+    text = format_profile(profile, node_shares(events, skip_steps), step_us)
+    out = out_dir or path
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "timeline.md").write_text(text, encoding="utf-8")
+    plot_profile(profile, step_us, out / "timeline.png",
+                 title or f"One step of the graph: {timeline_dir(path)}")
+    return text

@@ -1,0 +1,126 @@
+"""The typical step from node timelines (``analysis.timeline``), on files written by hand:
+medians, occurrences, the step an event belongs to, per-node sums, refused files, the CLI."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from traction_control.analysis.timeline import (node_shares, read_node_file, read_timeline,
+                                                step_length_us, step_profile, write_report)
+from traction_control.cli import main
+from traction_control.errors import TimelineError
+
+STEP_NS = 1_000_000  # 1 ms steps
+T0 = 5_000_000_000
+
+
+def _write(folder: Path, node: str, rows: list[tuple[str, str, int, int, int]]) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    text = "kind,topic,start_ns,end_ns,cpu_ns\n" + "".join(
+        f"{k},{t},{s},{e},{c}\n" for k, t, s, e, c in rows)
+    (folder / f"{node}.csv").write_text(text, encoding="utf-8")
+
+
+def _synthetic(folder: Path, steps: int = 30) -> None:
+    """The plant publishes /clock at each step's start and takes the command 900 us later
+    (its callback, 300 us, runs into the next step); the estimator's callback starts 100 us
+    + k us into step k (so its median is known), twice per step on /imu, and on /rare only
+    in every third step."""
+    plant, estimator = [], []
+    for k in range(steps):
+        t = T0 + k * STEP_NS
+        plant.append(("publish", "/clock", t, t + 10_000, 8_000))
+        plant.append(("callback", "/cmd", t + 900_000, t + 1_200_000, 100_000 + k * 1000))
+        estimator.append(("callback", "/wheels", t + 100_000 + k * 1000, t + 150_000 + k * 1000,
+                          40_000))
+        estimator.append(("callback", "/imu", t + 200_000, t + 210_000, 9_000))
+        estimator.append(("callback", "/imu", t + 300_000, t + 330_000, 20_000))
+        if k % 3 == 0:
+            estimator.append(("callback", "/rare", t + 400_000, t + 401_000, 1_000))
+    _write(folder, "plant_simulator", plant)
+    _write(folder, "state_estimator", estimator)
+
+
+def test_the_typical_step_is_the_median_of_each_event_after_its_step_start(tmp_path: Path
+                                                                            ) -> None:
+    _synthetic(tmp_path / "timeline")
+    events = read_timeline(tmp_path)  # a run folder: its timeline/ is read
+    assert len(events) == 30 * 5 + 10
+    assert [e.start_ns for e in events] == sorted(e.start_ns for e in events)
+    profile = step_profile(events, skip_steps=5)
+    # steps 5..28 (the 30th is open-ended): 24; /rare in 8 of them, under half: left out
+    by_name = {(s.node, s.topic, s.occurrence): s for s in profile}
+    assert set(by_name) == {("plant_simulator", "/clock", 0), ("plant_simulator", "/cmd", 0),
+                            ("state_estimator", "/wheels", 0), ("state_estimator", "/imu", 0),
+                            ("state_estimator", "/imu", 1)}
+    assert all(s.steps == 24 for s in profile)
+    wheels = by_name[("state_estimator", "/wheels", 0)]
+    assert wheels.start_us == pytest.approx(100.0 + 16.5)  # k = 5..28: median k 16.5
+    assert wheels.wall_us == pytest.approx(50.0) and wheels.cpu_us == pytest.approx(40.0)
+    first, second = by_name[("state_estimator", "/imu", 0)], by_name[("state_estimator",
+                                                                        "/imu", 1)]
+    assert (first.start_us, first.cpu_us) == (200.0, 9.0)
+    assert (second.start_us, second.wall_us, second.cpu_us) == (300.0, 30.0, 20.0)
+    command = by_name[("plant_simulator", "/cmd", 0)]
+    assert (command.start_us, command.end_us) == (900.0, 1200.0)  # its step, not the next
+    assert [s.start_us for s in profile] == sorted(s.start_us for s in profile)
+    assert step_length_us(events, skip_steps=5) == 1000.0
+    shares = {n.node: n for n in node_shares(events, skip_steps=5)}
+    assert list(shares) == ["plant_simulator", "state_estimator"]  # the chain's order
+    assert shares["state_estimator"].callback_wall_us == pytest.approx(50 + 10 + 30)
+    assert shares["state_estimator"].callback_cpu_us == pytest.approx(40 + 9 + 20)
+    assert shares["state_estimator"].publish_wall_us == 0.0
+    assert shares["plant_simulator"].publish_cpu_us == pytest.approx(8.0)
+
+
+def test_the_report_has_the_table_and_the_figure(tmp_path: Path) -> None:
+    _synthetic(tmp_path / "run" / "timeline")
+    text = write_report(tmp_path / "run", skip_steps=5)
+    assert "Typical step: 1000 us" in text
+    assert "| 300 | 330 | 30 | 20 | state_estimator | callback /imu #2 | 24 |" in text
+    assert "| plant_simulator | 300 | 116 | 10 | 8 |" in text  # callbacks CPU: median k
+    assert (tmp_path / "run" / "timeline.md").read_text(encoding="utf-8") == text
+    assert (tmp_path / "run" / "timeline.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("row,expected", [
+    ("timer,/clock,1,2,0", "kind='timer'"),
+    ("publish,/clock,1,x,0", "must be integers"),
+    ("publish,/clock,5,2,0", "end_ns=2 before start_ns=5"),
+    ("publish,/clock,1,2,-1", "cpu_ns=-1"),
+    ("publish,/clock,1,2", "4 fields: expected 5"),
+])
+def test_a_malformed_row_is_refused_with_its_line(tmp_path: Path, row: str,
+                                                  expected: str) -> None:
+    path = tmp_path / "plant_simulator.csv"
+    path.write_text("kind,topic,start_ns,end_ns,cpu_ns\npublish,/clock,1,2,0\n" + row + "\n",
+                    encoding="utf-8")
+    with pytest.raises(TimelineError, match=expected) as info:
+        read_node_file(path)
+    assert f"{path}:3" in str(info.value)
+
+
+def test_missing_or_short_timelines_are_refused(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(TimelineError, match="no node timeline"):
+        read_timeline(tmp_path)
+    (tmp_path / "x.csv").write_text("a,b\n", encoding="utf-8")
+    with pytest.raises(TimelineError, match="header"):
+        read_timeline(tmp_path)
+    _synthetic(tmp_path / "short", steps=10)
+    with pytest.raises(TimelineError, match="10 steps .* expected at least 22"):
+        step_profile(read_timeline(tmp_path / "short"), skip_steps=20)
+    assert main(["timeline", str(tmp_path / "empty")]) == 2
+    assert "no node timeline" in capsys.readouterr().err
+
+
+def test_the_cli_prints_and_writes_the_report(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    _synthetic(tmp_path / "timeline")
+    assert main(["timeline", str(tmp_path / "timeline"), "--out", str(tmp_path / "report"),
+                 "--skip-steps", "5"]) == 0
+    printed = capsys.readouterr().out
+    assert "Typical step: 1000 us" in printed and "timeline.png" in printed
+    assert (tmp_path / "report" / "timeline.png").exists()
