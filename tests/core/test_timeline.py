@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from traction_control.analysis.timeline import (node_shares, read_node_file, read_timeline,
+from traction_control.analysis.timeline import (critical_path, format_late, late_samples,
+                                                node_shares, read_node_file, read_timeline,
                                                 step_length_us, step_profile, write_report)
 from traction_control.cli import main
 from traction_control.errors import TimelineError
@@ -16,10 +17,11 @@ STEP_NS = 1_000_000  # 1 ms steps
 T0 = 5_000_000_000
 
 
-def _write(folder: Path, node: str, rows: list[tuple[str, str, int, int, int]]) -> None:
+def _write(folder: Path, node: str, rows: list[tuple]) -> None:
+    """Rows (kind, topic, start, end, cpu[, stamp]) as a node writes them."""
     folder.mkdir(parents=True, exist_ok=True)
-    text = "kind,topic,start_ns,end_ns,cpu_ns\n" + "".join(
-        f"{k},{t},{s},{e},{c}\n" for k, t, s, e, c in rows)
+    text = "kind,topic,start_ns,end_ns,cpu_ns,stamp_ns\n" + "".join(
+        ",".join(str(v) for v in (*row, 0)[:6]) + "\n" for row in rows)
     (folder / f"{node}.csv").write_text(text, encoding="utf-8")
 
 
@@ -86,17 +88,17 @@ def test_the_report_has_the_table_and_the_figure(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("row,expected", [
-    ("timer,/clock,1,2,0", "kind='timer'"),
-    ("publish,/clock,1,x,0", "must be integers"),
-    ("publish,/clock,5,2,0", "end_ns=2 before start_ns=5"),
-    ("publish,/clock,1,2,-1", "cpu_ns=-1"),
-    ("publish,/clock,1,2", "4 fields: expected 5"),
+    ("timed,/clock,1,2,0,0", "kind='timed'"),
+    ("publish,/clock,1,x,0,0", "must be integers"),
+    ("publish,/clock,5,2,0,0", "end_ns=2 before start_ns=5"),
+    ("publish,/clock,1,2,-1,0", "cpu_ns=-1"),
+    ("publish,/clock,1,2,0", "5 fields: expected 6"),
 ])
 def test_a_malformed_row_is_refused_with_its_line(tmp_path: Path, row: str,
                                                   expected: str) -> None:
     path = tmp_path / "plant_simulator.csv"
-    path.write_text("kind,topic,start_ns,end_ns,cpu_ns\npublish,/clock,1,2,0\n" + row + "\n",
-                    encoding="utf-8")
+    path.write_text("kind,topic,start_ns,end_ns,cpu_ns,stamp_ns\npublish,/clock,1,2,0,0\n"
+                    + row + "\n", encoding="utf-8")
     with pytest.raises(TimelineError, match=expected) as info:
         read_node_file(path)
     assert f"{path}:3" in str(info.value)
@@ -124,3 +126,62 @@ def test_the_cli_prints_and_writes_the_report(tmp_path: Path,
     printed = capsys.readouterr().out
     assert "Typical step: 1000 us" in printed and "timeline.png" in printed
     assert (tmp_path / "report" / "timeline.png").exists()
+
+
+def test_a_missed_sample_is_put_down_to_where_its_chain_fell_behind(tmp_path: Path) -> None:
+    """A chain plant -> estimator -> controller -> plant whose messages carry their sample's
+    stamp, 1 ms per step. Sample 10: the hop to the estimator 600 us late; 15: the plant's
+    tick 400 us late; 20: the controller's work before its publish 800 us longer, of which
+    700 before the next tick (the deadline: what comes after it does not make the miss);
+    25: its chain went no further than the estimator (a newer sample overtook it); 30: the
+    controller handled sample 29's state after sample 30's tick, which must not be taken
+    for sample 30's. The controller's callback on the driver's request is an input it only
+    joins: not on the chain, late as it may be."""
+    plant, estimator, controller = [], [], []
+    for k in range(40):
+        stamp = 7_000_000_000 + k * 5_000_000  # sim time of sample k
+        t = T0 + k * STEP_NS + (400_000 if k == 15 else 0)
+        est = t + 100_000 + (600_000 if k == 10 else 0)
+        ctl = est + 100_000 + (900_000 if k == 29 else 0)
+        work = 100_000 + (800_000 if k == 20 else 0)
+        plant += [("timer", "tick", t - 20_000, t + 60_000, 50_000),  # no stamp
+                  ("publish", "/clock", t, t + 10_000, 8_000, stamp),
+                  ("publish", "/vehicle/wheel_speeds", t + 20_000, t + 30_000, 8_000, stamp)]
+        estimator += [("callback", "/vehicle/wheel_speeds", est, est + 60_000, 50_000, stamp),
+                      ("publish", "/vehicle/state", est + 40_000, est + 50_000, 9_000, stamp)]
+        driver = t + 50_000 + (900_000 if k in (10, 20) else 0)
+        controller.append(("callback", "/driver/torque_request", driver, driver + 10_000,
+                           9_000, stamp))
+        if k != 25:
+            controller += [("callback", "/vehicle/state", ctl, ctl + work + 20_000, 9_000, stamp),
+                           ("publish", "/powertrain/torque_command", ctl + work,
+                            ctl + work + 10_000, 9_000, stamp)]
+            plant.append(("callback", "/powertrain/torque_command", ctl + work + 100_000,
+                          ctl + work + 150_000, 40_000, stamp))
+    for node, rows in (("plant_simulator", plant), ("state_estimator", estimator),
+                       ("nmpc_controller", controller)):
+        _write(tmp_path, node, sorted(rows, key=lambda r: r[2]))
+    events = read_timeline(tmp_path)
+    path = [(s.node, s.kind, s.topic) for s in critical_path(step_profile(events, 5))]
+    assert path == [("plant_simulator", "publish", "/vehicle/wheel_speeds"),
+                    ("state_estimator", "callback", "/vehicle/wheel_speeds"),
+                    ("state_estimator", "publish", "/vehicle/state"),
+                    ("nmpc_controller", "callback", "/vehicle/state"),
+                    ("nmpc_controller", "publish", "/powertrain/torque_command"),
+                    ("plant_simulator", "callback", "/powertrain/torque_command")]
+    missed = [7_000_000_000 + k * 5_000_000 for k in (3, 10, 15, 20, 25, 30)]
+    late = late_samples(events, missed, 1000.0, skip_steps=5)
+    assert [(s.index, s.culprit, round(s.lost_us) if s.lost_us == s.lost_us else None)
+            for s in late] == [
+        (10, "state_estimator callback /vehicle/wheel_speeds", 600),
+        (15, "tick", 400),
+        (20, "nmpc_controller publish /powertrain/torque_command", 700),
+        (25, "dropped after state_estimator publish /vehicle/state", None),
+        (30, "tick", 0)]  # sample 3 is before skip_steps; 30 was on time all along
+    assert round(late[1].tick_late_us) == 400 and late[0].tick_late_us == 0.0
+    text = format_late(late, 6)
+    assert text.startswith("Missed deadlines: 6; 5 after the first steps")
+    assert "| tick | 2 | 200 | 400 |" in text
+    assert "| dropped after state_estimator publish /vehicle/state | 1 | - | - |" in text
+    with pytest.raises(TimelineError, match="no plant_simulator callback on /powertrain"):
+        critical_path([s for s in step_profile(events, 5) if s.node != "plant_simulator"])

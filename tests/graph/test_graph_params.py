@@ -56,6 +56,8 @@ def test_every_executable_has_help_and_exits_without_spinning(node_executables: 
      True),
     ("nmpc_controller", "nmpc_controller:cpu_wakeup_latency_us:=-2", "cpu_wakeup_latency_us",
      True),
+    ("state_predictor", "timeline_dir:=/proc/no/such",
+     "timeline_dir='/proc/no/such': cannot make the folder", True),
 ])
 def test_an_invalid_parameter_is_refused_naming_it(node: str, override: str, named: str,
                                                    with_file: bool, node_executables: Path,

@@ -44,14 +44,19 @@ def test_every_step_of_the_lockstep_graph_is_timed_in_the_order_of_the_chain(
     assert {link: len(s) for link, s in starts.items()} == {link: steps for link in CHAIN}
     # in every step, each link starts after the one before it, and the step's command
     # reaches the plant before the next step's /clock
+    # each link's message of a step carries the step's sample stamp, /clock's included
+    stamps = {link: [e.stamp_ns for e in events if (e.node, e.kind, e.topic) == link]
+              for link in CHAIN}
+    assert all(stamps[link] == stamps[CHAIN[0]] for link in CHAIN)
+    step_ns = round(Setup.load().controller.horizon.step_s * 1e9)
+    assert set(np.diff(stamps[CHAIN[0]])) == {step_ns}
     order = np.vstack([starts[link] for link in CHAIN])
     assert (np.diff(order, axis=0) > 0).all()
     assert (starts[CHAIN[0]][1:] > starts[CHAIN[-1]][:-1]).all()
-    # a thread's CPU time within the wall time: over the run, and per event to within the
-    # thread CPU clock's error on this VM (up to 0.09 ms seen, see nodes/timeline.py)
+    # a thread's CPU time within the wall time over the run (not for every event: the
+    # thread CPU clock is the scheduler's, see nodes/timeline.py)
     assert sum(e.cpu_ns for e in events) <= sum(e.end_ns - e.start_ns for e in events)
-    for e in events:
-        assert 0 <= e.cpu_ns <= e.end_ns - e.start_ns + 250_000, e
+    assert all(e.cpu_ns >= 0 for e in events)
     # the typical step has the chain in the same order
     profile = {(s.node, s.kind, s.topic): s for s in step_profile(events) if s.occurrence == 0}
     assert [profile[link].start_us for link in CHAIN] == \

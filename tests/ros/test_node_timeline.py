@@ -66,10 +66,11 @@ def test_a_node_times_its_publishes_and_callbacks_and_writes_them(tmp_path: Path
     assert len(publishes) == len(callbacks) == 5
     for pub, cb in zip(publishes, callbacks, strict=True):
         assert before <= pub.start_ns <= pub.end_ns <= cb.start_ns <= cb.end_ns <= after
-        for e in (pub, cb):  # a thread's CPU time within the event's wall time, to within
-            # the thread CPU clock's error on this VM (see nodes/timeline.py)
-            assert 0 < e.cpu_ns <= e.end_ns - e.start_ns + 250_000, e
+        assert pub.cpu_ns > 0 and cb.cpu_ns > 0  # (its bound: see test_graph_timeline.py)
     assert {e.node for e in events} == {"timeline_probe"}
+    # each event carries its message's stamp, read from the bytes
+    assert [e.stamp_ns for e in publishes] == [e.stamp_ns for e in callbacks] == \
+        [sec * 10**9 for sec in range(1, 6)]
 
 
 def test_off_nothing_is_wrapped(tmp_path: Path) -> None:

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
+import math
 from collections import defaultdict
 from pathlib import Path
 from typing import Sequence
@@ -26,16 +28,19 @@ import numpy as np
 
 from traction_control.errors import TimelineError
 
+COLUMNS = ("kind", "topic", "start_ns", "end_ns", "cpu_ns", "stamp_ns")  # of a node's file
 CLOCK_TOPIC = "/clock"
 PLANT_NODE = "plant_simulator"
-KINDS = ("callback", "publish")
+COMMAND_TOPIC = "/powertrain/torque_command"
+KINDS = ("callback", "publish", "timer")
 NODE_ORDER = ("plant_simulator", "state_estimator", "friction_map_server", "state_predictor",
               "nmpc_controller")
 
 
 @dataclasses.dataclass(frozen=True)
 class Event:
-    """One callback or publish of a node; times in ns on CLOCK_MONOTONIC."""
+    """One callback or publish of a node; times in ns on CLOCK_MONOTONIC; ``stamp_ns`` its
+    message's stamp (0: not known)."""
 
     node: str
     kind: str
@@ -43,6 +48,7 @@ class Event:
     start_ns: int
     end_ns: int
     cpu_ns: int
+    stamp_ns: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,7 +72,8 @@ class StepEvent:
 
 @dataclasses.dataclass(frozen=True)
 class NodeShare:
-    """A node's time in a step: medians over the steps of its per-step sums [us]."""
+    """A node's time in a step: medians over the steps of its per-step sums [us] (timers'
+    callbacks among the callbacks)."""
 
     node: str
     callback_wall_us: float
@@ -80,7 +87,7 @@ def read_node_file(path: Path) -> list[Event]:
 
     Raises:
         TimelineError: the file cannot be read, or a row is not ``kind,topic,start_ns,
-            end_ns,cpu_ns`` with a known kind and integer times, end >= start, cpu >= 0.
+            end_ns,cpu_ns,stamp_ns`` with a known kind and integers, end >= start, cpu >= 0.
     """
     node = path.stem
     events = []
@@ -88,9 +95,8 @@ def read_node_file(path: Path) -> list[Event]:
         with open(path, encoding="utf-8", newline="") as stream:
             rows = csv.reader(stream)
             header = next(rows, None)
-            if header != ["kind", "topic", "start_ns", "end_ns", "cpu_ns"]:
-                raise TimelineError(f"{path}: header {header}: expected kind,topic,start_ns,"
-                                    "end_ns,cpu_ns")
+            if header != list(COLUMNS):
+                raise TimelineError(f"{path}: header {header}: expected {','.join(COLUMNS)}")
             for line, row in enumerate(rows, start=2):
                 events.append(_event(node, row, f"{path}:{line}"))
     except OSError as exc:
@@ -99,20 +105,20 @@ def read_node_file(path: Path) -> list[Event]:
 
 
 def _event(node: str, row: list[str], where: str) -> Event:
-    if len(row) != 5:
-        raise TimelineError(f"{where}: {len(row)} fields: expected 5")
+    if len(row) != len(COLUMNS):
+        raise TimelineError(f"{where}: {len(row)} fields: expected {len(COLUMNS)}")
     kind, topic = row[0], row[1]
     if kind not in KINDS:
         raise TimelineError(f"{where}: kind={kind!r}: expected one of {KINDS}")
     try:
-        start, end, cpu = (int(v) for v in row[2:])
+        start, end, cpu, stamp = (int(v) for v in row[2:])
     except ValueError as exc:
-        raise TimelineError(f"{where}: start_ns, end_ns, cpu_ns must be integers [ns]: "
-                            f"{row[2:]}") from exc
+        raise TimelineError(f"{where}: start_ns, end_ns, cpu_ns, stamp_ns must be integers "
+                            f"[ns]: {row[2:]}") from exc
     if end < start or cpu < 0:
         raise TimelineError(f"{where}: end_ns={end} before start_ns={start} or cpu_ns={cpu} "
                             "< 0: expected start_ns <= end_ns and cpu_ns >= 0")
-    return Event(node, kind, topic, start, end, cpu)
+    return Event(node, kind, topic, start, end, cpu, stamp)
 
 
 def timeline_dir(path: Path) -> Path:
@@ -208,12 +214,114 @@ def node_shares(events: Sequence[Event], skip_steps: int = 20) -> list[NodeShare
     sums: dict[str, np.ndarray] = {}
     for (node, kind, _topic, _occ), by_step in keyed.items():
         table = sums.setdefault(node, np.zeros((len(steps), 4)))
-        column = 0 if kind == "callback" else 2
+        column = 2 if kind == "publish" else 0
         for k, e in by_step.items():
             table[k - skip_steps, column] += (e.end_ns - e.start_ns) * 1e-3
             table[k - skip_steps, column + 1] += e.cpu_ns * 1e-3
     order = [n for n in NODE_ORDER if n in sums] + sorted(set(sums) - set(NODE_ORDER))
     return [NodeShare(n, *(float(v) for v in np.median(sums[n], axis=0))) for n in order]
+
+
+@dataclasses.dataclass(frozen=True)
+class LateSample:
+    """A sample whose command missed its deadline, and where its chain lost the time.
+
+    ``tick_late_us``: how much longer than T_s the plant's tick interval before it was;
+    ``culprit``: the event of the :func:`critical_path` (``node kind topic``) at which this
+    sample's messages fell furthest further behind their medians than at the events before
+    it, counted up to the next tick (a callback: the hop to it; a publish: the node's work
+    before it), or
+    ``tick`` when the late tick lost more, or ``dropped after <event>`` when the sample's
+    messages went no further (a newer sample overtook it); ``lost_us``: that amount.
+    """
+
+    index: int
+    tick_late_us: float
+    culprit: str
+    lost_us: float
+
+
+def critical_path(profile: Sequence[StepEvent]) -> list[StepEvent]:
+    """The typical step's chain into the plant's command, in order: from the plant's
+    callback on the command back to the publish on its topic, the callback that publish
+    ran in, the publish of that callback's topic, and so on, to a publish that ran in no
+    callback (the plant's sample). Inputs a node merely joins are not on it."""
+    first = [s for s in profile if s.occurrence == 0]
+    end = next((s for s in first if s.node == PLANT_NODE and s.kind == "callback"
+                and s.topic == COMMAND_TOPIC), None)
+    if end is None:
+        raise TimelineError(f"no {PLANT_NODE} callback on {COMMAND_TOPIC} in the typical "
+                            "step: not a run of the control graph")
+    path = [end]
+    while True:
+        receiver = path[-1]
+        published = [s for s in first if s.kind == "publish" and s.topic == receiver.topic
+                     and s.node != receiver.node and s.start_us <= receiver.start_us]
+        if not published:
+            break
+        publish = max(published, key=lambda s: s.start_us)
+        path.append(publish)
+        inside = [s for s in first if s.node == publish.node and s.kind == "callback"
+                  and s.start_us <= publish.start_us <= s.end_us and s not in path]
+        if not inside:
+            break
+        path.append(max(inside, key=lambda s: s.start_us))
+    return path[::-1]
+
+
+def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], period_us: float,
+                 skip_steps: int = 20) -> list[LateSample]:
+    """Where the chains of the missed samples (their stamps, as the plant's ``timing.csv``
+    gives them) lost their time; samples before ``skip_steps`` are left out.
+
+    A sample is followed along the :func:`critical_path` by its stamp, which every
+    message of its chain carries (:func:`~traction_control.nodes.timeline.stamp_of`).
+    """
+    starts = step_starts(events)
+    step_of = {e.stamp_ns: i for i, e in enumerate(
+        e for e in events if e.node == PLANT_NODE and e.kind == "publish"
+        and e.topic == CLOCK_TOPIC)}
+    first: dict[tuple[int, str, str, str], Event] = {}
+    for e in events:
+        if e.stamp_ns:
+            first.setdefault((e.stamp_ns, e.node, e.kind, e.topic), e)
+    chain = critical_path(step_profile(events, skip_steps))
+    out = []
+    for stamp in missed_stamps_ns:
+        k = step_of.get(stamp)
+        if k is None or not skip_steps <= k < len(starts) - 1:
+            continue
+        tick_late = max(0.0, (starts[k] - starts[k - 1]) * 1e-3 - period_us)
+        deadline_us = (starts[k + 1] - starts[k]) * 1e-3  # the next sample's tick
+        worst, lost, behind, reached = "tick", tick_late, 0.0, ""
+        for s in chain:
+            e = first.get((stamp, s.node, s.kind, s.topic))
+            if e is None:
+                continue
+            # what came after the deadline did not make the miss: delays count up to it
+            delay = min((e.start_ns - starts[k]) * 1e-3, deadline_us) - s.start_us
+            if delay - behind > lost:
+                worst, lost = f"{s.node} {s.kind} {s.topic}", delay - behind
+            behind, reached = max(behind, delay), f"{s.node} {s.kind} {s.topic}"
+        if reached != f"{chain[-1].node} {chain[-1].kind} {chain[-1].topic}":
+            worst, lost = f"dropped after {reached or 'the tick'}", float("nan")
+        out.append(LateSample(k, float(tick_late), worst, float(lost)))
+    return out
+
+
+def format_late(late: Sequence[LateSample], missed_total: int) -> str:
+    """Markdown: where the missed samples lost their time, by culprit."""
+    groups: dict[str, list[float]] = defaultdict(list)
+    for sample in late:
+        groups[sample.culprit].append(sample.lost_us)
+    lines = [f"Missed deadlines: {missed_total}; {len(late)} after the first steps, by where "
+             "their chain fell furthest behind the typical step:", "",
+             "| where | samples | lost there, median us | max us |", "|---|---|---|---|"]
+    for name, lost in sorted(groups.items(), key=lambda g: -len(g[1])):
+        known = [v for v in lost if not math.isnan(v)]
+        median, top = (f"{np.median(known):.0f}", f"{max(known):.0f}") if known else ("-", "-")
+        lines.append(f"| {name} | {len(lost)} | {median} | {top} |")
+    return "\n".join(lines) + "\n"
 
 
 def format_profile(profile: Sequence[StepEvent], shares: Sequence[NodeShare],
@@ -276,14 +384,34 @@ def plot_profile(profile: Sequence[StepEvent], step_us: float, path: Path, title
     plt.close(fig)
 
 
+def _missed_samples(path: Path) -> list[int] | None:
+    """A realtime run's missed samples (their stamps [ns]; the plant's ``timing.csv`` beside
+    the timeline, ``on_time`` 0), or None for a lockstep run or without the file."""
+    timing, summary = path / "timing.csv", path / "run.json"
+    if not (timing.is_file() and summary.is_file()):
+        return None
+    if json.loads(summary.read_text(encoding="utf-8")).get("mode") != "realtime":
+        return None
+    with open(timing, encoding="utf-8", newline="") as stream:
+        return [round(float(row["sample_time_s"]) * 1e9) for row in csv.DictReader(stream)
+                if row["on_time"] == "0"]
+
+
 def write_report(path: Path, out_dir: Path | None = None, skip_steps: int = 20,
                  title: str = "") -> str:
     """Read the timeline under ``path``, write ``timeline.md`` and ``timeline.png`` into
-    ``out_dir`` (default: ``path``); returns the markdown."""
+    ``out_dir`` (default: ``path``); returns the markdown. For a realtime run (the plant's
+    ``run.json`` and ``timing.csv`` in ``path``) it ends with :func:`format_late` of the
+    missed samples."""
     events = read_timeline(path)
     profile = step_profile(events, skip_steps)
     step_us = step_length_us(events, skip_steps)
     text = format_profile(profile, node_shares(events, skip_steps), step_us)
+    missed = _missed_samples(path)
+    if missed is not None:
+        period_us = float(np.median(np.diff(step_starts(events)))) * 1e-3
+        text += "\n" + format_late(late_samples(events, missed, period_us, skip_steps),
+                                   len(missed))
     out = out_dir or path
     out.mkdir(parents=True, exist_ok=True)
     (out / "timeline.md").write_text(text, encoding="utf-8")

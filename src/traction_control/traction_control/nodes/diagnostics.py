@@ -15,14 +15,14 @@ the level changes. Its key/values:
   WARN), ``waiting``: inputs never received yet.
 
 With the node's parameter ``timeline_dir`` set it also keeps the node's
-:class:`~.timeline.Timeline`: its subscriptions' callbacks and its endpoints' publishes.
+:class:`~.timeline.Timeline`: its subscriptions' callbacks, its timers' (made with
+:meth:`Diagnostics.timer`) and its endpoints' publishes.
 """
 
 from __future__ import annotations
 
 import time
 from collections import Counter
-from pathlib import Path
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -31,9 +31,10 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
+from rclpy.timer import Timer
 
 from traction_control.nodes import qos, topics, wire
-from traction_control.nodes.timeline import Timeline, TimedPublisher
+from traction_control.nodes.timeline import TimedPublisher, node_timeline
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 HARDWARE_ID = "traction_control"
@@ -100,17 +101,16 @@ class Diagnostics:
         self.level = OK
         self.message = "starting"
         self.watch: InputWatch | None = None
-        directory = str(getattr(node, "params", {}).get("timeline_dir", ""))
-        self.timeline = (Timeline(Path(directory) / f"{node.get_name()}.csv") if directory
-                         else None)
+        self.timeline = node_timeline(
+            node.get_name(), str(getattr(node, "params", {}).get("timeline_dir", "")))
         self._endpoints: list[tuple[str, Publisher | Subscription]] = []
         self._rates: Counter[str] = Counter()
         self._rate_since = time.monotonic()
         self._last_publish = 0.0
         self._publisher = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                 qos.DIAGNOSTICS)
-        self._timer = node.create_timer(period_s, self.publish,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._timer = self.timer(period_s, "diagnostics", self.publish,
+                                 Clock(clock_type=ClockType.STEADY_TIME))
 
     def endpoint(self, entity: Publisher | Subscription
                  ) -> Publisher | Subscription | TimedPublisher:
@@ -121,6 +121,14 @@ class Diagnostics:
         if self.timeline is not None and isinstance(entity, Publisher):
             return self.timeline.publisher(entity)
         return entity
+
+    def timer(self, period_s: float, name: str, callback: Callable[[], None],
+              clock: Clock | None = None, autostart: bool = True) -> Timer:
+        """``node.create_timer(period_s, callback, clock=clock, autostart=autostart)``, the
+        callback on the timeline as the timer ``name`` when there is one."""
+        if self.timeline is not None:
+            callback = self.timeline.timer(name, callback)
+        return self.node.create_timer(period_s, callback, clock=clock, autostart=autostart)
 
     def subscribe(self, msg_type: type, topic: str, callback: Callable[[Any], None],
                   profile: QoSProfile) -> Subscription:

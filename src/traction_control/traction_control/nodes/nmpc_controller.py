@@ -86,7 +86,7 @@ class NmpcController(Node):
                 (FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview),
                 (PredictedState, topics.PREDICTED_STATE, self.on_predicted)):
             self.diag.subscribe(msg_type, topic, callback, control)
-        self.create_timer(timeout / 2.0, self.watchdog)
+        self.diag.timer(timeout / 2.0, "watchdog", self.watchdog)
         self.diag.values.update(ready="true", state="running",
                                 configuration=context.configuration)
         self.diag.set_status(OK, "ready")

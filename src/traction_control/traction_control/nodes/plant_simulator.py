@@ -133,10 +133,10 @@ class PlantSimulator(Node):
         self.diag.subscribe(TorqueCommand, topics.TORQUE_COMMAND, self.on_command, control)
         self.create_service(Trigger, "~/start", self.on_start)
         if self.lockstep:
-            self.create_timer(0.02, self.lockstep_watchdog, clock=steady)
+            self.diag.timer(0.02, "lockstep_watchdog", self.lockstep_watchdog, steady)
         else:
-            self.tick_timer = self.create_timer(self.step_s, self.realtime_tick, clock=steady,
-                                                autostart=False)
+            self.tick_timer = self.diag.timer(self.step_s, "tick", self.realtime_tick, steady,
+                                              autostart=False)
         if self.params["autostart"]:
             self.autostart_timer = self.create_timer(0.1, self.check_autostart, clock=steady)
         self.diag.values.update(ready="true", state=self.state, steps=str(self.steps),

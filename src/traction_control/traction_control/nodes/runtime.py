@@ -100,11 +100,16 @@ def _stop_between_callbacks() -> threading.Event:
 def write_timeline(node: Node) -> None:
     """Write ``node``'s timeline (parameter ``timeline_dir``), if it keeps one."""
     timeline = getattr(getattr(node, "diag", None), "timeline", None)
-    if timeline is not None:
+    if timeline is None:
+        return
+    try:
         path = timeline.write()
-        node.get_logger().info(f"timeline: {len(timeline)} events in {path}"
-                               + (f", {timeline.dropped} past the limit not kept"
-                                  if timeline.dropped else ""))
+    except OSError as exc:  # the node still shuts down (and the plant writes its outputs)
+        node.get_logger().error(f"timeline: cannot write {timeline.path}: {exc}")
+        return
+    node.get_logger().info(f"timeline: {len(timeline)} events in {path}"
+                           + (f", {timeline.dropped} past the limit not kept"
+                              if timeline.dropped else ""))
 
 
 def run_node(node_class: type[Node], executable: str,
