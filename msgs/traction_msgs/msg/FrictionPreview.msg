@@ -4,7 +4,7 @@ uint8 MODE_PREVIEW=0     # mu ahead from the map, sampled at S_fut + dx_delay
 uint8 MODE_CURRENT=1     # non-preview: the current mu under the wheels along the whole horizon
 uint8 MODE_FALLBACK=2    # map stale or invalid: the current mu along the whole horizon
 
-std_msgs/Header header                      # stamp: time of publication
+std_msgs/Header header                      # stamp: the same as source_stamp (the sample's time)
 uint64 sequence                             # [-] sample counter of the publisher, +1 per message
 builtin_interfaces/Time source_stamp        # stamp of the VehicleState the preview was sampled for
 

@@ -1,7 +1,7 @@
 # State predicted over the actuation delay (delay compensation, eq. 21 and text):
 # the physical part of the NMPC initial state x_in at t + dt_delay (eq. 2).
 
-std_msgs/Header header                      # stamp: time of publication
+std_msgs/Header header                      # stamp: the same as source_stamp (the sample's time)
 uint64 sequence                             # [-] sample counter of the publisher, +1 per message
 builtin_interfaces/Time source_stamp        # stamp of the VehicleState this was predicted from
 
