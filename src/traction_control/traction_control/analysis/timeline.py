@@ -226,13 +226,13 @@ def node_shares(events: Sequence[Event], skip_steps: int = 20) -> list[NodeShare
 class LateSample:
     """A sample whose command missed its deadline, and where its chain lost the time.
 
-    ``tick_late_us``: how much longer than T_s the plant's tick interval before it was;
+    ``tick_late_us``: how much longer than T_s the plant's tick interval before it was.
     ``culprit``: the event of the :func:`critical_path` (``node kind topic``) at which this
     sample's messages fell furthest further behind their medians than at the events before
     it, counted up to the next tick (a callback: the hop to it; a publish: the node's work
-    before it), or
-    ``tick`` when the late tick lost more, or ``dropped after <event>`` when the sample's
-    messages went no further (a newer sample overtook it); ``lost_us``: that amount.
+    before it); ``tick`` when the late tick lost more; ``dropped after <event>`` when the
+    sample's messages went no further (a newer sample overtook it). ``lost_us``: that
+    amount [us].
     """
 
     index: int
