@@ -249,7 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "--timeline, or the nodes' parameter timeline_dir) and show its "
                        "typical step: each callback's and publish's start, end, wall and CPU "
                        "time after the step's /clock publish (medians over the steps), and "
-                       "each node's share. Prints the table; writes timeline.md and "
+                       "each node's share; for a realtime run also where each missed sample "
+                       "lost its time. Prints the tables; writes timeline.md and "
                        "timeline.png.")
     p.add_argument("run", help="a run folder holding timeline/, or the timeline folder")
     p.add_argument("--out", default="", help="where to write (default: RUN)")
