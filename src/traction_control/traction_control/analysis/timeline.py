@@ -143,10 +143,15 @@ def read_timeline(path: Path) -> list[Event]:
     return events
 
 
+def _clock_publishes(events: Sequence[Event]) -> list[Event]:
+    """The plant's publishes on /clock, in order: one a step, stamped with its sample."""
+    return [e for e in events if e.node == PLANT_NODE and e.kind == "publish"
+            and e.topic == CLOCK_TOPIC]
+
+
 def step_starts(events: Sequence[Event]) -> np.ndarray:
     """Start of each step [ns]: the plant's publishes on /clock, in order."""
-    return np.array([e.start_ns for e in events if e.node == PLANT_NODE
-                     and e.kind == "publish" and e.topic == CLOCK_TOPIC], dtype=np.int64)
+    return np.array([e.start_ns for e in _clock_publishes(events)], dtype=np.int64)
 
 
 def _by_step(events: Sequence[Event], starts: np.ndarray, skip_steps: int
@@ -159,8 +164,9 @@ def _by_step(events: Sequence[Event], starts: np.ndarray, skip_steps: int
                             f"{skip_steps} and the last")
     keyed: dict[tuple[str, str, str, int], dict[int, Event]] = defaultdict(dict)
     seen: dict[tuple[int, str, str, str], int] = defaultdict(int)
-    for e in events:
-        step = int(np.searchsorted(starts, e.start_ns, side="right")) - 1
+    steps = np.searchsorted(starts, np.fromiter((e.start_ns for e in events), np.int64,
+                                                len(events)), side="right") - 1
+    for e, step in zip(events, steps.tolist(), strict=True):
         if step < skip_steps or step >= len(starts) - 1:
             continue
         name = (step, e.node, e.kind, e.topic)
@@ -270,22 +276,22 @@ def critical_path(profile: Sequence[StepEvent]) -> list[StepEvent]:
 
 
 def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], period_us: float,
-                 skip_steps: int = 20) -> list[LateSample]:
+                 skip_steps: int = 20, profile: Sequence[StepEvent] | None = None
+                 ) -> list[LateSample]:
     """Where the chains of the missed samples (their stamps, as the plant's ``timing.csv``
-    gives them) lost their time; samples before ``skip_steps`` are left out.
+    gives them) lost their time; samples before ``skip_steps`` are left out. ``profile``:
+    the events' :func:`step_profile` with ``skip_steps``, if the caller has it already.
 
     A sample is followed along the :func:`critical_path` by its stamp, which every
     message of its chain carries (:func:`~traction_control.nodes.timeline.stamp_of`).
     """
     starts = step_starts(events)
-    step_of = {e.stamp_ns: i for i, e in enumerate(
-        e for e in events if e.node == PLANT_NODE and e.kind == "publish"
-        and e.topic == CLOCK_TOPIC)}
+    step_of = {e.stamp_ns: i for i, e in enumerate(_clock_publishes(events))}
     first: dict[tuple[int, str, str, str], Event] = {}
     for e in events:
         if e.stamp_ns:
             first.setdefault((e.stamp_ns, e.node, e.kind, e.topic), e)
-    chain = critical_path(step_profile(events, skip_steps))
+    chain = critical_path(profile if profile is not None else step_profile(events, skip_steps))
     out = []
     for stamp in missed_stamps_ns:
         k = step_of.get(stamp)
@@ -409,8 +415,7 @@ def write_report(path: Path, out_dir: Path | None = None, skip_steps: int = 20,
     text = format_profile(profile, node_shares(events, skip_steps), step_us)
     missed = _missed_samples(path)
     if missed is not None:
-        period_us = float(np.median(np.diff(step_starts(events)))) * 1e-3
-        text += "\n" + format_late(late_samples(events, missed, period_us, skip_steps),
+        text += "\n" + format_late(late_samples(events, missed, step_us, skip_steps, profile),
                                    len(missed))
     out = out_dir or path
     out.mkdir(parents=True, exist_ok=True)

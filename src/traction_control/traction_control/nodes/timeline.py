@@ -103,28 +103,23 @@ class Timeline:
     def callback(self, topic: str, callback: Callable[[Any], None]) -> Callable[[Any], None]:
         """``callback`` noting each of its calls as a callback on ``topic`` (with the stamp
         of the message it is given)."""
-        name_id = self._name_id(CALLBACK, topic)
-        note, wall, cpu = self.note, time.monotonic_ns, time.thread_time_ns
-
-        def timed(msg: Any) -> None:
-            start, cpu_start = wall(), cpu()
-            try:
-                callback(msg)
-            finally:
-                note(name_id, start, wall(), cpu() - cpu_start, stamp_of(msg))
-        return timed
+        return self._timed(CALLBACK, topic, callback)
 
     def timer(self, name: str, callback: Callable[[], None]) -> Callable[[], None]:
         """``callback`` (a timer's) noting each of its calls as the timer ``name``."""
-        name_id = self._name_id(TIMER, name)
+        return self._timed(TIMER, name, callback)
+
+    def _timed(self, kind: str, name: str, callback: Callable[..., None]
+               ) -> Callable[..., None]:
+        name_id = self._name_id(kind, name)
         note, wall, cpu = self.note, time.monotonic_ns, time.thread_time_ns
 
-        def timed() -> None:
+        def timed(*msg: Any) -> None:  # a subscription's message, or nothing (a timer)
             start, cpu_start = wall(), cpu()
             try:
-                callback()
+                callback(*msg)
             finally:
-                note(name_id, start, wall(), cpu() - cpu_start)
+                note(name_id, start, wall(), cpu() - cpu_start, stamp_of(msg[0]) if msg else 0)
         return timed
 
     def publisher(self, publisher: Any) -> "TimedPublisher":
