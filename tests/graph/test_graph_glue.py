@@ -31,7 +31,7 @@ from traction_control.graph.topology import (ALL_NODES, GRAPH, NODES, TOOLS, exp
                                              markdown_table)
 from traction_control.model.plant import Plant
 from traction_control.nodes import convert
-from traction_control.nodes.matching import StampMatcher
+from traction_control.nodes.matching import CommandGate, StampMatcher
 from traction_control.nodes.params import CONFIGURATION, INPUT_TIMEOUT, ParamSpec
 from traction_control.nodes.recording import TraceRecorder
 from traction_control.nodes.timing import RECENT_SAMPLES, TimingStats, sorted_percentile
@@ -207,6 +207,40 @@ def test_stamp_matcher_joins_by_stamp_whatever_the_order() -> None:
     assert matcher.dropped == 1  # stamp 10 can never complete now
     assert matcher.put("preview", 10, "p10") is None  # older than the last released
     assert matcher.dropped == 2 and matcher.pending() == 0
+
+
+def test_command_gate_holds_the_next_prediction_until_the_last_ones_command() -> None:
+    predicted: list[str] = []
+    gate = CommandGate(True, predicted.append)
+    gate.ready(10, "s10")
+    gate.ready(20, "s20")  # waits for the command of 10
+    assert predicted == ["s10"]
+    gate.command(10)
+    assert predicted == ["s10", "s20"]
+    gate.ready(30, "s30")
+    gate.ready(40, "s40")  # 20's command never came, the plant went on: 30 goes, 40 waits
+    assert predicted == ["s10", "s20", "s30"]
+    gate.command(30)
+    assert predicted == ["s10", "s20", "s30", "s40"]
+
+
+def test_command_gate_does_not_wait_for_a_command_that_came_before_its_prediction() -> None:
+    """The controller passed the driver's torque through for 20 before 20's prediction
+    went out: the next step must not wait for a command that has come already."""
+    predicted: list[str] = []
+    gate = CommandGate(True, predicted.append)
+    gate.command(20)
+    gate.ready(20, "s20")
+    gate.ready(30, "s30")
+    assert predicted == ["s20", "s30"] and gate.awaiting == 30
+
+
+def test_command_gate_holds_nothing_in_realtime() -> None:
+    predicted: list[str] = []
+    gate = CommandGate(False, predicted.append)
+    for stamp in (10, 20, 30):
+        gate.ready(stamp, f"s{stamp}")
+    assert predicted == ["s10", "s20", "s30"] and gate.awaiting is None
 
 
 def test_parameter_specs_refuse_out_of_range_wrong_type_and_unknown_choices() -> None:

@@ -4,11 +4,13 @@ In lockstep every block must use the inputs of exactly one control step, whateve
 the messages arrive in: :class:`StampMatcher` keeps each input by stamp [ns] and releases a
 set as soon as every input of that stamp is there. Sets are released in stamp order; when a
 set completes, older incomplete ones can never be used and are dropped (counted).
+:class:`CommandGate` holds the predictor's next set until the command of its last
+prediction is there.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 
 class StampMatcher:
@@ -51,3 +53,54 @@ class StampMatcher:
     def pending(self) -> int:
         """Stamps with an incomplete set."""
         return len(self._pending)
+
+
+
+class CommandGate:
+    """Lockstep order of the predictor: the prediction of step k waits for the command of
+    step k-1, as in the in-process loop, where step k's prediction integrates over the
+    torque the controller has just sent.
+
+    After a prediction for stamp s, a newer input set is held until a command stamped s or
+    later comes (:meth:`command`). If a second newer set comes first, the held one is
+    predicted (its command will not come: the plant went on without it) and the newer one
+    is held. A command that came before its prediction went out (the controller passed the
+    driver's torque through) leaves nothing to wait for.
+
+    Args:
+        enabled: lockstep; false (realtime): every set is predicted at once.
+        predict: predicts and publishes for one input set.
+    """
+
+    def __init__(self, enabled: bool, predict: Callable[[Any], None]) -> None:
+        self.enabled = enabled
+        self.predict = predict
+        self.awaiting: int | None = None  # stamp [ns] of the last prediction's inputs
+        self.held: tuple[int, Any] | None = None  # (stamp [ns], set) waiting for it
+        self.last_command_ns = -1          # stamp [ns] of the newest command
+
+    def ready(self, stamp_ns: int, inputs: Any) -> None:
+        """A complete input set of ``stamp_ns``: predicted now, or held."""
+        if self.awaiting is None:
+            self._predict(stamp_ns, inputs)
+            return
+        held, self.held = self.held, (stamp_ns, inputs)
+        if held is not None:  # the plant went on without the awaited command
+            self._predict(*held)
+
+    def command(self, stamp_ns: int) -> None:
+        """A command stamped ``stamp_ns`` (newer than the last): releases the held set when
+        it is the awaited one's."""
+        self.last_command_ns = stamp_ns
+        if self.awaiting is not None and stamp_ns >= self.awaiting:
+            self.awaiting = None
+            if self.held is not None:
+                held, self.held = self.held, None
+                self._predict(*held)
+
+    def _predict(self, stamp_ns: int, inputs: Any) -> None:
+        self.predict(inputs)
+        if self.enabled and stamp_ns > self.last_command_ns:
+            self.awaiting = stamp_ns
+        else:
+            self.awaiting = None

@@ -18,7 +18,7 @@ from traction_control.control.predictor import DelayPredictor
 from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
 from traction_control.nodes.diagnostics import OK, Diagnostics, InputWatch
-from traction_control.nodes.matching import StampMatcher
+from traction_control.nodes.matching import CommandGate, StampMatcher
 from traction_control.nodes.params import COMMON, INPUT_TIMEOUT, ParameterTable
 from traction_control.sim.stack import compensated_delay
 
@@ -30,7 +30,8 @@ class StatePredictor(Node):
     /powertrain/torque_command; publishes /traction/predicted_state, which carries the
     estimate it was predicted from (the controller's only state input). In lockstep the
     prediction for step k waits for the command of step k-1 (as in the in-process loop),
-    unless step k+1 arrives first. Non-finite inputs and commands whose stamp does not
+    unless step k+1 arrives first or that command came already (:class:`CommandGate`).
+    Non-finite inputs and commands whose stamp does not
     advance are refused and counted.
     """
 
@@ -47,9 +48,7 @@ class StatePredictor(Node):
                                         settings.horizon.integration_step_s, settings.integrator)
         self.points = settings.horizon.horizon_steps + 1
         self.matcher = StampMatcher(("state", "preview"))
-        self.awaiting_command: int | None = None  # stamp [ns] of the last prediction's state
-        self.pending: dict[str, Any] | None = None
-        self.last_command_ns = -1
+        self.gate = CommandGate(self.lockstep, self.predict)
         self.sequence = 0
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=lambda: {
             "dt_delay_s": repr(self.predictor.dt_delay),
@@ -83,40 +82,28 @@ class StatePredictor(Node):
         """Predict once state and preview of one stamp are there (and, in lockstep, the
         previous step's command)."""
         complete = self.matcher.put(name, stamp_ns, value)
-        if complete is None:
-            return
-        if self.lockstep and self.awaiting_command is not None:
-            if self.pending is not None:
-                self.predict(self.pending)  # a newer step came: the command will not
-            self.pending = complete
-            return
-        self.predict(complete)
+        if complete is not None:
+            self.gate.ready(stamp_ns, complete)
 
     def on_command(self, msg: TorqueCommand) -> None:
         """Remember a command that was sent (it acts after the delay)."""
         self.diag.tick(topics.TORQUE_COMMAND)
         stamp_ns = convert.nanoseconds(msg.source_stamp)
         problem = convert.command_problem(msg)
-        if not problem and stamp_ns <= self.last_command_ns:
+        if not problem and stamp_ns <= self.gate.last_command_ns:
             problem = "stamp does not advance"
         if problem:
             self.diag.reject(topics.TORQUE_COMMAND, problem)
             return
         self.watch.received("command")
-        self.last_command_ns = stamp_ns
         self.predictor.record_command(convert.seconds(msg.source_stamp), float(msg.torque_mod))
-        if self.awaiting_command is not None and stamp_ns >= self.awaiting_command:
-            self.awaiting_command = None
-            if self.pending is not None:
-                pending, self.pending = self.pending, None
-                self.predict(pending)
+        self.gate.command(stamp_ns)
 
     def predict(self, inputs: dict[str, Any]) -> None:
         """Predict and publish for one (state, preview) pair."""
         state, state_msg = inputs["state"]
         preview = inputs["preview"]
         predicted = self.predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
-        self.awaiting_command = convert.nanoseconds(state_msg.header.stamp)
         self.sequence += 1
         self.publisher.publish(wire.encoded(convert.predicted_msg(predicted, self.sequence,
                                                                   state_msg)))
