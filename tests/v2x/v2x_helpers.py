@@ -184,10 +184,10 @@ class Probe:
 
     TOPICS = ((topics.V2X_FRICTION_MAP, FrictionMap, qos.LATCHED),
               (topics.FRICTION_MAP, FrictionMap, qos.LATCHED),
-              (topics.V2X_STATUS, V2xStatus, None),
-              (topics.FRICTION_PREVIEW, FrictionPreview, None),
-              (topics.FRICTION_ESTIMATE, FrictionEstimate, None),
-              (topics.DIAGNOSTICS, DiagnosticArray, None))
+              (topics.V2X_STATUS, V2xStatus, "reliable"),
+              (topics.FRICTION_PREVIEW, FrictionPreview, "best effort"),
+              (topics.FRICTION_ESTIMATE, FrictionEstimate, "reliable"),
+              (topics.DIAGNOSTICS, DiagnosticArray, "reliable"))
 
     def __init__(self, domain_id: int) -> None:
         self.context = Context()
@@ -196,10 +196,12 @@ class Probe:
         self.node = Node("v2x_probe", context=self.context)
         self._arrived = threading.Condition()  # guards received; notified on each message
         self.received: dict[str, list[tuple[float, Any]]] = defaultdict(list)
-        reliable = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
+        deep = {"reliable": QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE),
+                # the realtime control chain's writers are best effort
+                "best effort": QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)}
         for topic, msg_type, profile in self.TOPICS:
-            self.node.create_subscription(msg_type, topic,
-                                          lambda m, t=topic: self._on(t, m), profile or reliable)
+            self.node.create_subscription(msg_type, topic, lambda m, t=topic: self._on(t, m),
+                                          deep[profile] if isinstance(profile, str) else profile)
         self.state_pub = self.node.create_publisher(VehicleState, topics.VEHICLE_STATE,
                                                     qos.CONTROL)
         self.executor = EventsExecutor(context=self.context)

@@ -136,7 +136,7 @@ class FrictionMapServer(Node):
         self.estimate_pub = None
         if self.v2x_enabled:
             self.estimate_pub = self.diag.endpoint(self.create_publisher(
-                FrictionEstimateMsg, topics.FRICTION_ESTIMATE, control))
+                FrictionEstimateMsg, topics.FRICTION_ESTIMATE, qos.CONTROL))
         self.diag.subscribe(VehicleState, topics.VEHICLE_STATE, self.on_state, control)
         self.diag.endpoint(self.create_subscription(FrictionMapMsg, topics.V2X_FRICTION_MAP,
                                                     self.on_v2x_map, qos.LATCHED))

@@ -4,9 +4,13 @@
   best effort, keep last 5 - a late sample is worth less than the next one. In lockstep
   the plant waits for every step's command, so a lost sample would stall a step until the
   plant's timeout: lockstep therefore makes them reliable (``reliable_sensors``).
-* the control chain (state, preview, prediction, driver request, command, debug):
-  reliable, volatile; keep last 1 in realtime (a stale estimate is never worth processing,
-  and a queue would only add latency), keep last 10 in lockstep (nothing may be dropped).
+* the control chain (state, preview, prediction, driver request, command, debug),
+  volatile: in realtime best effort, keep last 1 (a stale estimate is never worth
+  processing, a queue would only add latency, and a repaired sample would come too late
+  for its tick; measured against reliable, see the README); in lockstep reliable, keep
+  last 10 (nothing may be dropped).
+* ``/friction/estimate`` (to the V2X bridge, which uploads every estimate): reliable, keep
+  last 10 in both modes.
 * maps (``/friction/map``, ``/v2x/friction_map``): reliable, transient local, depth 1
   (latched: a node that starts late still gets the current map).
 * ``/diagnostics``: reliable, keep last 50.
@@ -22,7 +26,7 @@ SENSOR = qos_profile_sensor_data
 CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 CONTROL_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                            reliability=ReliabilityPolicy.RELIABLE,
+                            reliability=ReliabilityPolicy.BEST_EFFORT,
                             durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -53,5 +57,6 @@ def sensor_profile(lockstep: bool) -> QoSProfile:
 
 
 def control_profile(lockstep: bool) -> QoSProfile:
-    """The profile of the control chain: keep last 10 in lockstep, last 1 in realtime."""
+    """The profile of the control chain: reliable, keep last 10 in lockstep; best effort,
+    keep last 1 in realtime."""
     return CONTROL if lockstep else CONTROL_LATEST
