@@ -47,6 +47,9 @@ class Topic:
     rate: str
 
 
+CHAIN_QOS = "reliable, keep last 10 (realtime: best effort, 1)"
+"""The control chain's QoS (:func:`traction_control.nodes.qos.control_profile`)."""
+
 GRAPH = (
     Topic(topics.CLOCK, "rosgraph_msgs/msg/Clock", ("plant_simulator",),
           ("state_estimator", "friction_map_server", "state_predictor", "nmpc_controller"),
@@ -58,19 +61,17 @@ GRAPH = (
     Topic(topics.POWERTRAIN_STATE, "traction_msgs/msg/PowertrainState", ("plant_simulator",),
           ("state_estimator",), "sensor data (lockstep: reliable)", "step"),
     Topic(topics.DRIVER_REQUEST, "traction_msgs/msg/DriverRequest", ("plant_simulator",),
-          ("nmpc_controller",), "reliable, keep last 10 (realtime: best effort, 1)", "step"),
+          ("nmpc_controller",), CHAIN_QOS, "step"),
     Topic(topics.VEHICLE_STATE, "traction_msgs/msg/VehicleState", ("state_estimator",),
-          ("friction_map_server", "state_predictor"),
-          "reliable, keep last 10 (realtime: best effort, 1)", "step"),
+          ("friction_map_server", "state_predictor"), CHAIN_QOS, "step"),
     Topic(topics.FRICTION_PREVIEW, "traction_msgs/msg/FrictionPreview", ("friction_map_server",),
-          ("state_predictor", "nmpc_controller"),
-          "reliable, keep last 10 (realtime: best effort, 1)", "step"),
+          ("state_predictor", "nmpc_controller"), CHAIN_QOS, "step"),
     Topic(topics.PREDICTED_STATE, "traction_msgs/msg/PredictedState", ("state_predictor",),
-          ("nmpc_controller",), "reliable, keep last 10 (realtime: best effort, 1)", "step"),
+          ("nmpc_controller",), CHAIN_QOS, "step"),
     Topic(topics.TORQUE_COMMAND, "traction_msgs/msg/TorqueCommand", ("nmpc_controller",),
-          ("plant_simulator", "state_predictor"), "reliable, keep last 10 (realtime: best effort, 1)", "step"),
+          ("plant_simulator", "state_predictor"), CHAIN_QOS, "step"),
     Topic(topics.CONTROLLER_DEBUG, "traction_msgs/msg/ControllerDebug", ("nmpc_controller",),
-          (), "reliable, keep last 10 (realtime: best effort, 1)", "step"),
+          (), CHAIN_QOS, "step"),
     Topic(topics.FRICTION_MAP, "traction_msgs/msg/FrictionMap", ("friction_map_server",), (),
           "reliable, transient local, depth 1", "latched"),
     Topic(topics.V2X_FRICTION_MAP, "traction_msgs/msg/FrictionMap", (),
