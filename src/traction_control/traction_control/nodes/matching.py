@@ -55,7 +55,6 @@ class StampMatcher:
         return len(self._pending)
 
 
-
 class CommandGate:
     """Lockstep order of the predictor: the prediction of step k waits for the command of
     step k-1, as in the in-process loop, where step k's prediction integrates over the

@@ -31,8 +31,7 @@ class StatePredictor(Node):
     estimate it was predicted from (the controller's only state input). In lockstep the
     prediction for step k waits for the command of step k-1 (as in the in-process loop),
     unless step k+1 arrives first or that command came already (:class:`CommandGate`).
-    Non-finite inputs and commands whose stamp does not
-    advance are refused and counted.
+    Non-finite inputs and commands whose stamp does not advance are refused and counted.
     """
 
     PARAMETERS = COMMON + (INPUT_TIMEOUT,)
