@@ -58,6 +58,10 @@ def test_the_verified_cloud_map_is_previewed_and_updates_follow(
     assert server is not None and server[0] == OK and server[2]["link"] == "up"
     assert server[2]["v2x_map"].startswith(f"v2x cloud {SERVICE_ID}")
     assert probe.messages(topics.FRICTION_MAP)[-1].source.startswith("v2x cloud")
+    # the bridge hears the on-board estimates: a reliable reader, so their writer is
+    # reliable in realtime too, where the rest of the control chain is best effort
+    wait_for(lambda: float(probe.value("v2x_bridge", f"rate {topics.FRICTION_ESTIMATE}",
+                                       "0")) > 10.0, 10.0, "the bridge to hear the estimates")
 
     seen = len(probe.messages(topics.V2X_FRICTION_MAP))
     with service.client("veh-other") as other:  # another vehicle feels 0.9 on [20, 21) m
