@@ -179,15 +179,20 @@ def vehicle_state(time_s: float, position_m: float, speed_mps: float) -> Vehicle
     return msg
 
 
+DEEP_RELIABLE = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
+DEEP_BEST_EFFORT = QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""For the realtime control chain, whose writers are best effort."""
+
+
 class Probe:
     """A participant on the test's domain: records the V2X topics, publishes states."""
 
     TOPICS = ((topics.V2X_FRICTION_MAP, FrictionMap, qos.LATCHED),
               (topics.FRICTION_MAP, FrictionMap, qos.LATCHED),
-              (topics.V2X_STATUS, V2xStatus, "reliable"),
-              (topics.FRICTION_PREVIEW, FrictionPreview, "best effort"),
-              (topics.FRICTION_ESTIMATE, FrictionEstimate, "reliable"),
-              (topics.DIAGNOSTICS, DiagnosticArray, "reliable"))
+              (topics.V2X_STATUS, V2xStatus, DEEP_RELIABLE),
+              (topics.FRICTION_PREVIEW, FrictionPreview, DEEP_BEST_EFFORT),
+              (topics.FRICTION_ESTIMATE, FrictionEstimate, DEEP_RELIABLE),
+              (topics.DIAGNOSTICS, DiagnosticArray, DEEP_RELIABLE))
 
     def __init__(self, domain_id: int) -> None:
         self.context = Context()
@@ -196,12 +201,9 @@ class Probe:
         self.node = Node("v2x_probe", context=self.context)
         self._arrived = threading.Condition()  # guards received; notified on each message
         self.received: dict[str, list[tuple[float, Any]]] = defaultdict(list)
-        deep = {"reliable": QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE),
-                # the realtime control chain's writers are best effort
-                "best effort": QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)}
         for topic, msg_type, profile in self.TOPICS:
             self.node.create_subscription(msg_type, topic, lambda m, t=topic: self._on(t, m),
-                                          deep[profile] if isinstance(profile, str) else profile)
+                                          profile)
         self.state_pub = self.node.create_publisher(VehicleState, topics.VEHICLE_STATE,
                                                     qos.CONTROL)
         self.executor = EventsExecutor(context=self.context)

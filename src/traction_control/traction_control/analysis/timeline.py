@@ -292,6 +292,7 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
         if e.stamp_ns:
             first.setdefault((e.stamp_ns, e.node, e.kind, e.topic), e)
     chain = critical_path(profile if profile is not None else step_profile(events, skip_steps))
+    names = [f"{s.node} {s.kind} {s.topic}" for s in chain]
     out = []
     for stamp in missed_stamps_ns:
         k = step_of.get(stamp)
@@ -300,16 +301,16 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
         tick_late = max(0.0, (starts[k] - starts[k - 1]) * 1e-3 - period_us)
         deadline_us = (starts[k + 1] - starts[k]) * 1e-3  # the next sample's tick
         worst, lost, behind, reached = "tick", tick_late, 0.0, ""
-        for s in chain:
+        for s, name in zip(chain, names, strict=True):
             e = first.get((stamp, s.node, s.kind, s.topic))
             if e is None:
                 continue
             # what came after the deadline did not make the miss: delays count up to it
             delay = min((e.start_ns - starts[k]) * 1e-3, deadline_us) - s.start_us
             if delay - behind > lost:
-                worst, lost = f"{s.node} {s.kind} {s.topic}", delay - behind
-            behind, reached = max(behind, delay), f"{s.node} {s.kind} {s.topic}"
-        if reached != f"{chain[-1].node} {chain[-1].kind} {chain[-1].topic}":
+                worst, lost = name, delay - behind
+            behind, reached = max(behind, delay), name
+        if reached != names[-1]:
             worst, lost = f"dropped after {reached or 'the tick'}", float("nan")
         out.append(LateSample(k, float(tick_late), worst, float(lost)))
     return out

@@ -30,10 +30,10 @@ from array import array
 from pathlib import Path
 from typing import Any, Callable
 
-from traction_control.analysis.timeline import COLUMNS
+from traction_control.analysis.timeline import COLUMNS, KINDS
 from traction_control.errors import ConfigError
 
-CALLBACK, PUBLISH, TIMER = "callback", "publish", "timer"
+CALLBACK, PUBLISH, TIMER = KINDS
 _TIME = struct.Struct("<iI")  # builtin_interfaces/Time after the 4-byte CDR header (LE)
 MAX_EVENTS = 2_000_000  # per node: about 80 MB; 20 minutes of the lockstep graph at 2x
 
