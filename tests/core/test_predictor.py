@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import collections
+import dataclasses
 
 import numpy as np
 import pytest
 
 from traction_control.control.nmpc import make_model
-from traction_control.control.predictor import DelayPredictor
+from traction_control.control.predictor import DelayPredictor, delay_steps
 from traction_control.estimation.state import VehicleState
 from traction_control.model.integrators import substep_function
 from traction_control.model.internal import P, X
+from traction_control.sim.stack import predicts_over_delay
 
 H = 1e-3
 
@@ -72,3 +74,27 @@ def test_no_delay_returns_the_state(setup) -> None:
     assert np.array_equal(pred.x_phys, [90.0, 11.0, 12.0, 0.2, 0.5])
     assert np.array_equal(pred.e_int_increment, [0.0, 0.0]) and pred.dt_delay == 0.0
     assert P.size == 6
+    # so it needs no friction (the graph's predictor then does not wait for the preview)
+    assert not predictor.needs_friction
+    alone = predictor.predict(state)
+    assert np.array_equal(alone.x_phys, pred.x_phys)
+    assert np.array_equal(alone.e_int_increment, pred.e_int_increment)
+
+
+def test_whether_the_predictor_needs_friction_follows_its_integration_steps(setup) -> None:
+    model = make_model(setup.vehicle, setup.controller)
+    state = VehicleState(1.0, 3.0, 1.0, 0.0, 11.0, 12.0, 0.2, 0.5, 0.0, 0.0, 3500, 3500, 90.0)
+    for delay_s, steps in ((0.0, 0), (0.4 * H, 0), (0.6 * H, 1), (0.04, 40)):
+        assert delay_steps(delay_s, H) == steps
+        predictor = DelayPredictor(model, delay_s, H)
+        assert predictor.needs_friction == (steps > 0) and predictor.steps == steps
+    with pytest.raises(ValueError, match="mu_now and sigma_ref_now are needed"):
+        predictor.predict(state)
+    # the graph's topology and the node decide alike (sim.stack.predicts_over_delay)
+    vehicle = setup.vehicle
+    delayed = dataclasses.replace(vehicle, powertrain=dataclasses.replace(
+        vehicle.powertrain, delay_s=0.04))
+    assert predicts_over_delay("preview", delayed, setup.controller)
+    assert not predicts_over_delay("preview-nocomp", delayed, setup.controller)
+    assert not predicts_over_delay("preview", dataclasses.replace(vehicle, powertrain=(
+        dataclasses.replace(vehicle.powertrain, delay_s=0.0))), setup.controller)

@@ -185,3 +185,51 @@ def test_a_missed_sample_is_put_down_to_where_its_chain_fell_behind(tmp_path: Pa
     assert "| dropped after state_estimator publish /vehicle/state | 1 | - | - |" in text
     with pytest.raises(TimelineError, match="no plant_simulator callback on /powertrain"):
         critical_path([s for s in step_profile(events, 5) if s.node != "plant_simulator"])
+
+
+def test_a_missed_sample_is_followed_along_the_branch_that_came_last_for_it(
+        tmp_path: Path) -> None:
+    """Two branches meet in the controller, as the map server's and the predictor's do
+    without a delay: the map server's is the longer one in a typical step, and the
+    controller's command goes out in its preview callback. In sample 10 the predictor's
+    callback starts 800 us late, so the command goes out in the controller's callback on
+    the prediction instead: the miss is the hop into the predictor, not the controller's
+    work on the typical step's chain."""
+    rows: dict[str, list[tuple]] = {n: [] for n in ("plant_simulator", "friction_map_server",
+                                                    "state_predictor", "nmpc_controller")}
+    for k in range(30):
+        stamp = 7_000_000_000 + k * 5_000_000
+        t = T0 + k * STEP_NS
+        p = t + 100_000 + (800_000 if k == 10 else 0)  # the predictor's callback
+        rows["plant_simulator"] += [
+            ("publish", "/clock", t, t + 10_000, 8_000, stamp),
+            ("publish", "/vehicle/wheel_speeds", t + 20_000, t + 30_000, 8_000, stamp)]
+        rows["friction_map_server"] += [
+            ("callback", "/vehicle/wheel_speeds", t + 100_000, t + 400_000, 250_000, stamp),
+            ("publish", "/traction/friction_preview", t + 300_000, t + 310_000, 9_000, stamp)]
+        rows["state_predictor"] += [
+            ("callback", "/vehicle/wheel_speeds", p, p + 100_000, 90_000, stamp),
+            ("publish", "/traction/predicted_state", p + 50_000, p + 60_000, 9_000, stamp)]
+        last = p + 100_000 if k == 10 else t + 350_000  # the callback that completes the set
+        rows["nmpc_controller"] += [
+            ("callback", "/traction/predicted_state", p + 100_000, p + 120_000 + (
+                100_000 if k == 10 else 0), 9_000, stamp),
+            ("callback", "/traction/friction_preview", t + 350_000, t + 360_000 + (
+                0 if k == 10 else 90_000), 9_000, stamp),
+            ("publish", "/powertrain/torque_command", last + 50_000, last + 60_000, 9_000,
+             stamp)]
+        rows["plant_simulator"].append(("callback", "/powertrain/torque_command",
+                                        last + 150_000, last + 200_000, 40_000, stamp))
+    for node, node_rows in rows.items():
+        _write(tmp_path, node, sorted(node_rows, key=lambda r: r[2]))
+    events = read_timeline(tmp_path)
+    path = [(s.node, s.topic) for s in critical_path(step_profile(events, 5))]
+    assert path == [("plant_simulator", "/vehicle/wheel_speeds"),
+                    ("friction_map_server", "/vehicle/wheel_speeds"),
+                    ("friction_map_server", "/traction/friction_preview"),
+                    ("nmpc_controller", "/traction/friction_preview"),
+                    ("nmpc_controller", "/powertrain/torque_command"),
+                    ("plant_simulator", "/powertrain/torque_command")]
+    late = late_samples(events, [7_000_000_000 + 10 * 5_000_000], 1000.0, skip_steps=5)
+    assert [(s.index, s.culprit, round(s.lost_us)) for s in late] == [
+        (10, "state_predictor callback /vehicle/wheel_speeds", 800)]

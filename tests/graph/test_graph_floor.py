@@ -40,8 +40,7 @@ def test_each_node_of_the_floor_has_its_nodes_step_topics() -> None:
                             {topics.WHEEL_SPEEDS, topics.IMU, topics.POWERTRAIN_STATE}),
         "friction_map_server": ({topics.FRICTION_PREVIEW}, {topics.VEHICLE_STATE}),
         "state_predictor": ({topics.PREDICTED_STATE},
-                            {topics.VEHICLE_STATE, topics.FRICTION_PREVIEW,
-                             topics.TORQUE_COMMAND}),
+                            {topics.VEHICLE_STATE, topics.TORQUE_COMMAND}),
         "nmpc_controller": ({topics.TORQUE_COMMAND},
                             {topics.DRIVER_REQUEST, topics.FRICTION_PREVIEW,
                              topics.PREDICTED_STATE})}

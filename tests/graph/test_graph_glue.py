@@ -373,7 +373,20 @@ def test_topology_names_every_node_and_matches_are_consistent() -> None:
     assert "sub /vehicle/state" not in matches["plant_simulator"]  # the command carries it
     assert "sub /vehicle/state" not in matches["nmpc_controller"]  # the prediction carries it
     assert matches["nmpc_controller"]["sub /traction/predicted_state"] == 1
+    # the predictor joins the preview only when it integrates over a delay
+    assert "sub /traction/friction_preview" not in matches["state_predictor"]
+    assert matches["friction_map_server"]["pub /traction/friction_preview"] == 1
+    delayed = expected_matches(delay=True)
+    assert delayed["state_predictor"]["sub /traction/friction_preview"] == 1
+    assert delayed["friction_map_server"]["pub /traction/friction_preview"] == 2
+    assert {n: {k: v for k, v in m.items() if "friction_preview" not in k}
+            for n, m in delayed.items()} == {
+        n: {k: v for k, v in m.items() if "friction_preview" not in k}
+        for n, m in matches.items()}
+    assert expected_matches(v2x=True, delay=True)["state_predictor"] == \
+        delayed["state_predictor"]
     assert markdown_table().count("\n") == len(GRAPH) + 1
+    assert "| state_predictor (with a delay), nmpc_controller |" in markdown_table()
     readme = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")
     assert markdown_table() in readme  # the README's topic table is the topology's
 

@@ -100,7 +100,8 @@ def _garbage(kind: str, stamp, points: int):
     return msg
 
 
-GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected)
+GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected); the predictor
+    # hears no preview in this run (no delay to integrate over: DELAY_SUBSCRIPTIONS)
     "wheels": (topics.WHEEL_SPEEDS, WheelSpeeds, qos.SENSOR, ("state_estimator",)),
     "imu": (topics.IMU, Imu, qos.SENSOR, ("state_estimator",)),
     "driver_nan": (topics.DRIVER_REQUEST, DriverRequest, qos.CONTROL_LATEST, ("nmpc_controller",)),
@@ -109,9 +110,9 @@ GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected)
     "state": (topics.VEHICLE_STATE, VehicleState, qos.CONTROL_LATEST,
               ("friction_map_server", "state_predictor")),
     "preview": (topics.FRICTION_PREVIEW, FrictionPreview, qos.CONTROL_LATEST,
-                ("state_predictor", "nmpc_controller")),
+                ("nmpc_controller",)),
     "preview_short": (topics.FRICTION_PREVIEW, FrictionPreview, qos.CONTROL_LATEST,
-                      ("state_predictor", "nmpc_controller")),
+                      ("nmpc_controller",)),
     "predicted": (topics.PREDICTED_STATE, PredictedState, qos.CONTROL_LATEST,
                   ("nmpc_controller",)),
     "state_truncated": (topics.VEHICLE_STATE, VehicleState, qos.CONTROL_LATEST,

@@ -22,7 +22,7 @@ import json
 import math
 from collections import defaultdict
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence, TypeVar
 
 import numpy as np
 
@@ -33,6 +33,7 @@ CLOCK_TOPIC = "/clock"
 PLANT_NODE = "plant_simulator"
 COMMAND_TOPIC = "/powertrain/torque_command"
 KINDS = ("callback", "publish", "timer")
+_Item = TypeVar("_Item", "Event", "StepEvent")
 NODE_ORDER = ("plant_simulator", "state_estimator", "friction_map_server", "state_predictor",
               "nmpc_controller")
 
@@ -251,27 +252,37 @@ def critical_path(profile: Sequence[StepEvent]) -> list[StepEvent]:
     """The typical step's chain into the plant's command, in order: from the plant's
     callback on the command back to the publish on its topic, the callback that publish
     ran in, the publish of that callback's topic, and so on, to a publish that ran in no
-    callback (the plant's sample). Inputs a node merely joins are not on it."""
+    callback (the plant's sample). Inputs a node merely joins are not on it: where two
+    branches join (the map server's and the predictor's into the controller), the chain
+    takes the one whose message came last."""
     first = [s for s in profile if s.occurrence == 0]
-    end = next((s for s in first if s.node == PLANT_NODE and s.kind == "callback"
-                and s.topic == COMMAND_TOPIC), None)
-    if end is None:
+    path = _trace_back(first, lambda s: s.start_us, lambda s: s.end_us)
+    if not path:
         raise TimelineError(f"no {PLANT_NODE} callback on {COMMAND_TOPIC} in the typical "
                             "step: not a run of the control graph")
-    path = [end]
-    while True:
+    return path
+
+
+def _trace_back(items: Sequence[_Item], start: Callable[[_Item], float],
+                end: Callable[[_Item], float]) -> list[_Item]:
+    """:func:`critical_path` over ``items`` (events or typical events, one per node, kind
+    and topic) with their ``start`` and ``end`` times; empty without the plant's callback
+    on the command."""
+    path = [s for s in items if s.node == PLANT_NODE and s.kind == "callback"
+            and s.topic == COMMAND_TOPIC][:1]
+    while path:
         receiver = path[-1]
-        published = [s for s in first if s.kind == "publish" and s.topic == receiver.topic
-                     and s.node != receiver.node and s.start_us <= receiver.start_us]
+        published = [s for s in items if s.kind == "publish" and s.topic == receiver.topic
+                     and s.node != receiver.node and start(s) <= start(receiver)]
         if not published:
             break
-        publish = max(published, key=lambda s: s.start_us)
+        publish = max(published, key=start)
         path.append(publish)
-        inside = [s for s in first if s.node == publish.node and s.kind == "callback"
-                  and s.start_us <= publish.start_us <= s.end_us and s not in path]
+        inside = [s for s in items if s.node == publish.node and s.kind == "callback"
+                  and start(s) <= start(publish) <= end(s) and s not in path]
         if not inside:
             break
-        path.append(max(inside, key=lambda s: s.start_us))
+        path.append(max(inside, key=start))
     return path[::-1]
 
 
@@ -282,35 +293,43 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
     gives them) lost their time; samples before ``skip_steps`` are left out. ``profile``:
     the events' :func:`step_profile` with ``skip_steps``, if the caller has it already.
 
-    A sample is followed along the :func:`critical_path` by its stamp, which every
-    message of its chain carries (:func:`~traction_control.nodes.timeline.stamp_of`).
+    A sample is followed by its stamp, which every message of its chain carries
+    (:func:`~traction_control.nodes.timeline.stamp_of`), along its own chain into the
+    plant's command (traced as :func:`critical_path`, so through the branch that came last
+    for it), or, when its command never came, along the typical step's
+    :func:`critical_path`; each event against the typical step's time of it.
     """
     starts = step_starts(events)
     step_of = {e.stamp_ns: i for i, e in enumerate(_clock_publishes(events))}
-    first: dict[tuple[int, str, str, str], Event] = {}
+    first: dict[int, dict[tuple[str, str, str], Event]] = defaultdict(dict)
     for e in events:
         if e.stamp_ns:
-            first.setdefault((e.stamp_ns, e.node, e.kind, e.topic), e)
-    chain = critical_path(profile if profile is not None else step_profile(events, skip_steps))
-    names = [f"{s.node} {s.kind} {s.topic}" for s in chain]
+            first[e.stamp_ns].setdefault((e.node, e.kind, e.topic), e)
+    profile = profile if profile is not None else step_profile(events, skip_steps)
+    typical = {(s.node, s.kind, s.topic): s.start_us for s in profile if s.occurrence == 0}
+    chain = [(s.node, s.kind, s.topic) for s in critical_path(profile)]
     out = []
     for stamp in missed_stamps_ns:
         k = step_of.get(stamp)
         if k is None or not skip_steps <= k < len(starts) - 1:
             continue
+        own = first.get(stamp, {})
+        path = [(e.node, e.kind, e.topic) for e in _trace_back(
+            list(own.values()), lambda e: e.start_ns, lambda e: e.end_ns)] or chain
         tick_late = max(0.0, (starts[k] - starts[k - 1]) * 1e-3 - period_us)
         deadline_us = (starts[k + 1] - starts[k]) * 1e-3  # the next sample's tick
         worst, lost, behind, reached = "tick", tick_late, 0.0, ""
-        for s, name in zip(chain, names, strict=True):
-            e = first.get((stamp, s.node, s.kind, s.topic))
-            if e is None:
+        for key in path:
+            e = own.get(key)
+            if e is None or key not in typical:
                 continue
             # what came after the deadline did not make the miss: delays count up to it
-            delay = min((e.start_ns - starts[k]) * 1e-3, deadline_us) - s.start_us
+            delay = min((e.start_ns - starts[k]) * 1e-3, deadline_us) - typical[key]
+            name = " ".join(key)
             if delay - behind > lost:
                 worst, lost = name, delay - behind
             behind, reached = max(behind, delay), name
-        if reached != names[-1]:
+        if reached != " ".join(path[-1]):
             worst, lost = f"dropped after {reached or 'the tick'}", float("nan")
         out.append(LateSample(k, float(tick_late), worst, float(lost)))
     return out

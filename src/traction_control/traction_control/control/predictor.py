@@ -49,6 +49,12 @@ class PredictedState:
                 and math.isfinite(self.dt_delay) and math.isfinite(self.dx_delay))
 
 
+def delay_steps(dt_delay: float, integration_step_s: float) -> int:
+    """Integration steps over the delay ``dt_delay`` [s] (rounded to whole steps of
+    ``integration_step_s`` [s]; 0 for no delay)."""
+    return int(round(max(dt_delay, 0.0) / integration_step_s))
+
+
 def current_state_vector(state: VehicleState) -> np.ndarray:
     """[T_m, omega_FL, omega_FR, s_FL, s_FR] of a measured state."""
     return np.array([state.motor_torque_nm, state.omega_fl, state.omega_fr,
@@ -69,7 +75,7 @@ class DelayPredictor:
                  method: str = "ros2") -> None:
         self.model = model
         self.h = integration_step_s
-        self.steps = int(round(max(dt_delay, 0.0) / integration_step_s))
+        self.steps = delay_steps(dt_delay, integration_step_s)
         self.dt_delay = self.steps * integration_step_s
         self._substep = substep_function(model, integration_step_s, method) if self.steps else None
         self._times: list[float] = []
@@ -92,19 +98,30 @@ class DelayPredictor:
         i = bisect.bisect_right(self._times, time_s + 1e-9) - 1
         return self._torques[i] if i >= 0 else default
 
-    def predict(self, state: VehicleState, mu_now: np.ndarray,
-                sigma_ref_now: np.ndarray) -> PredictedState:
+    @property
+    def needs_friction(self) -> bool:
+        """Whether :meth:`predict` uses friction: only with a delay to integrate over. Without
+        one x_in is the estimate itself, and no friction is needed to predict it."""
+        return self.steps > 0
+
+    def predict(self, state: VehicleState, mu_now: np.ndarray | None = None,
+                sigma_ref_now: np.ndarray | None = None) -> PredictedState:
         """x(t + dt_delay) from the estimate ``state`` at t.
 
         Args:
             mu_now: friction under the front wheels now, [left, right] [-].
             sigma_ref_now: reference slip ratio now, [left, right] [-].
+            Both are needed only when :attr:`needs_friction` (ValueError when missing).
         """
+        if self.needs_friction and (mu_now is None or sigma_ref_now is None):
+            raise ValueError("predict: mu_now and sigma_ref_now are needed with a delay of "
+                             f"{self.dt_delay} s")
         x = np.zeros(X.size)
         x[:5] = current_state_vector(state)
         p = np.zeros(P.size)
-        p[[P.mu_fl, P.mu_fr]] = mu_now
-        p[[P.sigma_ref_fl, P.sigma_ref_fr]] = sigma_ref_now
+        if self.needs_friction:
+            p[[P.mu_fl, P.mu_fr]] = mu_now
+            p[[P.sigma_ref_fl, P.sigma_ref_fr]] = sigma_ref_now
         p[[P.fz_fl, P.fz_fr]] = (state.fz_fl, state.fz_fr)
         u = np.zeros(U.size)
         for i in range(self.steps):

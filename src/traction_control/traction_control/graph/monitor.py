@@ -35,10 +35,11 @@ class GraphMonitor:
     Args:
         domain_id: the run's ROS_DOMAIN_ID.
         v2x: the run includes the v2x_bridge (its endpoints are awaited too).
+        delay: the run's predictor integrates over a delay (it subscribes the preview too).
     """
 
-    def __init__(self, domain_id: int, v2x: bool = False) -> None:
-        self.matches = expected_matches(v2x)
+    def __init__(self, domain_id: int, v2x: bool = False, delay: bool = False) -> None:
+        self.matches = expected_matches(v2x, delay)
         self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,

@@ -32,9 +32,11 @@ from traction_control.graph.monitor import GraphMonitor
 from traction_control.graph.processes import GraphError, ProcessGroup, node_command
 from traction_control.graph.topology import STACK_EXECUTABLE, STACK_NODES, V2X_BRIDGE, run_nodes
 from traction_control.nodes import topics
+from traction_control.nodes.context import load_context
 from traction_control.paths import config_file
 from traction_control.sim.loop import RunResult
 from traction_control.sim.scenario import load_scenario
+from traction_control.sim.stack import predicts_over_delay
 
 TIMING_MODES = ("lockstep", "realtime")
 PARAMS_FILE = "traction_control.yaml"
@@ -127,6 +129,16 @@ def run_parameters(spec: GraphSpec, out_dir: Path) -> dict[str, Any]:
     return data
 
 
+def predictor_delay(data: Mapping[str, Any]) -> bool:
+    """Whether the run's state_predictor integrates over a delay (and so subscribes the
+    preview, :data:`~traction_control.graph.topology.DELAY_SUBSCRIPTIONS`), from the run's
+    parameter file ``data`` (:func:`run_parameters`) as the node loads it."""
+    params = {**data["/**"]["ros__parameters"],
+              **data.get("state_predictor", {}).get("ros__parameters", {})}
+    context = load_context(params)
+    return predicts_over_delay(context.configuration, context.vehicle, context.controller)
+
+
 JOIN_VARIABLES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY",
                   *PROFILE_VARIABLES)
 
@@ -197,8 +209,8 @@ class GraphSession:
                 (self.out_dir / stale).unlink(missing_ok=True)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         params = self.out_dir / "params.yaml"
-        params.write_text(yaml.safe_dump(run_parameters(self.spec, self.out_dir),
-                                         sort_keys=False), encoding="utf-8")
+        data = run_parameters(self.spec, self.out_dir)
+        params.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
         env = isolated_environment(self.domain_id, write_profile(self.out_dir))
         base = config_file(PARAMS_FILE)
         names = list(run_nodes(self.spec.v2x))
@@ -213,7 +225,8 @@ class GraphSession:
             bag_recording.start_recorder(self.processes, self.spec, self.out_dir, env,
                                          [base, params])
         self._saved_env = join_environment(env)
-        self.monitor = GraphMonitor(self.domain_id, v2x=self.spec.v2x)
+        self.monitor = GraphMonitor(self.domain_id, v2x=self.spec.v2x,
+                                    delay=predictor_delay(data))
 
     def wait_ready(self) -> None:
         """Wait until every node is ready and connected (see GraphMonitor.wait_ready)."""

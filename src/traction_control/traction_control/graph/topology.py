@@ -50,7 +50,7 @@ class Topic:
 CHAIN_QOS = "reliable, keep last 10 (realtime: best effort, 1)"
 """The control chain's QoS (:func:`traction_control.nodes.qos.control_profile`)."""
 
-GRAPH = (
+GRAPH = (  # with no delay to compensate (the default vehicle's): see DELAY_SUBSCRIPTIONS
     Topic(topics.CLOCK, "rosgraph_msgs/msg/Clock", ("plant_simulator",),
           ("state_estimator", "friction_map_server", "state_predictor", "nmpc_controller"),
           "best effort, depth 1 (lockstep: use_sim_time)", "step"),
@@ -65,7 +65,7 @@ GRAPH = (
     Topic(topics.VEHICLE_STATE, "traction_msgs/msg/VehicleState", ("state_estimator",),
           ("friction_map_server", "state_predictor"), CHAIN_QOS, "step"),
     Topic(topics.FRICTION_PREVIEW, "traction_msgs/msg/FrictionPreview", ("friction_map_server",),
-          ("state_predictor", "nmpc_controller"), CHAIN_QOS, "step"),
+          ("nmpc_controller",), CHAIN_QOS, "step"),
     Topic(topics.PREDICTED_STATE, "traction_msgs/msg/PredictedState", ("state_predictor",),
           ("nmpc_controller",), CHAIN_QOS, "step"),
     Topic(topics.TORQUE_COMMAND, "traction_msgs/msg/TorqueCommand", ("nmpc_controller",),
@@ -81,6 +81,12 @@ GRAPH = (
     Topic(topics.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", NODES, (),
           "reliable, depth 50", "diagnostics"),
 )
+
+DELAY_SUBSCRIPTIONS = ((topics.FRICTION_PREVIEW, "state_predictor"),)
+"""(topic, node): subscriptions only a run whose predictor integrates over a delay has
+(:func:`traction_control.sim.stack.predicts_over_delay`). The predictor needs the friction
+under the wheels now for that; without a delay it predicts from the state alone, beside
+the map server rather than after it."""
 
 
 V2X_TOPICS = (
@@ -99,24 +105,31 @@ def run_nodes(v2x: bool = False) -> tuple[str, ...]:
     return ALL_NODES if v2x else NODES
 
 
-def graph(v2x: bool = False) -> tuple[Topic, ...]:
-    """The topics of a run: :data:`GRAPH`, or with the bridge's (:data:`V2X_TOPICS`)."""
+def graph(v2x: bool = False, delay: bool = False) -> tuple[Topic, ...]:
+    """The topics of a run: :data:`GRAPH`, with the bridge's (:data:`V2X_TOPICS`) for
+    ``v2x``, with :data:`DELAY_SUBSCRIPTIONS` for ``delay`` (the predictor integrates over
+    a delay)."""
+    out = list(GRAPH)
+    for topic, node in DELAY_SUBSCRIPTIONS if delay else ():
+        out = [dataclasses.replace(t, subscribers=(node, *t.subscribers)) if t.name == topic
+               else t for t in out]
     if not v2x:
-        return GRAPH
-    added = {t.name: t for t in V2X_TOPICS}
+        return tuple(out)
+    bridge = {t.name: t for t in V2X_TOPICS}
     out = [dataclasses.replace(t, publishers=ALL_NODES) if t.name == topics.DIAGNOSTICS
-           else added.pop(t.name, t) for t in GRAPH]
-    return tuple(out) + tuple(added.values())
+           else bridge.pop(t.name, t) for t in out]
+    return tuple(out) + tuple(bridge.values())
 
 
-def expected_matches(v2x: bool = False) -> dict[str, dict[str, int]]:
-    """Per node, the matched count each of its endpoints must reach before the run starts.
+def expected_matches(v2x: bool = False, delay: bool = False) -> dict[str, dict[str, int]]:
+    """Per node, the matched count each of its endpoints must reach before the run starts
+    (``v2x`` and ``delay`` as in :func:`graph`).
 
     Keys are the diagnostics keys the nodes report (``pub <topic>``, ``sub <topic>``);
     only the data-flow topics between the nodes of the run are included.
     """
     out: dict[str, dict[str, int]] = {n: {} for n in run_nodes(v2x)}
-    for t in graph(v2x):
+    for t in graph(v2x, delay):
         if t.name in (topics.CLOCK, topics.DIAGNOSTICS) or not (t.publishers and t.subscribers):
             continue
         for node in t.publishers:
@@ -127,9 +140,13 @@ def expected_matches(v2x: bool = False) -> dict[str, dict[str, int]]:
 
 
 def markdown_table(v2x: bool = False) -> str:
-    """The topic table in Markdown (for the README); ``v2x``: with the bridge's topics."""
+    """The topic table in Markdown (for the README); ``v2x``: with the bridge's topics.
+    A subscriber of :data:`DELAY_SUBSCRIPTIONS` is marked ``(with a delay)``."""
     lines = ["| topic | type | publisher | subscribers | QoS | rate |", "|---|---|---|---|---|---|"]
-    for t in graph(v2x):
+    delayed = set(DELAY_SUBSCRIPTIONS)
+    for t in graph(v2x, delay=True):
+        subscribers = [f"{n} (with a delay)" if (t.name, n) in delayed else n
+                       for n in t.subscribers]
         lines.append(f"| `{t.name}` | {t.type} | {', '.join(t.publishers) or '(V2X bridge)'} | "
-                     f"{', '.join(t.subscribers) or '-'} | {t.qos} | {t.rate} |")
+                     f"{', '.join(subscribers) or '-'} | {t.qos} | {t.rate} |")
     return "\n".join(lines)

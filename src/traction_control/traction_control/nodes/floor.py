@@ -56,7 +56,7 @@ JOINED = {  # the inputs each node joins by stamp before it publishes; the other
     "plant_simulator": (topics.TORQUE_COMMAND,),
     "state_estimator": (topics.WHEEL_SPEEDS, topics.IMU, topics.POWERTRAIN_STATE),
     "friction_map_server": (topics.VEHICLE_STATE,),
-    "state_predictor": (topics.VEHICLE_STATE, topics.FRICTION_PREVIEW),
+    "state_predictor": (topics.VEHICLE_STATE,),
     "nmpc_controller": (topics.DRIVER_REQUEST, topics.FRICTION_PREVIEW,
                         topics.PREDICTED_STATE)}
 

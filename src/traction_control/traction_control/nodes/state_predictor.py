@@ -26,9 +26,11 @@ from traction_control.sim.stack import compensated_delay
 class StatePredictor(Node):
     """Predicts x_in at t + dt_delay for every state estimate and its preview.
 
-    Subscribes /vehicle/state, /traction/friction_preview (joined by stamp) and
-    /powertrain/torque_command; publishes /traction/predicted_state, which carries the
-    estimate it was predicted from (the controller's only state input). In lockstep the
+    Subscribes /vehicle/state, /traction/friction_preview (joined by stamp; only with a
+    delay to integrate over, since without one the prediction uses no friction and runs
+    beside the map server) and /powertrain/torque_command; publishes
+    /traction/predicted_state, which carries the estimate it was predicted from (the
+    controller's only state input). In lockstep the
     prediction for step k waits for the command of step k-1 (as in the in-process loop),
     unless step k+1 arrives first or that command came already (:class:`CommandGate`).
     Non-finite inputs and commands whose stamp does not advance are refused and counted.
@@ -46,26 +48,32 @@ class StatePredictor(Node):
                                         compensated_delay(context.configuration, context.vehicle),
                                         settings.horizon.integration_step_s, settings.integrator)
         self.points = settings.horizon.horizon_steps + 1
-        self.matcher = StampMatcher(("state", "preview"))
+        # without a delay there is nothing to integrate, and friction is not used: the
+        # prediction then waits for the state alone, beside the map server, not after it
+        self.inputs = ("state", "preview") if self.predictor.needs_friction else ("state",)
+        self.matcher = StampMatcher(self.inputs)
         self.gate = CommandGate(self.lockstep, self.predict)
         self.sequence = 0
         self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=lambda: {
             "dt_delay_s": repr(self.predictor.dt_delay),
+            "inputs": ",".join(self.inputs),
             "dropped_incomplete_sets": str(self.matcher.dropped)})
         timeout = self.params["input_timeout_s"]
-        self.watch = self.diag.watch = InputWatch(self, {"state": timeout, "preview": timeout,
-                                            "command": timeout})
+        self.watch = self.diag.watch = InputWatch(
+            self, {name: timeout for name in (*self.inputs, "command")})
         control = qos.control_profile(self.lockstep)
         self.publisher = self.diag.endpoint(
             wire.publisher(self, PredictedState, topics.PREDICTED_STATE, control))
         self.diag.subscribe(TorqueCommand, topics.TORQUE_COMMAND, self.on_command, control)
         self.diag.subscribe(VehicleState, topics.VEHICLE_STATE, self.on_state, control)
-        self.diag.subscribe(FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview, control)
+        if "preview" in self.inputs:
+            self.diag.subscribe(FrictionPreview, topics.FRICTION_PREVIEW, self.on_preview,
+                                control)
         self.diag.values.update(ready="true", state="running")
         self.diag.set_status(OK, "ready")
 
     def on_state(self, msg: VehicleState) -> None:
-        """Keep a state estimate until its preview is there."""
+        """Keep a state estimate until its preview is there (if one is needed)."""
         state = convert.vehicle_state(msg)
         if not self.diag.accept(topics.VEHICLE_STATE, state.is_finite(), "state"):
             return
@@ -99,10 +107,11 @@ class StatePredictor(Node):
         self.gate.command(stamp_ns)
 
     def predict(self, inputs: dict[str, Any]) -> None:
-        """Predict and publish for one (state, preview) pair."""
+        """Predict and publish for one input set (the state, and its preview with a delay)."""
         state, state_msg = inputs["state"]
-        preview = inputs["preview"]
-        predicted = self.predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
+        preview = inputs.get("preview")
+        predicted = (self.predictor.predict(state, preview.mu_now, preview.sigma_ref_now)
+                     if preview is not None else self.predictor.predict(state))
         self.sequence += 1
         self.publisher.publish(wire.encoded(convert.predicted_msg(predicted, self.sequence,
                                                                   state_msg)))

@@ -1,7 +1,9 @@
 """The vehicle-side stack in one object: estimator -> preview -> predictor -> NMPC.
 
 The ROS graph runs these same blocks, one per node, in this order; the in-process
-loop calls them directly. Both therefore give the same numbers.
+loop calls them directly. Both therefore give the same numbers. (Without a delay to
+integrate over, the predictor uses no friction, and the graph's predictor runs beside the
+map server instead of after it: the same numbers.)
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numpy as np
 
 from traction_control.control.command import TorqueCommand
 from traction_control.control.nmpc import TractionController
-from traction_control.control.predictor import DelayPredictor, PredictedState
+from traction_control.control.predictor import DelayPredictor, PredictedState, delay_steps
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.settings import ControllerSettings
 from traction_control.estimation.friction_estimator import FrictionEstimate, FrictionEstimator
@@ -27,6 +29,15 @@ from traction_control.params import VehicleParams
 def compensated_delay(configuration: str, vehicle: VehicleParams) -> float:
     """The delay a configuration compensates [s]: the powertrain's for ``preview``, else 0."""
     return vehicle.powertrain.delay_s if configuration == "preview" else 0.0
+
+
+def predicts_over_delay(configuration: str, vehicle: VehicleParams,
+                        settings: ControllerSettings) -> bool:
+    """Whether the predictor integrates over a delay (at least one integration step of
+    ``settings``); only then does it need the friction under the wheels now
+    (:attr:`DelayPredictor.needs_friction`), and so the preview."""
+    return delay_steps(compensated_delay(configuration, vehicle),
+                       settings.horizon.integration_step_s) > 0
 
 
 @dataclasses.dataclass(frozen=True)
