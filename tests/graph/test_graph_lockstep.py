@@ -16,18 +16,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from traction_msgs.msg import VehicleState
 
 from traction_control.analysis.metrics import compute_metrics
 from traction_control.analysis.trace import Trace
 from graph_probe import GraphProbe
+from graph_scenarios import delayed_step_mu
 from traction_control.graph.processes import GraphError
 from traction_control.graph.session import GraphSession, GraphSpec
 from traction_control.graph.topology import NODES
 from traction_control.nodes import convert, qos, topics
 from traction_control.nodes.timing import read_ticks
-from traction_control.paths import scenario_file
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
 
@@ -39,15 +38,6 @@ def _agree(a: float, b: float) -> bool:
     if isinstance(a, float) and math.isnan(a):
         return isinstance(b, float) and math.isnan(b)
     return abs(a - b) <= 0.5 * 10 ** (1 - SIGNIFICANT) * max(abs(a), abs(b), 1e-300)
-
-
-def _delayed_step_mu(directory: Path) -> str:
-    """step-mu with a 40 ms powertrain delay, so the predictor compensates a real delay."""
-    data = yaml.safe_load(scenario_file("step-mu").read_text(encoding="utf-8"))
-    data["powertrain"] = {"delay_s": 0.04}
-    path = directory / "step-mu-delay40.yaml"
-    path.write_text(yaml.safe_dump(data), encoding="utf-8")
-    return str(path)
 
 
 @pytest.mark.parametrize("configuration,scenario_name,composed",
@@ -62,7 +52,7 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name:
     step-mu with a 40 ms delay; brake-on-ice: the plant's brakes and the car's ABS."""
     delayed = scenario_name == "delayed"
     if delayed:
-        scenario_name = _delayed_step_mu(tmp_path)
+        scenario_name = delayed_step_mu(tmp_path)
     scenario = load_scenario(scenario_name)
     spec = GraphSpec(configuration, mode="lockstep", scenario=scenario_name, composed=composed)
     with GraphSession(spec, tmp_path / "graph") as session:

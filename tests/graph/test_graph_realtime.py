@@ -21,6 +21,7 @@ from traction_msgs.msg import (DriverRequest, FrictionPreview, PredictedState, T
                                VehicleState, WheelSpeeds)
 
 from graph_probe import INJECTED, GraphProbe
+from graph_scenarios import delayed_step_mu
 from traction_control.control.command import MODES
 from traction_control.graph.session import GraphSession, GraphSpec
 from traction_control.graph.topology import GRAPH, NODES
@@ -101,7 +102,7 @@ def _garbage(kind: str, stamp, points: int):
 
 
 GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected); the predictor
-    # hears no preview in this run (no delay to integrate over: DELAY_SUBSCRIPTIONS)
+    # also hears the preview with a delay to integrate over (DELAY_SUBSCRIPTIONS)
     "wheels": (topics.WHEEL_SPEEDS, WheelSpeeds, qos.SENSOR, ("state_estimator",)),
     "imu": (topics.IMU, Imu, qos.SENSOR, ("state_estimator",)),
     "driver_nan": (topics.DRIVER_REQUEST, DriverRequest, qos.CONTROL_LATEST, ("nmpc_controller",)),
@@ -130,9 +131,11 @@ def _rejected(diagnostics: list[DiagnosticArray]) -> dict[str, dict[str, int]]:
     return out
 
 
+@pytest.mark.parametrize("delayed", [False, True], ids=["no-delay", "delay40ms"])
 def test_garbage_inputs_are_refused_counted_and_never_raise_torque_above_driver(
-        tmp_path: Path) -> None:
-    spec = GraphSpec("preview", mode="realtime", preset=PRESET)
+        tmp_path: Path, delayed: bool) -> None:
+    spec = GraphSpec("preview", mode="realtime", preset=PRESET,
+                     **({"scenario": delayed_step_mu(tmp_path)} if delayed else {}))
     points = Setup.load(preset=PRESET).controller.horizon.horizon_steps + 1
     with GraphSession(spec, tmp_path) as session:
         probe = GraphProbe(session.domain_id, topics=(topics.TORQUE_COMMAND,
@@ -162,10 +165,14 @@ def test_garbage_inputs_are_refused_counted_and_never_raise_torque_above_driver(
         trace = session.result().trace
     assert sent == 30 * len(GARBAGE)
     for kind, (topic, _, _, nodes) in GARBAGE.items():
+        if delayed and topic == topics.FRICTION_PREVIEW:
+            nodes = ("state_predictor", *nodes)
         for node in nodes:
             assert rejected.get(node, {}).get(topic, 0) >= 1, (
                 f"{node} did not count any rejected message on {topic} ({kind}): {rejected}")
     assert rejected["nmpc_controller"][topics.DRIVER_REQUEST] >= 20
+    # without a delay the predictor does not subscribe the preview at all
+    assert (topics.FRICTION_PREVIEW in rejected["state_predictor"]) == delayed
     assert len(commands) > 60
     torque = np.array([c.torque_mod for c in commands])
     driver = np.array([c.torque_driver for c in commands])
