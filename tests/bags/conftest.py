@@ -26,6 +26,7 @@ with warnings.catch_warnings():  # lark 0.12 (rosidl) imports the deprecated sre
     import rosidl_generator_py  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "tests" / "graph"))  # the graph tests' helpers (graph_scenarios)
 KILLED_CHUNK_BYTES = 16384  # [bytes] the killed recorder's chunks: many complete ones
 KILLED_INFO = ("configuration=preview", "note=killed on purpose")  # traction record --info
 

@@ -17,10 +17,13 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from graph_scenarios import delayed_step_mu
 from traction_control.bags.messages import message_class
+from traction_control.bags.parts import part
 from traction_control.bags.reader import open_bag
+from traction_control.graph.demo import run_configuration
 from traction_control.graph.domains import DomainLease
-from traction_control.graph.session import isolated_environment
+from traction_control.graph.session import GraphSpec, isolated_environment
 from traction_control.nodes import topics
 
 
@@ -50,6 +53,36 @@ def test_inputs_replayed_into_a_fresh_controller_give_the_recorded_commands(
     assert (tmp_path / "compare.png").stat().st_size > 10_000
     assert "torque_mod | 0 | 0 | 0" in (tmp_path / "compare.md").read_text()
     print(f"re-run of the controller on {recorded_run.steps} steps: {rerun_s:.1f} s")
+
+
+def test_the_predictor_replayed_on_its_inputs_gives_the_recorded_predictions(
+        recorded_run, venv_bin: Path, tmp_path: Path) -> None:
+    """Without a delay the predictor's inputs are the estimate and the commands (and
+    /clock): no preview is replayed to it, and every prediction is the recorded one."""
+    assert topics.FRICTION_PREVIEW not in part("predictor").inputs
+    done = _traction(venv_bin, "replay", str(recorded_run.bag), "--inputs-for", "predictor",
+                     "--out", str(tmp_path), "--quiet")
+    assert done.returncode == 0, done.stderr + done.stdout
+    predicted = json.loads((tmp_path / "compare.json").read_text())["topics"][
+        topics.PREDICTED_STATE]
+    assert predicted["steps_compared"] == predicted["identical_steps"] == recorded_run.steps
+
+
+def test_a_delayed_runs_predictor_is_replayed_with_the_recorded_previews(
+        venv_bin: Path, tmp_path: Path) -> None:
+    """With a 40 ms delay the predictor integrates with the friction under the wheels, so
+    its re-run needs the recorded previews too: the re-run finds that in the bag's run
+    information (the scenario), replays them, and gives every recorded prediction."""
+    assert topics.FRICTION_PREVIEW in part("predictor", delay=True).inputs
+    spec = GraphSpec("preview", scenario=delayed_step_mu(tmp_path), record=True)
+    metrics = run_configuration(spec, tmp_path / "run")
+    done = _traction(venv_bin, "replay", str(tmp_path / "run" / "bag"), "--inputs-for",
+                     "predictor", "--out", str(tmp_path / "rerun"), "--quiet")
+    assert done.returncode == 0, done.stderr + done.stdout
+    predicted = json.loads((tmp_path / "rerun" / "compare.json").read_text())["topics"][
+        topics.PREDICTED_STATE]
+    assert predicted["steps_compared"] == predicted["identical_steps"] == metrics["steps"]
+    assert predicted["fields"]["dt_delay"]["max_abs"] == 0.0
 
 
 def test_sensors_and_driver_replayed_into_the_stack_give_every_recorded_output(

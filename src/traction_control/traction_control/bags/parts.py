@@ -1,9 +1,10 @@
 """What a bag records, and the parts of the graph whose inputs can be replayed.
 
-Both are read from the graph's topology (:data:`traction_control.graph.topology.GRAPH`): the
+Both are read from the graph's topology (:func:`traction_control.graph.topology.graph`): the
 recorder records every topic of the graph by default; a part is a set of the stack's nodes,
 its inputs are the topics its nodes subscribe to that none of them publishes (``/clock``
-included), its outputs the topics they publish (``/diagnostics`` left out).
+included; the preview for the predictor only when it integrates over a delay), its outputs
+the topics they publish (``/diagnostics`` left out).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 from traction_control.errors import BagError
-from traction_control.graph.topology import GRAPH, graph
+from traction_control.graph.topology import graph
 from traction_control.nodes import topics
 
 # The vehicle stack: every node but the plant simulator (which is the car).
@@ -51,8 +52,9 @@ class Part:
     subscribers: dict[str, int]
 
 
-def part(name: str) -> Part:
-    """The part called ``name``.
+def part(name: str, delay: bool = False) -> Part:
+    """The part called ``name``; ``delay``: the run's predictor integrates over a delay
+    (:func:`traction_control.graph.topology.graph`).
 
     Raises:
         BagError: no such part (the message lists them).
@@ -61,13 +63,14 @@ def part(name: str) -> Part:
     if nodes is None:
         raise BagError(f"part {name!r}: expected one of {sorted(PARTS)}")
     inside = set(nodes)
-    published = {t.name for t in GRAPH if inside & set(t.publishers)}
+    topology = graph(delay=delay)
+    published = {t.name for t in topology if inside & set(t.publishers)}
     inputs, subscribers = {}, {}
-    for t in GRAPH:
+    for t in topology:
         count = len(inside & set(t.subscribers))
         if count and t.name not in published:
             inputs[t.name] = t.type
             subscribers[t.name] = count
-    outputs = {t.name: t.type for t in GRAPH
+    outputs = {t.name: t.type for t in topology
                if inside & set(t.publishers) and t.name not in NOT_COMPARED}
     return Part(name=name, nodes=nodes, inputs=inputs, outputs=outputs, subscribers=subscribers)

@@ -34,7 +34,8 @@ from traction_control.errors import BagError
 from traction_control.graph.dds import write_profile
 from traction_control.graph.domains import DomainLease
 from traction_control.graph.processes import ProcessGroup, node_command
-from traction_control.graph.session import GraphSpec, isolated_environment, run_parameters
+from traction_control.graph.session import (GraphSpec, isolated_environment, predictor_delay,
+                                            run_parameters)
 from traction_control.nodes import topics
 from traction_control.paths import config_file
 
@@ -162,11 +163,12 @@ def rerun_part(path: Path, part_name: str, out_dir: Path, *, configuration: str 
     Raises:
         BagError: the bag lacks the part's inputs, or the part does not start or connect.
     """
-    p = part(part_name)
+    part(part_name)  # an unknown part is refused before the bag is opened
     out_dir = Path(out_dir)
     with open_bag(path) as bag:
         spec = rerun_spec(bag, configuration=configuration, scenario=scenario,
                           overrides=overrides or {})
+        p = part(part_name, delay=predictor_delay(run_parameters(spec, out_dir / "run")))
         bag.require({t: m for t, m in p.inputs.items() if t not in OPTIONAL_INPUTS},
                     f"re-running the {p.name} ({', '.join(p.nodes)})")
         inputs = [t for t in p.inputs if t in bag.topics]
