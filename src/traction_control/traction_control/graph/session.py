@@ -210,6 +210,7 @@ class GraphSession:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         params = self.out_dir / "params.yaml"
         data = run_parameters(self.spec, self.out_dir)
+        delay = predictor_delay(data)  # a bad scenario or preset fails here, before any node
         params.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
         env = isolated_environment(self.domain_id, write_profile(self.out_dir))
         base = config_file(PARAMS_FILE)
@@ -225,8 +226,7 @@ class GraphSession:
             bag_recording.start_recorder(self.processes, self.spec, self.out_dir, env,
                                          [base, params])
         self._saved_env = join_environment(env)
-        self.monitor = GraphMonitor(self.domain_id, v2x=self.spec.v2x,
-                                    delay=predictor_delay(data))
+        self.monitor = GraphMonitor(self.domain_id, v2x=self.spec.v2x, delay=delay)
 
     def wait_ready(self) -> None:
         """Wait until every node is ready and connected (see GraphMonitor.wait_ready)."""
