@@ -24,7 +24,7 @@ from graph_probe import INJECTED, GraphProbe
 from graph_scenarios import delayed_step_mu
 from traction_control.control.command import MODES
 from traction_control.graph.session import GraphSession, GraphSpec
-from traction_control.graph.topology import GRAPH, NODES
+from traction_control.graph.topology import DELAY_SUBSCRIPTIONS, GRAPH, NODES
 from traction_control.nodes import convert, qos, topics
 from traction_control.sim.experiment import Setup
 
@@ -165,8 +165,8 @@ def test_garbage_inputs_are_refused_counted_and_never_raise_torque_above_driver(
         trace = session.result().trace
     assert sent == 30 * len(GARBAGE)
     for kind, (topic, _, _, nodes) in GARBAGE.items():
-        if delayed and topic == topics.FRICTION_PREVIEW:
-            nodes = ("state_predictor", *nodes)
+        if delayed:
+            nodes = (*(n for t, n in DELAY_SUBSCRIPTIONS if t == topic), *nodes)
         for node in nodes:
             assert rejected.get(node, {}).get(topic, 0) >= 1, (
                 f"{node} did not count any rejected message on {topic} ({kind}): {rejected}")

@@ -33,7 +33,6 @@ CLOCK_TOPIC = "/clock"
 PLANT_NODE = "plant_simulator"
 COMMAND_TOPIC = "/powertrain/torque_command"
 KINDS = ("callback", "publish", "timer")
-_Item = TypeVar("_Item", "Event", "StepEvent")
 NODE_ORDER = ("plant_simulator", "state_estimator", "friction_map_server", "state_predictor",
               "nmpc_controller")
 
@@ -263,6 +262,9 @@ def critical_path(profile: Sequence[StepEvent]) -> list[StepEvent]:
     return path
 
 
+_Item = TypeVar("_Item", "Event", "StepEvent")
+
+
 def _trace_back(items: Sequence[_Item], start: Callable[[_Item], float],
                 end: Callable[[_Item], float]) -> list[_Item]:
     """:func:`critical_path` over ``items`` (events or typical events, one per node, kind
@@ -307,6 +309,7 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
             first[e.stamp_ns].setdefault((e.node, e.kind, e.topic), e)
     profile = profile if profile is not None else step_profile(events, skip_steps)
     typical = {(s.node, s.kind, s.topic): s.start_us for s in profile if s.occurrence == 0}
+    names = {key: " ".join(key) for key in typical}  # built once, not per missed sample
     chain = [(s.node, s.kind, s.topic) for s in critical_path(profile)]
     out = []
     for stamp in missed_stamps_ns:
@@ -325,11 +328,11 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
                 continue
             # what came after the deadline did not make the miss: delays count up to it
             delay = min((e.start_ns - starts[k]) * 1e-3, deadline_us) - typical[key]
-            name = " ".join(key)
+            name = names[key]
             if delay - behind > lost:
                 worst, lost = name, delay - behind
             behind, reached = max(behind, delay), name
-        if reached != " ".join(path[-1]):
+        if reached != names.get(path[-1]):
             worst, lost = f"dropped after {reached or 'the tick'}", float("nan")
         out.append(LateSample(k, float(tick_late), worst, float(lost)))
     return out
