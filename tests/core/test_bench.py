@@ -163,6 +163,19 @@ def test_the_table_shows_the_timer_floor() -> None:
             "max 7.27 ms; 15 later than half a period") in format_table(bench).splitlines()
 
 
+def test_the_table_shows_the_cpu_gaps() -> None:
+    bench = _bench(0.25, 100)
+    per_cpu = {"gaps": 150, "total_ms": 290.0, "max_ms": 22.6, "over_1ms": 80,
+               "over_2.5ms": 30, "over_5ms": 7}
+    bench["cpu_gaps"] = {"duration_s": 60.0, "gap_ms": 0.5, "cpus": {"0": per_cpu, "1": per_cpu},
+                         "host_steal_ms": 140.0, "gaps": 300, "total_ms": 580.4,
+                         "max_ms": 22.6, "over_1ms": 160, "over_2.5ms": 60, "over_5ms": 14}
+    bench["goals"] = check_goals(bench)
+    assert ("a busy loop on each of 2 CPUs for 60 s (the machine taking a CPU away): 300 gaps "
+            "over 0.5 ms, 160 over 1 ms, 60 over 2.5 ms, 14 over 5 ms, max 22.6 ms, 580 ms in "
+            "all (host steal accounted: 140 ms)") in format_table(bench).splitlines()
+
+
 def test_the_table_names_the_machine() -> None:
     bench = _bench(0.1, 0)
     bench["goals"] = check_goals(bench)

@@ -33,6 +33,7 @@ from typing import Any, Callable
 import numpy as np
 from tqdm import tqdm
 
+from traction_control.analysis.cpu_gaps import THRESHOLDS_MS as CPU_GAP_THRESHOLDS_MS
 from traction_control.analysis.machine import describe_machine, machine_line
 from traction_control.analysis.metrics import compute_metrics
 from traction_control.control.nmpc import TractionController
@@ -327,6 +328,16 @@ def format_table(bench: dict[str, Any]) -> str:
                      f"{floor['over_half_period']} later than half a period"
                      + (f" (refused: {'; '.join(floor['refused'])})" if floor.get("refused")
                         else ""))
+    gaps = bench.get("cpu_gaps")
+    if gaps:
+        steal = gaps.get("host_steal_ms")
+        lines.append(f"a busy loop on each of {len(gaps['cpus'])} CPUs for "
+                     f"{gaps['duration_s']:.0f} s (the machine taking a CPU away): "
+                     f"{gaps['gaps']} gaps over {gaps['gap_ms']:g} ms, "
+                     + ", ".join(f"{gaps[f'over_{t:g}ms']} over {t:g} ms"
+                                 for t in CPU_GAP_THRESHOLDS_MS)
+                     + f", max {gaps['max_ms']:.1f} ms, {gaps['total_ms']:.0f} ms in all"
+                     + ("" if steal is None else f" (host steal accounted: {steal:.0f} ms)"))
     if bench.get("cpu_wakeup_latency_system_us") is not None:
         lines.append(f"the system's CPU wake-up latency limit in the other runs: "
                      f"{bench['cpu_wakeup_latency_system_us']} us")

@@ -29,8 +29,9 @@ process, all its threads, and in all, the runs' medians, from /proc in 10 ms tic
 
 ``wakeup`` is what a sleep costs the next message here (:func:`wakeup_cost`);
 ``timer_floor`` how late a bare 200 Hz loop under the same real-time settings wakes up over
-``realtime_s`` (:mod:`traction_control.analysis.timer_floor`): the floor under the realtime
-runs' misses.
+``realtime_s`` (:mod:`traction_control.analysis.timer_floor`), and ``cpu_gaps`` how often
+and how long the machine took a CPU away from a busy loop on each CPU over ``realtime_s``
+(:mod:`traction_control.analysis.cpu_gaps`): the floor under the realtime runs' misses.
 
 Each realtime entry has ``host_steal_ms``: the CPU time the hypervisor took from this
 virtual machine during the run (from /proc/stat), which no setting of the graph avoids;
@@ -56,6 +57,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
+from traction_control.analysis.cpu_gaps import measure_in_children as cpu_gaps
 from traction_control.analysis.host_steal import StealSampler, host_steal_s
 from traction_control.analysis.timer_floor import measure_in_child
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
@@ -136,7 +138,8 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
     out: dict[str, Any] = {"closed_loop": closed_loop,
                            "cpu_wakeup_latency_system_us": system_latency,
                            "wakeup": wakeup_cost(),
-                           "timer_floor": measure_in_child(realtime_s)}
+                           "timer_floor": measure_in_child(realtime_s),
+                           "cpu_gaps": cpu_gaps(realtime_s)}
     for key in ("lockstep_floor", *(k for k, mode, *_ in RUNS if mode == "lockstep")):
         for field in LOCKSTEP_FIELDS:
             closed_loop[f"{key}_{field}"] = runs[key].get(field)
