@@ -5,11 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from traction_control.analysis.timeline import (critical_path, format_late, late_samples,
                                                 node_shares, read_node_file, read_timeline,
-                                                step_length_us, step_profile, write_report)
+                                                step_length_us, step_profile, still_us,
+                                                write_report)
 from traction_control.cli import main
 from traction_control.errors import TimelineError
 
@@ -179,10 +181,21 @@ def test_a_missed_sample_is_put_down_to_where_its_chain_fell_behind(tmp_path: Pa
         (25, "dropped after state_estimator publish /vehicle/state", None),
         (30, "tick", 0)]  # sample 3 is before skip_steps; 30 was on time all along
     assert round(late[1].tick_late_us) == 400 and late[0].tick_late_us == 0.0
-    text = format_late(late, 6)
+    # no node ran from the tick's end to the estimator's late callback: 640 us in sample 10,
+    # against 80 us (the hop into the plant's command callback) in a typical step; in 25
+    # from the estimator's callback to the next tick's timer, in 30 step 29's late events
+    # fill the hops but the last
+    assert [round(s.still_us) for s in late] == [640, 80, 40, 820, 50]
+    still = still_us(events, skip_steps=5)
+    assert still.shape == (34,) and np.median(still) == 80.0
+    text = format_late(late, 6, float(np.median(still)))
     assert text.startswith("Missed deadlines: 6; 5 after the first steps")
-    assert "| tick | 2 | 200 | 400 |" in text
-    assert "| dropped after state_estimator publish /vehicle/state | 1 | - | - |" in text
+    assert "| tick | 2 | 200 | 400 | 65 |" in text
+    assert "| dropped after state_estimator publish /vehicle/state | 1 | - | - | 820 |" in text
+    assert text.rstrip().endswith(
+        "In 0 of the 5 no node ran any callback or publish for more than 1000 us at a stretch "
+        "while the sample's chain was under way (the machine not running the graph, or DDS "
+        "not delivering); in the median step the longest such stretch is 80 us.")
     with pytest.raises(TimelineError, match="no plant_simulator callback on /powertrain"):
         critical_path([s for s in step_profile(events, 5) if s.node != "plant_simulator"])
 

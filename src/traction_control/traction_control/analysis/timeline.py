@@ -12,6 +12,9 @@ the command of step k, which publishes step k+1's sample, belongs to step k.
 medians over the steps of its start and end after the step's start and of its wall and CPU
 time; :func:`node_shares` the medians of each node's per-step sums. A wall time above the
 CPU time is time the thread waited for a CPU (or, for a publish, inside a blocking call).
+:func:`late_samples` says where each missed sample of a realtime run lost its time, and
+:func:`still_us` how long the whole graph stood still (no node in any callback or publish)
+while a step was under way.
 """
 
 from __future__ import annotations
@@ -245,6 +248,11 @@ class LateSample:
     tick_late_us: float
     culprit: str
     lost_us: float
+    still_us: float = math.nan
+
+
+STILL_LONG_US = 1000.0
+"""A stretch of the graph standing still this long is counted in :func:`format_late` [us]."""
 
 
 def critical_path(profile: Sequence[StepEvent]) -> list[StepEvent]:
@@ -303,10 +311,7 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
     """
     starts = step_starts(events)
     step_of = {e.stamp_ns: i for i, e in enumerate(_clock_publishes(events))}
-    first: dict[int, dict[tuple[str, str, str], Event]] = defaultdict(dict)
-    for e in events:
-        if e.stamp_ns:
-            first[e.stamp_ns].setdefault((e.node, e.kind, e.topic), e)
+    first, busy = _first_by_stamp(events), _busy(events)
     profile = profile if profile is not None else step_profile(events, skip_steps)
     typical = {(s.node, s.kind, s.topic): s.start_us for s in profile if s.occurrence == 0}
     names = {key: " ".join(key) for key in typical}  # built once, not per missed sample
@@ -334,22 +339,96 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
             behind, reached = max(behind, delay), name
         if reached != names.get(path[-1]):
             worst, lost = f"dropped after {reached or 'the tick'}", float("nan")
-        out.append(LateSample(k, float(tick_late), worst, float(lost)))
+        out.append(LateSample(k, float(tick_late), worst, float(lost),
+                              _step_still_us(busy, starts, k, own)))
     return out
 
 
-def format_late(late: Sequence[LateSample], missed_total: int) -> str:
-    """Markdown: where the missed samples lost their time, by culprit."""
-    groups: dict[str, list[float]] = defaultdict(list)
+Busy = tuple[np.ndarray, np.ndarray]
+
+
+def _busy(events: Sequence[Event]) -> Busy:
+    """The stretches in which some node ran a callback or publish: the union of the
+    events' intervals, as sorted, disjoint (starts, ends) [ns]."""
+    starts: list[int] = []
+    ends: list[int] = []
+    for start, end in sorted((e.start_ns, e.end_ns) for e in events):
+        if starts and start <= ends[-1]:
+            ends[-1] = max(ends[-1], end)
+        else:
+            starts.append(start)
+            ends.append(end)
+    return np.array(starts, dtype=np.int64), np.array(ends, dtype=np.int64)
+
+
+def _longest_still_ns(busy: Busy, a: int, b: int) -> int:
+    """The longest stretch of [a, b] [ns] outside ``busy``."""
+    starts, ends = busy
+    i, j = np.searchsorted(ends, a, side="right"), np.searchsorted(starts, b, side="left")
+    cursor, longest = a, 0
+    for start, end in zip(starts[i:j].tolist(), ends[i:j].tolist(), strict=True):
+        longest = max(longest, start - cursor)
+        cursor = max(cursor, end)
+    return max(longest, b - cursor, 0)
+
+
+def _step_still_us(busy: Busy, starts: np.ndarray, k: int,
+                   own: dict[tuple[str, str, str], Event]) -> float:
+    """:func:`_longest_still_ns` of step k from its tick to its command's arrival in the
+    plant (``own``: the step's events by node, kind and topic) or the next tick [us]."""
+    end = int(starts[k + 1])
+    command = own.get((PLANT_NODE, "callback", COMMAND_TOPIC))
+    if command is not None:
+        end = min(end, command.start_ns)
+    return _longest_still_ns(busy, int(starts[k]), end) * 1e-3
+
+
+def _first_by_stamp(events: Sequence[Event]) -> dict[int, dict[tuple[str, str, str], Event]]:
+    """Per message stamp, the first event of each node, kind and topic that carried it."""
+    first: dict[int, dict[tuple[str, str, str], Event]] = defaultdict(dict)
+    for e in events:
+        if e.stamp_ns:
+            first[e.stamp_ns].setdefault((e.node, e.kind, e.topic), e)
+    return first
+
+
+def still_us(events: Sequence[Event], skip_steps: int = 20) -> np.ndarray:
+    """Per step from ``skip_steps`` on (the last left out): the longest stretch from its
+    tick to its command's arrival in the plant (or the next tick, if sooner) in which no
+    node ran any callback or publish [us]. In a step that goes well these are the hops'
+    deliveries; a long one is time the whole graph stood still while the step waited: the
+    machine not running it, or DDS not delivering."""
+    starts = step_starts(events)
+    clocks = _clock_publishes(events)
+    first, busy = _first_by_stamp(events), _busy(events)
+    return np.array([_step_still_us(busy, starts, k, first.get(clocks[k].stamp_ns, {}))
+                     for k in range(skip_steps, len(starts) - 1)])
+
+
+def format_late(late: Sequence[LateSample], missed_total: int,
+                typical_still_us: float | None = None) -> str:
+    """Markdown: where the missed samples lost their time, by culprit, with the longest
+    stretch in which the whole graph stood still (``typical_still_us``: the same in the
+    median step, for comparison)."""
+    groups: dict[str, list[LateSample]] = defaultdict(list)
     for sample in late:
-        groups[sample.culprit].append(sample.lost_us)
+        groups[sample.culprit].append(sample)
     lines = [f"Missed deadlines: {missed_total}; {len(late)} after the first steps, by where "
              "their chain fell furthest behind the typical step:", "",
-             "| where | samples | lost there, median us | max us |", "|---|---|---|---|"]
-    for name, lost in sorted(groups.items(), key=lambda g: -len(g[1])):
-        known = [v for v in lost if not math.isnan(v)]
+             "| where | samples | lost there, median us | max us | no node running, longest "
+             "stretch, median us |", "|---|---|---|---|---|"]
+    for name, samples in sorted(groups.items(), key=lambda g: -len(g[1])):
+        known = [s.lost_us for s in samples if not math.isnan(s.lost_us)]
         median, top = (f"{np.median(known):.0f}", f"{max(known):.0f}") if known else ("-", "-")
-        lines.append(f"| {name} | {len(lost)} | {median} | {top} |")
+        still = [s.still_us for s in samples if not math.isnan(s.still_us)]
+        lines.append(f"| {name} | {len(samples)} | {median} | {top} | "
+                     f"{f'{np.median(still):.0f}' if still else '-'} |")
+    long_still = sum(1 for s in late if s.still_us > STILL_LONG_US)
+    lines += ["", f"In {long_still} of the {len(late)} no node ran any callback or publish for "
+              f"more than {STILL_LONG_US:.0f} us at a stretch while the sample's chain was "
+              "under way (the machine not running the graph, or DDS not delivering)"
+              + ("." if typical_still_us is None else
+                 f"; in the median step the longest such stretch is {typical_still_us:.0f} us.")]
     return "\n".join(lines) + "\n"
 
 
@@ -439,7 +518,7 @@ def write_report(path: Path, out_dir: Path | None = None, skip_steps: int = 20,
     missed = _missed_samples(path)
     if missed is not None:
         text += "\n" + format_late(late_samples(events, missed, step_us, skip_steps, profile),
-                                   len(missed))
+                                   len(missed), float(np.median(still_us(events, skip_steps))))
     out = out_dir or path
     out.mkdir(parents=True, exist_ok=True)
     (out / "timeline.md").write_text(text, encoding="utf-8")
