@@ -163,6 +163,19 @@ def test_the_table_shows_the_timer_floor() -> None:
             "max 7.27 ms; 15 later than half a period") in format_table(bench).splitlines()
 
 
+def test_the_table_shows_the_timer_floor_as_the_machine_comes() -> None:
+    bench = _bench(0.25, 100)
+    bench["timer_floor_plain"] = {"period_ms": 5.0, "duration_s": 60.0, "wakeups": 12000,
+                                  "late_ms": {"median": 0.111, "p99": 0.266, "max": 18.07},
+                                  "over_1ms": 44, "over_half_period": 28,
+                                  "sched_fifo_priority": None, "cpu_wakeup_latency_us": None,
+                                  "refused": []}
+    bench["goals"] = check_goals(bench)
+    assert ("a bare 200 Hz loop at normal priority (the floor under the goal's realtime run): "
+            "12000 wake-ups in 60 s, late median 0.111 ms, p99 0.266 ms, max 18.07 ms; 28 "
+            "later than half a period") in format_table(bench).splitlines()
+
+
 def test_the_table_shows_the_cpu_gaps() -> None:
     bench = _bench(0.25, 100)
     per_cpu = {"gaps": 150, "total_ms": 290.0, "max_ms": 22.6, "over_1ms": 80,

@@ -314,20 +314,22 @@ def format_table(bench: dict[str, Any]) -> str:
                      f"{wake['sleep_us']:.1f} us, sleeping with a {LOW_LATENCY_US} us wake-up "
                      "limit " + (f"{low_us:.1f} us" if low_us is not None
                                  else f"not measured ({wake.get('refused')})"))
-    floor = bench.get("timer_floor")
-    if floor:
+    for key, what in (("timer_floor", "the floor under the realtime graph"),
+                      ("timer_floor_plain", "the floor under the goal's realtime run")):
+        floor = bench.get(key)
+        if not floor:
+            continue
         settings = (f"at SCHED_FIFO {floor['sched_fifo_priority']}"
                     if floor.get("sched_fifo_priority") else "at normal priority")
         if floor.get("cpu_wakeup_latency_us") is not None:
             settings += f" with a {floor['cpu_wakeup_latency_us']} us wake-up limit"
         late = floor["late_ms"]
-        lines.append(f"a bare {1e3 / floor['period_ms']:.0f} Hz loop {settings} (the floor under "
-                     f"the realtime graph): {floor['wakeups']} wake-ups in "
-                     f"{floor['duration_s']:.0f} s, late median {late['median']:.3f} ms, p99 "
-                     f"{late['p99']:.3f} ms, max {late['max']:.2f} ms; "
-                     f"{floor['over_half_period']} later than half a period"
-                     + (f" (refused: {'; '.join(floor['refused'])})" if floor.get("refused")
-                        else ""))
+        lines.append(f"a bare {1e3 / floor['period_ms']:.0f} Hz loop {settings} ({what}): "
+                     f"{floor['wakeups']} wake-ups in {floor['duration_s']:.0f} s, late median "
+                     f"{late['median']:.3f} ms, p99 {late['p99']:.3f} ms, max "
+                     f"{late['max']:.2f} ms; {floor['over_half_period']} later than half a "
+                     "period" + (f" (refused: {'; '.join(floor['refused'])})"
+                                 if floor.get("refused") else ""))
     gaps = bench.get("cpu_gaps")
     if gaps:
         steal = gaps.get("host_steal_ms")

@@ -29,7 +29,9 @@ process, all its threads, and in all, the runs' medians, from /proc in 10 ms tic
 
 ``wakeup`` is what a sleep costs the next message here (:func:`wakeup_cost`);
 ``timer_floor`` how late a bare 200 Hz loop under the same real-time settings wakes up over
-``realtime_s`` (:mod:`traction_control.analysis.timer_floor`), and ``cpu_gaps`` how often
+``realtime_s`` (:mod:`traction_control.analysis.timer_floor`), ``timer_floor_plain`` the
+same loop as the machine comes (normal priority, no limit: the goal's conditions), and
+``cpu_gaps`` how often
 and how long the machine took a CPU away from a busy loop on each CPU over ``realtime_s``
 (:mod:`traction_control.analysis.cpu_gaps`): the floor under the realtime runs' misses.
 
@@ -139,6 +141,8 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
                            "cpu_wakeup_latency_system_us": system_latency,
                            "wakeup": wakeup_cost(),
                            "timer_floor": measure_in_child(realtime_s),
+                           "timer_floor_plain": measure_in_child(realtime_s, priority=0,
+                                                                 latency_us=None),
                            "cpu_gaps": cpu_gaps(realtime_s)}
     for key in ("lockstep_floor", *(k for k, mode, *_ in RUNS if mode == "lockstep")):
         for field in LOCKSTEP_FIELDS:
