@@ -40,6 +40,15 @@ def test_goals_say_met_or_by_how_much_they_are_missed() -> None:
     assert goals["closed_loop.inprocess_realtime_factor"]["note"] == "met"
     assert goals["closed_loop.lockstep_realtime_factor"]["note"] == "missed: 4.00x short"
     assert goals["realtime.deadline_misses"]["note"] == "missed by 12"
+    bench = _bench(1.5, 12)
+    bench["timer_floor_plain"] = {"over_half_period": 28, "duration_s": 60.0}
+    bench["cpu_gaps"] = {"over_2.5ms": 67, "duration_s": 60.0}
+    goals = {g["goal"]: g for g in check_goals(bench)}
+    assert goals["realtime.deadline_misses"]["note"] == (
+        "missed by 12 (the machine alone: a bare loop at the same rate woke later than half a "
+        "period 28 times in 60 s; a busy loop lost its CPU for more than 2.5 ms 67 times in "
+        "60 s)")
+    assert goals["simulation.speedup_median"]["note"] == "missed: 12.50x short"
     fast = [g for g in check_goals(_bench(0.1, 0)) if g["goal"].startswith("simulation.fast")]
     assert len(fast) == 2 and all(g["met"] and g["note"] == "met" for g in fast)
 

@@ -174,9 +174,27 @@ def check_goals(bench: dict[str, Any]) -> list[dict[str, Any]]:
             note = f"missed: {value / target:.2f}x the target" if target else f"missed by {value}"
         else:
             note = f"missed: {target / value:.2f}x short" if value else "missed"
+        if not met:
+            note += _floor_under(bench, key)
         out.append({"goal": key, "target": f"{op} {target}", "measured": value, "met": met,
                     "note": note})
     return out
+
+
+def _floor_under(bench: dict[str, Any], goal: str) -> str:
+    """For the realtime goal: what the machine alone did in the same conditions, as
+    ' (...)', from the bare loop as the machine comes and the CPU gaps; else ''."""
+    if goal != "realtime.deadline_misses":
+        return ""
+    parts = []
+    floor, gaps = bench.get("timer_floor_plain"), bench.get("cpu_gaps")
+    if floor:
+        parts.append(f"a bare loop at the same rate woke later than half a period "
+                     f"{floor['over_half_period']} times in {floor['duration_s']:.0f} s")
+    if gaps:
+        parts.append(f"a busy loop lost its CPU for more than 2.5 ms {gaps['over_2.5ms']} "
+                     f"times in {gaps['duration_s']:.0f} s")
+    return f" (the machine alone: {'; '.join(parts)})" if parts else ""
 
 
 def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "preview",
