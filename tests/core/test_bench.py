@@ -69,7 +69,8 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
     bench["realtime_low_latency"] = dict(bench["realtime"], deadline_misses=7,
                                          host_steal_ms=40.0, peak_slip_fr=0.0516,
                                          misses_near_host_steal=3,
-                                         on_time_near_host_steal_share=0.024)
+                                         on_time_near_host_steal_share=0.024,
+                                         misses_answered_within_period=2, misses_unanswered=1)
     bench["realtime_composed_low_latency"] = {"refused": "refused: no permission"}
     bench["cpu_wakeup_latency_system_us"] = 2000000000
     bench["wakeup"] = {"pause_ms": 1.0, "samples": 2000, "busy_us": 5.0, "sleep_us": 84.0,
@@ -89,7 +90,8 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
     assert any(line.startswith(f"realtime graph, simulation preset {low} (200 Hz)")
                and line.endswith("deadline misses 7 of 12000 in 60 s, peak slip 0.052 "
                                  "(host steal 40 ms); 3 of the misses with host steal within "
-                                 "20 ms (on-time ticks: 2.4 %)")
+                                 "20 ms (on-time ticks: 2.4 %); of the misses 2 answered within "
+                                 "a period of their sample, 1 never")
                for line in table)
     assert (f"realtime graph, simulation preset, composed, {low}: not measured "
             "(refused: no permission)") in table

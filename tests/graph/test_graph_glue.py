@@ -283,6 +283,22 @@ def test_timing_stats_percentiles_and_deadlines(tmp_path: Path) -> None:
     assert [float(r["latency_ms"]) for r in rows[:3]] == pytest.approx([1.0, 2.0, 3.0])
 
 
+def test_timing_stats_split_the_misses_by_whether_and_when_their_command_came() -> None:
+    """Five samples 5 ms apart: 0 and 4 on time; 1 missed with its command 4 ms after it
+    (the next tick came early, after a late one); 2 missed with it 7 ms after; 3 never
+    answered."""
+    stats = TimingStats(0.005)
+    for k, latency_s in enumerate((0.002, 0.004, 0.007, None, 0.001)):
+        stats.published(k, 10.0 + 0.005 * k)
+        if latency_s is not None:
+            stats.command(k, 10.0 + 0.005 * k + latency_s)
+        stats.applied(k, on_time=k in (0, 4))
+    summary = stats.summary()
+    assert summary["deadline_misses"] == 3
+    assert summary["misses_answered_within_period"] == 1 and summary["misses_unanswered"] == 1
+    assert "misses_unanswered" not in stats.summary(recent=True)  # the run's, not a window's
+
+
 def test_sorted_percentile_equals_numpys_default() -> None:
     rng = np.random.default_rng(7)
     for n in (1, 2, 3, 10, 999, 1000):

@@ -244,6 +244,14 @@ def _steal_at_misses(rt: dict[str, Any]) -> str:
             f"(on-time ticks: {100 * share:.1f} %)")
 
 
+def _miss_split(rt: dict[str, Any]) -> str:
+    """'; of the misses 9 answered within a period of their sample, 4 never' or ''."""
+    within, never = rt.get("misses_answered_within_period"), rt.get("misses_unanswered")
+    if within is None or never is None or not rt.get("deadline_misses"):
+        return ""
+    return f"; of the misses {within} answered within a period of their sample, {never} never"
+
+
 def _cpu_per_step(cpu_ms: dict[str, float] | None, busy: float | None) -> str:
     """'; CPU per step 4.62 ms (plant_simulator 1.10, ...), 1.68 CPUs busy' or ''."""
     if not cpu_ms or busy is None:
@@ -323,7 +331,7 @@ def format_table(bench: dict[str, Any]) -> str:
                             else f", peak slip {rt['peak_slip_fr']:.3f}")
                          + ("" if rt.get("host_steal_ms") is None
                             else f" (host steal {rt['host_steal_ms']:.0f} ms)")
-                         + _steal_at_misses(rt))
+                         + _steal_at_misses(rt) + _miss_split(rt))
     wake = bench.get("wakeup")
     if wake:
         low_us = wake.get("sleep_low_latency_us")

@@ -262,6 +262,8 @@ def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:
             "jitter_ms_std": run.get("jitter_ms_std"),
             "deadline_misses": run.get("deadline_misses"),
             "deadline_ticks": run.get("deadline_ticks"),
+            "misses_answered_within_period": run.get("misses_answered_within_period"),
+            "misses_unanswered": run.get("misses_unanswered"),
             "misses_near_host_steal": run.get("misses_near_host_steal"),
             "on_time_near_host_steal_share": run.get("on_time_near_host_steal_share"),
             "duration_s": run.get("wall_time_s"),

@@ -4,7 +4,9 @@
   computed for it [ms];
 * jitter: deviation of the plant's tick intervals from T_s [ms];
 * deadline misses: ticks at which the command for the previous sample had not arrived, so
-  the plant held an older command (or the driver's torque).
+  the plant held an older command (or the driver's torque); of them, those whose command
+  still came within T_s of its sample going out (the time was lost to a late tick: the
+  plant's own, or the next one came early after it) and those whose command never came.
 
 In lockstep there are no ticks: the latency is each step's chain (its sample out, its
 command in), and a sample closed without its command is one whose wait ran out.
@@ -42,6 +44,7 @@ class TimingStats:
         self._last_tick: float | None = None
         self.on_time = 0
         self.misses = 0
+        self.missed: list[int] = []  # the stamps of the missed samples [ns]
         self.closed: list[tuple[int | None, bool]] = []  # (sample ns, on time), in order
 
     def published(self, stamp_ns: int, now: float | None = None) -> None:
@@ -68,6 +71,8 @@ class TimingStats:
             self.on_time += 1
         else:
             self.misses += 1
+            if sample_ns is not None:
+                self.missed.append(sample_ns)
 
     def first_published_s(self) -> float:
         """When the first sample went out (monotonic [s]; NaN before any): the origin of
@@ -79,7 +84,10 @@ class TimingStats:
         :data:`RECENT_SAMPLES` latencies and tick intervals (the counts stay the run's).
         ``recent`` costs the same at any point of a run; the whole run's grows with it
         (1.2 ms after 12 000 samples in a loop here), too slow for a node's periodic status
-        on the thread that publishes the samples."""
+        on the thread that publishes the samples. The whole run's also splits the misses:
+        ``misses_answered_within_period`` (the command came, but within T_s of its sample:
+        the period was cut short by a late tick) and ``misses_unanswered`` (no command came
+        at all: dropped, or overtaken by a newer sample)."""
         latencies = self.latency_by_stamp.values()
         intervals_s = self.intervals_s
         if recent:  # the newest, in any order: the percentiles sort them
@@ -94,7 +102,16 @@ class TimingStats:
                 "jitter_ms_std": float(np.std(intervals)) if intervals.size else math.nan,
                 "jitter_ms_p99": sorted_percentile(dev, 99), "deadline_misses": self.misses,
                 "deadline_ticks": self.on_time + self.misses,
-                "commands_timed": len(self.latency_by_stamp)}
+                "commands_timed": len(self.latency_by_stamp),
+                **({} if recent else self.missed_split())}
+
+    def missed_split(self) -> dict[str, int]:
+        """The misses whose command came within T_s of its sample, and those whose never
+        came (see :meth:`summary`)."""
+        latencies = [self.latency_by_stamp.get(ns) for ns in self.missed]
+        return {"misses_answered_within_period": sum(
+                    1 for lat in latencies if lat is not None and lat <= self.step_s),
+                "misses_unanswered": sum(1 for lat in latencies if lat is None)}
 
     def write_csv(self, path: Path) -> None:
         """One row per sample, in order: when it went out (its tick, from the first sample's
