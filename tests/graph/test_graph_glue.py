@@ -26,6 +26,7 @@ from traction_control.friction.preview import PreviewSampler
 from traction_control.analysis.host_steal import StealSampler
 from traction_control.graph import bench as graph_bench
 from traction_control.graph.bench import steal_at_misses, wakeup_cost
+from traction_control.graph.demo import TIMING_KEYS
 from traction_control.graph.session import GraphSpec
 from traction_control.graph.topology import (ALL_NODES, GRAPH, NODES, TOOLS, expected_matches,
                                              markdown_table)
@@ -297,6 +298,23 @@ def test_timing_stats_split_the_misses_by_whether_and_when_their_command_came() 
     assert summary["deadline_misses"] == 3
     assert summary["misses_answered_within_period"] == 1 and summary["misses_unanswered"] == 1
     assert "misses_unanswered" not in stats.summary(recent=True)  # the run's, not a window's
+
+
+def test_the_bench_gets_the_realtime_figures_the_plant_writes() -> None:
+    """The plant's run summary, as the run hands it on (TIMING_KEYS), to the bench's
+    realtime entry: the miss split included."""
+    stats = TimingStats(0.005)
+    for k in range(3):
+        stats.published(k, 1.0 + 0.005 * k)
+        stats.command(k, 1.0 + 0.005 * k + 0.004)
+        stats.tick(1.0 + 0.005 * k)
+        stats.applied(k, on_time=k != 1)
+    summary = stats.summary()
+    run = {key: summary[key] for key in TIMING_KEYS if key in summary}
+    entry = graph_bench._realtime(run, "simulation")
+    assert entry["deadline_misses"] == 1 and entry["deadline_ticks"] == 3
+    assert entry["misses_answered_within_period"] == 1 and entry["misses_unanswered"] == 0
+    assert entry["latency_ms"]["median"] == pytest.approx(4.0)
 
 
 def test_sorted_percentile_equals_numpys_default() -> None:

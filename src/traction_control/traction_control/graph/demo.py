@@ -34,7 +34,8 @@ AfterRun = Callable[[GraphSession], dict[str, Any]]
 DEMO_CONFIGURATIONS = ("passive", "nmpc", "preview")
 TIMING_KEYS = ("realtime_factor", "wall_time_s", "latency_ms_p50", "latency_ms_p99",
                "latency_ms_max", "jitter_ms_std", "jitter_ms_p99", "deadline_misses",
-               "deadline_ticks", "steps_driver_torque", "command_timeouts")
+               "deadline_ticks", "misses_answered_within_period", "misses_unanswered",
+               "steps_driver_torque", "command_timeouts")
 
 
 class _TerminateAsInterrupt:
