@@ -297,11 +297,12 @@ def _trace_back(items: Sequence[_Item], start: Callable[[_Item], float],
 
 
 def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], period_us: float,
-                 skip_steps: int = 20, profile: Sequence[StepEvent] | None = None
-                 ) -> list[LateSample]:
+                 skip_steps: int = 20, profile: Sequence[StepEvent] | None = None,
+                 still: np.ndarray | None = None) -> list[LateSample]:
     """Where the chains of the missed samples (their stamps, as the plant's ``timing.csv``
-    gives them) lost their time; samples before ``skip_steps`` are left out. ``profile``:
-    the events' :func:`step_profile` with ``skip_steps``, if the caller has it already.
+    gives them) lost their time; samples before ``skip_steps`` are left out. ``profile``
+    and ``still``: the events' :func:`step_profile` and :func:`still_us` with
+    ``skip_steps``, if the caller has them already.
 
     A sample is followed by its stamp, which every message of its chain carries
     (:func:`~traction_control.nodes.timeline.stamp_of`), along its own chain into the
@@ -311,8 +312,9 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
     """
     starts = step_starts(events)
     step_of = {e.stamp_ns: i for i, e in enumerate(_clock_publishes(events))}
-    first, busy = _first_by_stamp(events), _busy(events)
+    first = _first_by_stamp(events)
     profile = profile if profile is not None else step_profile(events, skip_steps)
+    still = still if still is not None else still_us(events, skip_steps)
     typical = {(s.node, s.kind, s.topic): s.start_us for s in profile if s.occurrence == 0}
     names = {key: " ".join(key) for key in typical}  # built once, not per missed sample
     chain = [(s.node, s.kind, s.topic) for s in critical_path(profile)]
@@ -340,7 +342,7 @@ def late_samples(events: Sequence[Event], missed_stamps_ns: Sequence[int], perio
         if reached != names.get(path[-1]):
             worst, lost = f"dropped after {reached or 'the tick'}", float("nan")
         out.append(LateSample(k, float(tick_late), worst, float(lost),
-                              _step_still_us(busy, starts, k, own)))
+                              float(still[k - skip_steps])))
     return out
 
 
@@ -372,17 +374,6 @@ def _longest_still_ns(busy: Busy, a: int, b: int) -> int:
     return max(longest, b - cursor, 0)
 
 
-def _step_still_us(busy: Busy, starts: np.ndarray, k: int,
-                   own: dict[tuple[str, str, str], Event]) -> float:
-    """:func:`_longest_still_ns` of step k from its tick to its command's arrival in the
-    plant (``own``: the step's events by node, kind and topic) or the next tick [us]."""
-    end = int(starts[k + 1])
-    command = own.get((PLANT_NODE, "callback", COMMAND_TOPIC))
-    if command is not None:
-        end = min(end, command.start_ns)
-    return _longest_still_ns(busy, int(starts[k]), end) * 1e-3
-
-
 def _first_by_stamp(events: Sequence[Event]) -> dict[int, dict[tuple[str, str, str], Event]]:
     """Per message stamp, the first event of each node, kind and topic that carried it."""
     first: dict[int, dict[tuple[str, str, str], Event]] = defaultdict(dict)
@@ -398,11 +389,16 @@ def still_us(events: Sequence[Event], skip_steps: int = 20) -> np.ndarray:
     node ran any callback or publish [us]. In a step that goes well these are the hops'
     deliveries; a long one is time the whole graph stood still while the step waited: the
     machine not running it, or DDS not delivering."""
-    starts = step_starts(events)
     clocks = _clock_publishes(events)
     first, busy = _first_by_stamp(events), _busy(events)
-    return np.array([_step_still_us(busy, starts, k, first.get(clocks[k].stamp_ns, {}))
-                     for k in range(skip_steps, len(starts) - 1)])
+    out = []
+    for k in range(skip_steps, len(clocks) - 1):
+        end = clocks[k + 1].start_ns
+        command = first.get(clocks[k].stamp_ns, {}).get((PLANT_NODE, "callback", COMMAND_TOPIC))
+        if command is not None:
+            end = min(end, command.start_ns)
+        out.append(_longest_still_ns(busy, clocks[k].start_ns, end) * 1e-3)
+    return np.array(out)
 
 
 def format_late(late: Sequence[LateSample], missed_total: int,
@@ -517,8 +513,9 @@ def write_report(path: Path, out_dir: Path | None = None, skip_steps: int = 20,
     text = format_profile(profile, node_shares(events, skip_steps), step_us)
     missed = _missed_samples(path)
     if missed is not None:
-        text += "\n" + format_late(late_samples(events, missed, step_us, skip_steps, profile),
-                                   len(missed), float(np.median(still_us(events, skip_steps))))
+        still = still_us(events, skip_steps)
+        text += "\n" + format_late(late_samples(events, missed, step_us, skip_steps, profile,
+                                                 still), len(missed), float(np.median(still)))
     out = out_dir or path
     out.mkdir(parents=True, exist_ok=True)
     (out / "timeline.md").write_text(text, encoding="utf-8")

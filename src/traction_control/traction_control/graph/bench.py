@@ -31,9 +31,9 @@ process, all its threads, and in all, the runs' medians, from /proc in 10 ms tic
 ``timer_floor`` how late a bare 200 Hz loop under the same real-time settings wakes up over
 ``realtime_s`` (:mod:`traction_control.analysis.timer_floor`), ``timer_floor_plain`` the
 same loop as the machine comes (normal priority, no limit: the goal's conditions), and
-``cpu_gaps`` how often
-and how long the machine took a CPU away from a busy loop on each CPU over ``realtime_s``
-(:mod:`traction_control.analysis.cpu_gaps`): the floor under the realtime runs' misses.
+``cpu_gaps`` how often and how long the machine took a CPU away from a busy loop on each
+CPU over ``realtime_s`` (:mod:`traction_control.analysis.cpu_gaps`): the floors under the
+realtime runs' misses.
 
 Each realtime entry has ``host_steal_ms``: the CPU time the hypervisor took from this
 virtual machine during the run (from /proc/stat), which no setting of the graph avoids;
