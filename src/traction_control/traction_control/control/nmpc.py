@@ -181,12 +181,12 @@ class TractionController:
         self._update_integral(state, preview)
         assert self.ocp is not None and self.solver is not None
         x_in = np.concatenate([predicted.x_phys, self.e_int + predicted.e_int_increment])
-        stage_params = self._stage_params(preview, state)
         split = self.settings.solver.preparation == "shift" and hasattr(self.solver, "prepare_next")
         if split and self._prepared_for(x_in, preview) and self.solver.prepared:
-            result: SolveResult = self.solver.solve_prepared(x_in, limit)
+            result: SolveResult = self.solver.solve_prepared(x_in, limit)  # stages prepared
         else:
             self.relinearised += split
+            stage_params = self._stage_params(preview, state)
             lbw, ubw = self.ocp.bounds(x_in, limit)
             result = self.solver.solve(self.ocp.pack_params(x_in, limit, stage_params), lbw, ubw,
                                        self._initial_guess(x_in, limit, stage_params))
