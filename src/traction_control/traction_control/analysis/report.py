@@ -6,7 +6,6 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-PAPER_PEAK = {"passive": 0.85, "nmpc": 0.70, "preview": 0.05}
 PAPER_TEXT = {"passive": "0.85", "nmpc": "0.70", "preview": "< 0.05", "preview-nocomp": "-"}
 
 

@@ -32,7 +32,6 @@ from traction_control.errors import BagError
 from traction_control.nodes import qos, topics
 from traction_control.nodes.runtime import spin_for
 
-CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 _SLEEP_SLICE_S = 0.02  # [s] longest sleep between checks (Ctrl-C stays responsive)
 # [s] at the end, wait this long for the last reliable messages' acks: longer than two of
 # Fast DDS's periodic heartbeats (3 s by default, WriterTimes.heartbeat_period), after which

@@ -118,11 +118,6 @@ class BagWriter:
             raise BagError(f"bag {self.path} is closed")
         return storage
 
-    @property
-    def mcap_path(self) -> Path:
-        """The MCAP file inside the bag directory."""
-        return self.path / f"{self.path.name}.mcap"
-
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = ()) -> None:
         """Register ``topic`` with its type's definition and hash and the offered QoS.
 

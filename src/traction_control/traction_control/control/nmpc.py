@@ -113,11 +113,6 @@ class TractionController:
         """True for the configurations that see mu ahead."""
         return self.configuration in ("preview", "preview-nocomp")
 
-    @property
-    def compensates_delay(self) -> bool:
-        """True when the controller predicts over the powertrain's pure delay."""
-        return self.configuration == "preview"
-
     def reset(self) -> None:
         """Forget integral states and the warm start (a new run)."""
         self.e_int[:] = 0.0

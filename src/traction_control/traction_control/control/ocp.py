@@ -48,11 +48,6 @@ class OcpDims:
         return self.n * (self.nx + self.nu) + self.nx
 
     @property
-    def ng(self) -> int:
-        """Number of constraint rows."""
-        return self.n * self.ng_stage
-
-    @property
     def n_params(self) -> int:
         """Length of the parameter vector."""
         return self.nx + 1 + self.n * self.np_stage

@@ -181,7 +181,6 @@ class GraphSession:
         self.processes = ProcessGroup()
         self.monitor: GraphMonitor | None = None
         self.started_at = 0.0
-        self.finished_at = 0.0
         self._cpu_at_start: dict[str, float] = {}
         self._cpu_at_finish: dict[str, float] = {}
         self._saved_env: dict[str, str | None] = {}
@@ -294,7 +293,6 @@ class GraphSession:
             elif time.monotonic() - last_change > self.spec.stall_timeout_s:
                 raise GraphError(f"no progress for {self.spec.stall_timeout_s:.0f} s at step "
                                  f"{done}/{total}; node messages: {self.monitor.messages}")
-        self.finished_at = time.monotonic()
         self._cpu_at_finish = self.processes.cpu_s()
         self.monitor.spin_for(0.6)  # the final status of every node (period 0.25 s)
         if self.spec.record:

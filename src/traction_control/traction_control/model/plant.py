@@ -43,9 +43,6 @@ from traction_control.model.mathops import CASADI
 from traction_control.model.tire import full_mf_force, relaxation_length, slip_stiffness
 from traction_control.params import VehicleParams
 
-WHEELS = ("fl", "fr", "rl", "rr")
-
-
 class PlantIndex:
     """Positions in the plant state vector (class attributes; slices for the wheels)."""
 

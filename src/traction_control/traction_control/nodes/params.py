@@ -129,7 +129,6 @@ class ParameterTable(Mapping[str, Value]):
     """
 
     def __init__(self, node: Node, specs: Iterable[ParamSpec]) -> None:
-        self._node_name = node.get_name()
         self._specs = {s.name: s for s in specs}
         self._values: dict[str, Value] = {}
         node.add_on_set_parameters_callback(self._on_set)

@@ -3,7 +3,7 @@
 The ground-truth part of each row is taken from the plant when its sensors are sampled, with
 :func:`traction_control.sim.loop.trace_row` itself; the columns that come from the vehicle
 stack (the command, the estimate, the reference the controller used) arrive later over the
-graph and are joined by stamp when the trace is written. :func:`stack_columns` computes them
+graph and are joined by stamp when the trace is written. :class:`TraceRecorder` computes them
 exactly as ``trace_row`` does (a test checks the two agree).
 """
 
@@ -45,15 +45,6 @@ def command_columns(command: TorqueCommand) -> dict[str, float]:
             "mode": MODES.index(command.mode),
             "solver_ok": {"ok": 1, "failed": 0}.get(command.solver_status, -1),
             "solve_ms": command.solve_time_s * 1e3}
-
-
-def stack_columns(state: VehicleState, preview: FrictionPreview,
-                  command: TorqueCommand) -> dict[str, float]:
-    """All stack columns of one step (as :func:`trace_row` computes them)."""
-    return {**command_columns(command), "speed_est_mps": state.speed_mps,
-            "position_est_m": state.position_m,
-            "ctrl_sigma_ref_fl": preview.sigma_ref_now[0],
-            "ctrl_sigma_ref_fr": preview.sigma_ref_now[1]}
 
 
 @dataclasses.dataclass

@@ -66,10 +66,3 @@ def write_results(trace: Trace, solver_failures: int, out_dir: Path, *, scenario
     trace.write_csv(out_dir / "trace.csv")
     plot_runs({configuration: trace}, out_dir / "fig3.png", title or f"{scenario}: {configuration}")
     return metrics
-
-
-def read_run(out_dir: Path) -> tuple[dict[str, Any], Trace]:
-    """Read back what :func:`write_run` wrote."""
-    with open(out_dir / "metrics.json", encoding="utf-8") as stream:
-        metrics = json.load(stream)
-    return metrics, Trace.read_csv(out_dir / "trace.csv")
