@@ -47,11 +47,6 @@ def test_update_subscription_delivers_changed_cells(cloud: InProcessService) -> 
         (200.0, 200.5, 0.2, 0.2), (200.5, 201.0, 0.2, 0.4)]
 
 
-def refusal(cloud: InProcessService, payload: bytes) -> dict[str, Any]:
-    with cloud.client("veh-1") as vehicle:
-        return vehicle.send_raw("A1", payload)
-
-
 def obs(**changes: Any) -> bytes:
     body = {"schema": "traction.friction.obs", "version": 1, "vehicle_id": "veh-1",
             "seq": 1, "stamp_s": time.time(), "road": "A1", "start_m": 10.0, "end_m": 11.0,
