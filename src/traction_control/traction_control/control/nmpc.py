@@ -178,7 +178,8 @@ class TractionController:
         x_in = np.concatenate([predicted.x_phys, self.e_int + predicted.e_int_increment])
         split = self.settings.solver.preparation == "shift" and hasattr(self.solver, "prepare_next")
         if split and self._prepared_for(x_in, preview) and self.solver.prepared:
-            result: SolveResult = self.solver.solve_prepared(x_in, limit)  # stages prepared
+            # the prepared QP has its stage parameters from the last step's preparation
+            result: SolveResult = self.solver.solve_prepared(x_in, limit)
         else:
             self.relinearised += split
             stage_params = self._stage_params(preview, state)

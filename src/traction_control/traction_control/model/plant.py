@@ -43,6 +43,7 @@ from traction_control.model.mathops import CASADI
 from traction_control.model.tire import full_mf_force, relaxation_length, slip_stiffness
 from traction_control.params import VehicleParams
 
+
 class PlantIndex:
     """Positions in the plant state vector (class attributes; slices for the wheels)."""
 
