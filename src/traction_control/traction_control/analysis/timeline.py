@@ -241,14 +241,14 @@ class LateSample:
     it, counted up to the next tick (a callback: the hop to it; a publish: the node's work
     before it); ``tick`` when the late tick lost more; ``dropped after <event>`` when the
     sample's messages went no further (a newer sample overtook it). ``lost_us``: that
-    amount [us].
+    amount [us]. ``still_us``: the sample's step in :func:`still_us` [us].
     """
 
     index: int
     tick_late_us: float
     culprit: str
     lost_us: float
-    still_us: float = math.nan
+    still_us: float
 
 
 STILL_LONG_US = 1000.0
@@ -416,9 +416,8 @@ def format_late(late: Sequence[LateSample], missed_total: int,
     for name, samples in sorted(groups.items(), key=lambda g: -len(g[1])):
         known = [s.lost_us for s in samples if not math.isnan(s.lost_us)]
         median, top = (f"{np.median(known):.0f}", f"{max(known):.0f}") if known else ("-", "-")
-        still = [s.still_us for s in samples if not math.isnan(s.still_us)]
-        lines.append(f"| {name} | {len(samples)} | {median} | {top} | "
-                     f"{f'{np.median(still):.0f}' if still else '-'} |")
+        still = np.median([s.still_us for s in samples])
+        lines.append(f"| {name} | {len(samples)} | {median} | {top} | {still:.0f} |")
     long_still = sum(1 for s in late if s.still_us > STILL_LONG_US)
     lines += ["", f"In {long_still} of the {len(late)} no node ran any callback or publish for "
               f"more than {STILL_LONG_US:.0f} us at a stretch while the sample's chain was "

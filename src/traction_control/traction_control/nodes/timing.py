@@ -44,7 +44,6 @@ class TimingStats:
         self._last_tick: float | None = None
         self.on_time = 0
         self.misses = 0
-        self.missed: list[int] = []  # the stamps of the missed samples [ns]
         self.closed: list[tuple[int | None, bool]] = []  # (sample ns, on time), in order
 
     def published(self, stamp_ns: int, now: float | None = None) -> None:
@@ -71,8 +70,6 @@ class TimingStats:
             self.on_time += 1
         else:
             self.misses += 1
-            if sample_ns is not None:
-                self.missed.append(sample_ns)
 
     def first_published_s(self) -> float:
         """When the first sample went out (monotonic [s]; NaN before any): the origin of
@@ -108,7 +105,8 @@ class TimingStats:
     def missed_split(self) -> dict[str, int]:
         """The misses whose command came within T_s of its sample, and those whose never
         came (see :meth:`summary`)."""
-        latencies = [self.latency_by_stamp.get(ns) for ns in self.missed]
+        latencies = [self.latency_by_stamp.get(ns) for ns, on_time in self.closed
+                     if not on_time and ns is not None]
         return {"misses_answered_within_period": sum(
                     1 for lat in latencies if lat is not None and lat <= self.step_s),
                 "misses_unanswered": sum(1 for lat in latencies if lat is None)}
