@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Callable, TypeVar
+
+T = TypeVar("T")
 
 
-def _parse(text: str, kind: type, what: str):  # type: ignore[no-untyped-def]
+def _parse(text: str, kind: Callable[[str], T], what: str) -> T:
     try:
         return kind(text)
     except ValueError:
@@ -49,7 +52,7 @@ def positive_int(text: str) -> int:
     return value
 
 
-def int_between(low: int, high: int):  # type: ignore[no-untyped-def]
+def int_between(low: int, high: int) -> Callable[[str], int]:
     """An argument type: a whole number in [low, high]."""
     def parse(text: str) -> int:
         value = _whole(text)

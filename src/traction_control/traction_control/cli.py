@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from traction_control.argtypes import int_between, positive_float, positive_int
 from traction_control.control.settings import CONFIGURATIONS, PRESETS, SOLVERS
@@ -115,7 +115,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         except ImportError as exc:
             print(f"traction bench: the ROS graph figures are skipped ({exc})", file=sys.stderr)
         else:
-            def graph():  # type: ignore[no-untyped-def]
+            def graph() -> dict[str, Any]:
                 return graph_bench(realtime_s=args.realtime_s, work_dir=out / "graph")
     bench = run_bench(out, min_steps=args.steps, graph=graph, show_progress=not args.quiet)
     print(format_table(bench))

@@ -53,7 +53,7 @@ def from_mapping(cls: type[T], data: Any, where: str) -> T:
         if name not in data:
             if f.default is not dataclasses.MISSING:
                 continue
-            if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+            if f.default_factory is not dataclasses.MISSING:
                 continue
             raise ConfigError(f"{key}: missing")
         values[name] = _check_value(f, data[name], key)
@@ -65,7 +65,7 @@ def _join(where: str, name: str) -> str:
     return f"{where}.{name}" if ": " in where else f"{where}: {name}"
 
 
-def _check_value(f: dataclasses.Field, value: Any, where: str) -> Any:  # type: ignore[type-arg]
+def _check_value(f: dataclasses.Field[Any], value: Any, where: str) -> Any:
     ftype = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
     if dataclasses.is_dataclass(_resolve(ftype)):
         return from_mapping(_resolve(ftype), value, where)
@@ -118,7 +118,7 @@ def parse_yaml(text: str) -> Any:
     return yaml.load(text, Loader=_Loader)  # noqa: S506 - SafeLoader subclass
 
 
-def load_yaml(path: Path) -> Any:
+def load_yaml(path: Path | str) -> Any:
     """Parse a YAML file; a missing or malformed file is a ConfigError naming it."""
     try:
         with open(path, encoding="utf-8") as stream:
@@ -224,9 +224,9 @@ class Brakes:
     """Friction brakes at full pedal; the torque follows the pedal linearly, modulated per
     wheel by the ABS (``antilock``) when a wheel starts to lock."""
 
+    antilock: AntiLock
     front_max_torque_nm: float = bounded(0.0, 10000.0, "per front wheel at full pedal [N m]")
     rear_max_torque_nm: float = bounded(0.0, 10000.0, "per rear wheel at full pedal [N m]")
-    antilock: AntiLock
 
     def torques_nm(self, pedal: float) -> np.ndarray:
         """Brake torque per wheel fl, fr, rl, rr at brake pedal ``pedal`` in [0, 1] [N m]."""

@@ -133,7 +133,7 @@ def measure_interleaved(entries: list[_SolverRuns], min_steps: int,
     return order
 
 
-def _inprocess_speed(configuration: str) -> dict[str, float]:
+def _inprocess_speed(configuration: str) -> dict[str, Any]:
     setup = Setup.load(preset="simulation")
     scenario = load_scenario("step-mu")
     controller = TractionController(setup.vehicle, setup.controller, configuration)

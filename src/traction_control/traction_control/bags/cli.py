@@ -118,10 +118,11 @@ def _rerun(args: argparse.Namespace) -> int:
         for note in result["notes"]:
             print(f"  {note}")
         for topic, comparison in result["topics"].items():
-            worst = max(comparison["fields"].items(), key=lambda kv: kv[1]["max_abs"],
-                        default=(None, None))
-            largest = (f"; largest difference {worst[1]['max_abs']:.6g} in {worst[0]}"
-                       if worst[0] and worst[1]["max_abs"] > 0 else "; every field equal")
+            field, worst = max(comparison["fields"].items(), key=lambda kv: kv[1]["max_abs"],
+                               default=(None, None))
+            largest = (f"; largest difference {worst['max_abs']:.6g} in {field}"
+                       if field and worst is not None and worst["max_abs"] > 0
+                       else "; every field equal")
             print(f"{topic}: {comparison['steps_compared']} steps compared, "
                   f"{comparison['identical_steps']} identical{largest}")
         print(f"wrote {args.out}/compare.md, compare.json, compare.png")

@@ -22,7 +22,7 @@ import dataclasses
 import io
 import struct
 from pathlib import Path
-from typing import Iterable, Iterator, Mapping
+from typing import Any, Iterable, Iterator, Mapping
 
 import yaml
 from mcap.exceptions import EndOfFile, McapError
@@ -227,7 +227,7 @@ class _BoundedFile(io.RawIOBase):
     def readable(self) -> bool:
         return True
 
-    def readinto(self, buffer: bytearray) -> int:  # type: ignore[override]
+    def readinto(self, buffer: Any) -> int:
         n = min(len(buffer), self._left)
         if n <= 0:
             return 0

@@ -78,6 +78,7 @@ def trace_from_bag(bag: Bag) -> tuple[Trace, int, list[str]]:
     for message in bag.messages(present):
         msg = decode(message.data, message.msgtype)
         stamp_ns = step_stamp_ns(msg)
+        assert stamp_ns is not None  # each of STACK_TOPICS' types has its source stamp
         if message.topic == topics.TORQUE_COMMAND:
             if convert.command_problem(msg):
                 continue  # the plant refuses it too

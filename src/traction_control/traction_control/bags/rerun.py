@@ -81,7 +81,9 @@ def _by_step(bag: Bag, topics_: list[str]) -> dict[str, dict[int, Any]]:
     out: dict[str, dict[int, Any]] = {t: {} for t in topics_}
     for message in bag.messages(topics_):
         msg = decode(message.data, message.msgtype)
-        out[message.topic].setdefault(step_stamp_ns(msg), msg)
+        stamp_ns = step_stamp_ns(msg)
+        if stamp_ns is not None:  # a message without a stamp belongs to no step
+            out[message.topic].setdefault(stamp_ns, msg)
     return out
 
 
@@ -109,7 +111,9 @@ class _Outputs:
     def callback(self, topic: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
             msg = decode(data, self.types[topic])
-            self.received[topic].setdefault(step_stamp_ns(msg), msg)
+            stamp_ns = step_stamp_ns(msg)
+            if stamp_ns is not None:  # a message without a stamp belongs to no step
+                self.received[topic].setdefault(stamp_ns, msg)
         return on_message
 
     def has(self, expected: Mapping[str, set[int]], key: int) -> bool:
@@ -194,8 +198,8 @@ def rerun_part(path: Path, part_name: str, out_dir: Path, *, configuration: str 
         node = None
         started = time.monotonic()
         try:
-            if not external:
-                _start_part(spec, p, out_dir / "run", domain_id, processes)
+            if lease is not None:  # not external: the part runs here, on the lease's domain
+                _start_part(spec, p, out_dir / "run", lease.domain_id, processes)
             node = ReplayNode(bag, inputs, domain_id=domain_id, clock=not clock_recorded)
             for topic, msgtype in p.outputs.items():
                 node.subscribe(topic, msgtype, outputs.callback(topic), output_qos(bag, topic))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import functools
 from io import BytesIO
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Final, Mapping, Sequence
 
 from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
@@ -28,7 +28,7 @@ from traction_control.bags.typestore import definition
 from traction_control.errors import BagError
 
 DEFAULT_CHUNK_BYTES = 64 * 1024  # [bytes] about 8 control steps of the whole stack
-BAG_VERSION = 9
+BAG_VERSION: Final = 9
 EARLY_METADATA = "traction.custom_data"  # MCAP Metadata record: custom_data at creation
 _MCAP_METADATA_OPCODE = 0x0C
 
@@ -89,7 +89,7 @@ class BagWriter:
         BagError: the path exists or cannot be created.
     """
 
-    def __init__(self, path: Path, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    def __init__(self, path: Path | str, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES,
                  custom_data: Mapping[str, str] | None = None) -> None:
         self.path = Path(path)
         if chunk_bytes < 1:
@@ -97,9 +97,11 @@ class BagWriter:
         try:
             self._writer = Writer(self.path, version=BAG_VERSION,
                                   storage_plugin=StoragePlugin.MCAP)
-            self._writer.STORAGE_PLUGINS = {  # type: ignore[misc]
-                StoragePlugin.MCAP: functools.partial(ChunkedMcapStorage,
-                                                      chunk_bytes=chunk_bytes)}
+            # rosbags builds the storage from this class table; a partial stands in for
+            # the class (the stubs ask for a class)
+            self._writer.STORAGE_PLUGINS = {
+                StoragePlugin.MCAP: functools.partial(  # type: ignore[dict-item]
+                    ChunkedMcapStorage, chunk_bytes=chunk_bytes)}
             self._writer.open()
         except (WriterError, OSError) as exc:
             raise BagError(f"cannot create bag {self.path}: {exc}") from None

@@ -72,7 +72,8 @@ def nlp_dependencies_source(solver: ca.Function, name: str) -> str:
 def library_key(source: str, cc: str, flags: Sequence[str] = ()) -> str:
     """Hash of what determines the binary: source, compiler, flags, CasADi version."""
     digest = hashlib.sha256()
-    for part in (source, cc, " ".join(COMPILER_FLAGS), " ".join(flags), ca.__version__):
+    for part in (source, cc, " ".join(COMPILER_FLAGS), " ".join(flags),
+                 ca.CasadiMeta.version()):
         digest.update(part.encode("utf-8"))
         digest.update(b"\0")
     return digest.hexdigest()[:24]

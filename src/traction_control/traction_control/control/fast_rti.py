@@ -34,6 +34,7 @@ import ctypes.util
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -86,7 +87,7 @@ def _stage_pipeline(ocp: TractionOcp) -> StagePipeline:
     a, b = ca.SX(sp_a, a_nz), ca.SX(sp_b, b_nz)
 
     def nonzeros(m: ca.SX) -> ca.SX:
-        return ca.vertcat(*m.nonzeros())
+        return ca.vertcat(*m.nonzeros())  # type: ignore[call-overload]  # SXElem: no stub
 
     first = ca.Function("tc_stage_first", [xs, ts, p], [ca.vertcat(
         _scaled_start(ocp, xs, ts), nonzeros(ca.project(ca.SX.eye(X.size), sp_a)),
@@ -279,7 +280,7 @@ class FastRtiSolver:
         return ok
 
     def _load(self, stage_params: np.ndarray, xs: np.ndarray,
-              torques: np.ndarray) -> dict[str, object]:
+              torques: np.ndarray) -> dict[str, Any]:
         """Copy a linearisation point into the C step's buffers; their pointers."""
         self._x[:] = xs
         self._t[:] = torques

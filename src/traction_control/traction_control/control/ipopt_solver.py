@@ -8,6 +8,7 @@ without a compiler IPOPT evaluates them in CasADi's virtual machine.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -32,7 +33,7 @@ class IpoptSolver:
     def __init__(self, ocp: TractionOcp, settings: SolverSettings,
                  use_codegen: bool = True) -> None:
         self.ocp = ocp
-        opts = {
+        opts: dict[str, Any] = {
             "print_time": False,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -45,7 +46,7 @@ def make_model(vehicle: VehicleParams, settings: ControllerSettings) -> Internal
         v_ctrl=settings.model.control_floor_speed_mps)
 
 
-def make_solver(ocp: TractionOcp, settings: ControllerSettings):  # type: ignore[no-untyped-def]
+def make_solver(ocp: TractionOcp, settings: ControllerSettings) -> Any:
     """The solver named in ``settings.solver.kind``."""
     cfg = settings.solver
     if cfg.kind == "ipopt":
@@ -81,7 +82,7 @@ class TractionController:
     """
 
     def __init__(self, vehicle: VehicleParams, settings: ControllerSettings, configuration: str,
-                 *, ocp: TractionOcp | None = None, solver=None) -> None:  # type: ignore[no-untyped-def]
+                 *, ocp: TractionOcp | None = None, solver: Any = None) -> None:
         if configuration not in CONFIGURATIONS:
             raise ConfigError(f"controller configuration {configuration!r}: expected one of "
                               f"{CONFIGURATIONS}")
@@ -90,7 +91,7 @@ class TractionController:
         self.step_s = settings.horizon.step_s
         self.model = ocp.model if ocp is not None else make_model(vehicle, settings)
         self.ocp: TractionOcp | None = None
-        self.solver = None
+        self.solver: Any = None
         if configuration != "passive":
             self.ocp = ocp or TractionOcp(self.model, settings)
             self.solver = solver or make_solver(self.ocp, settings)
@@ -191,6 +192,8 @@ class TractionController:
         mode = self.configuration
         if self.uses_preview and not preview.preview:  # the preview was refused
             mode = "map-fallback"
+        xs: np.ndarray | None = None
+        us: np.ndarray | None = None
         if result.success:
             xs, us = self.ocp.split(result.w)
             self._plan = (xs, us)
@@ -202,7 +205,6 @@ class TractionController:
         else:
             self.failures += 1
             candidate = self._fallback_torque(limit, state, preview)
-            xs = us = None
             status, mode = "failed", "fallback"
         return self._finish(TorqueCommand(
             state.time_s, safety_gate(candidate, limit), limit, mode, status,

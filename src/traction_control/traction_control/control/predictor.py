@@ -127,6 +127,7 @@ class DelayPredictor:
         for i in range(self.steps):
             t = state.time_s + i * self.h
             u[U.torque_mod] = self.command_at(t - self.dt_delay, default=state.motor_torque_nm)
+            assert self._substep is not None  # steps > 0: built in __init__
             x = np.asarray(self._substep(x, u, p)).ravel()
         return PredictedState(
             source_time_s=state.time_s, x_phys=x[:5].copy(),

@@ -19,6 +19,7 @@ controls shifted by one step and simulated from x_in (no dynamics gaps).
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -61,7 +62,7 @@ class RtiSolver:
         damping[ocp.u_index[:, 0]] += torque_damping
         self._hess = ca.sparsify(ocp.hessian + ca.diag(damping))
         qp = {"h": self._hess.sparsity(), "a": self._linearise.sparsity_out(1)}
-        opts = {"N": d.n, "nx": [d.nx] * (d.n + 1), "nu": [d.nu] * d.n + [0],
+        opts: dict[str, Any] = {"N": d.n, "nx": [d.nx] * (d.n + 1), "nu": [d.nu] * d.n + [0],
                 "ng": [d.ng_stage - d.nx] * d.n + [0], "hpipm": {"mode": hpipm_mode},
                 "error_on_fail": False, "inf": _INF}
         self._qp = ca.conic("traction_qp", "hpipm", qp, opts)

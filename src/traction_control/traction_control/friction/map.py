@@ -103,8 +103,9 @@ class FrictionMap:
             if missing:
                 raise FrictionMapError(f"{where} segment {i}: missing {missing}")
             try:
-                segments.append(FrictionSegment(**{k: (v if k == "source" else float(v))
-                                                   for k, v in row.items()}))
+                values: dict[str, Any] = {k: (v if k == "source" else float(v))
+                                          for k, v in row.items()}
+                segments.append(FrictionSegment(**values))
             except (TypeError, ValueError):
                 raise FrictionMapError(f"{where} segment {i}: values must be numbers") from None
         return cls(segments, default_mu)

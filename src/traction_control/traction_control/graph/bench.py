@@ -221,11 +221,11 @@ def median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Lockstep runs in one entry: the first run's summary with the median realtime factor
     and wall time, every run's factor, the medians of the chain's latencies and the CPU a
     step costs (:func:`cpu_per_step`)."""
-    factors = [r.get("realtime_factor") for r in runs]
-    if any(f is None for f in factors):
+    if any(r.get("realtime_factor") is None for r in runs):
         return runs[0]
+    factors = [float(r["realtime_factor"]) for r in runs]
     out = {**runs[0], "realtime_factor": float(np.median(factors)),
-           "realtime_factors": [float(f) for f in factors],
+           "realtime_factors": factors,
            "wall_time_s": float(np.median([r["wall_time_s"] for r in runs]))}
     if all(r.get("latency_ms_p50") is not None for r in runs):
         out["step_latency_ms"] = {

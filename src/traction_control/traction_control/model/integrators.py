@@ -27,6 +27,7 @@ selectable alternative for comparison (see tests/test_integrator.py).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi as ca
 
@@ -70,7 +71,7 @@ def _solve_w(jac: ca.SX, rhs: ca.SX, gh: float) -> ca.SX:
     depends on T, and the integrals e that depend on their side's [omega, s] only. The
     solve is therefore: T, then each side's 2x2 block, then each side's integral.
     """
-    k = [None] * X.size
+    k: list[Any] = [None] * X.size
     k[X.torque] = rhs[X.torque] / (1.0 - gh * jac[X.torque, X.torque])
     for omega_i, slip_i, eint_i in ((X.omega_fl, X.slip_speed_fl, X.e_int_fl),
                                     (X.omega_fr, X.slip_speed_fr, X.e_int_fr)):

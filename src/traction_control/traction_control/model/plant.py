@@ -314,9 +314,9 @@ class Plant:
         when no wheel can reach a friction boundary meanwhile and the ABS has nothing to
         judge (bit-identical results: the same substep code, accumulated)."""
         mu = self._wheel_mu(self.y[Y.position])
+        lo, hi, _ = self._mu_cache or (0.0, 0.0, None)  # set by _wheel_mu
         reach = (abs(self.y[Y.speed]) + 20.0) * substeps * self.dt
-        constant_mu = self._mu_cache[0] <= self.y[Y.position] \
-            and self.y[Y.position] + reach < self._mu_cache[1]
+        constant_mu = lo <= self.y[Y.position] and self.y[Y.position] + reach < hi
         if substeps not in BATCHES or not constant_mu or self._antilock_decides:
             for _ in range(substeps):
                 self.step(torque_command_nm)

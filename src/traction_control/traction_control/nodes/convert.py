@@ -122,6 +122,7 @@ def sensor_sample(wheels: WheelSpeeds, imu: Imu, powertrain: PowertrainState) ->
 
 def finite_sensor(msg: WheelSpeeds | Imu | PowertrainState) -> bool:
     """True when the fields the estimator uses are finite."""
+    values: tuple[float, ...]
     if isinstance(msg, WheelSpeeds):
         values = (msg.omega_fl, msg.omega_fr, msg.omega_rl, msg.omega_rr)
     elif isinstance(msg, Imu):

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from typing import Any, Callable
+from typing import Any, Callable, overload
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -111,6 +111,12 @@ class Diagnostics:
                                                 qos.DIAGNOSTICS)
         self._timer = self.timer(period_s, "diagnostics", self.publish,
                                  Clock(clock_type=ClockType.STEADY_TIME))
+
+    @overload
+    def endpoint(self, entity: Publisher) -> Publisher | TimedPublisher: ...
+
+    @overload
+    def endpoint(self, entity: Subscription) -> Subscription: ...
 
     def endpoint(self, entity: Publisher | Subscription
                  ) -> Publisher | Subscription | TimedPublisher:

@@ -34,7 +34,8 @@ from traction_control.control.nmpc import make_model
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.errors import FrictionMapError
 from traction_control.estimation.friction_estimator import FrictionEstimator
-from traction_control.friction.arbiter import DEFAULT_SETTINGS, Arbitration, FrictionArbiter
+from traction_control.friction.arbiter import (DEFAULT_SETTINGS, ArbiterSettings, Arbitration,
+                                               FrictionArbiter)
 from traction_control.friction.map import FrictionMap
 from traction_control.friction.preview import PreviewSampler
 from traction_control.nodes import convert, qos, topics, v2x_messages, wire
@@ -148,7 +149,7 @@ class FrictionMapServer(Node):
         self.diag.set_status(OK if ready else WARN, "ready" if ready else "no friction map")
 
     # ------------------------------------------------------------------ arbitration
-    def arbiter_settings(self):  # type: ignore[no-untyped-def]
+    def arbiter_settings(self) -> ArbiterSettings:
         """The arbiter's thresholds from the (live) parameters."""
         max_age = float(self.params["map_max_age_s"])
         return dataclasses.replace(

@@ -18,7 +18,7 @@ own section precedence over plain ``-p name:=value``, which applies to every nod
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -78,7 +78,8 @@ class ParamSpec:
         if isinstance(self.default, bool) != isinstance(value, bool) \
                 or type(self.default) is not type(value):
             return f"{self.name}={value!r}: expected a {type(self.default).__name__}"
-        if self.limits is not None and not self.limits[0] <= value <= self.limits[1]:
+        if self.limits is not None and isinstance(value, (int, float)) \
+                and not self.limits[0] <= value <= self.limits[1]:
             return f"{self.name}={value!r} outside [{self.limits[0]}, {self.limits[1]}]"
         if self.choices is not None and value not in self.choices:
             return f"{self.name}={value!r}: expected one of {list(self.choices)}"
@@ -157,10 +158,11 @@ class ParameterTable(Mapping[str, Value]):
                 self._values[p.name] = p.value
         return SetParametersResult(successful=True)
 
-    def __getitem__(self, name: str) -> Value:
+    def __getitem__(self, name: str) -> Any:
+        """The current value of parameter ``name``, of its spec's type (:data:`Value`)."""
         return self._values[name]
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[str]:
         return iter(self._values)
 
     def __len__(self) -> int:

@@ -15,6 +15,7 @@ carry a ``sequence``, what it missed; it prints the same at the end.
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 from typing import Any, Sequence
@@ -108,8 +109,7 @@ class Recorder(Node):
             self.counter.add_topic(topic, has_sequence(msgtype))
             profile = recording_qos([p.qos_profile for p in publishers])
             self.subscriptions_by_topic[topic] = self.diag.endpoint(self.create_subscription(
-                msg_class, topic, lambda data, t=topic: self.on_message(t, data), profile,
-                raw=True))
+                msg_class, topic, functools.partial(self.on_message, topic), profile, raw=True))
 
     def on_message(self, topic: str, data: bytes) -> None:
         """Write one serialized message, stamped with the node's clock now."""

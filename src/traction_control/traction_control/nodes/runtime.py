@@ -65,8 +65,8 @@ def schedule(nodes: Sequence[Node]) -> None:
     threads, :func:`traction_control.sched_fifo.run_process_fifo`), once they are built;
     each node reports the outcome on /diagnostics as ``scheduling``, and a refusal is logged
     while the nodes run on."""
-    asked = [int(n.params["sched_fifo_priority"]) for n in nodes
-             if "sched_fifo_priority" in getattr(n, "params", {})]
+    tables = [getattr(n, "params", {}) for n in nodes]
+    asked = [int(t["sched_fifo_priority"]) for t in tables if "sched_fifo_priority" in t]
     priority = max(asked, default=0)
     report = "system default"
     if priority > 0:
@@ -136,7 +136,7 @@ def run_nodes(node_classes: Sequence[type[Node]], executable: str,
     try:
         executor = make_executor()
         for node_class in node_classes:
-            nodes.append(node_class())
+            nodes.append(node_class())  # type: ignore[call-arg]  # each names itself
             executor.add_node(nodes[-1])
         schedule(nodes)
         stop = _stop_between_callbacks()

@@ -6,6 +6,7 @@ undriven rear wheels with the longitudinal accelerometer; S, eq. 9-10, front loa
 
 from __future__ import annotations
 
+import functools
 import sys
 from typing import Sequence
 
@@ -53,8 +54,8 @@ class StateEstimator(Node):
         for name, msg_type, topic in (("wheels", WheelSpeeds, topics.WHEEL_SPEEDS),
                                       ("imu", Imu, topics.IMU),
                                       ("powertrain", PowertrainState, topics.POWERTRAIN_STATE)):
-            self.diag.subscribe(msg_type, topic,
-                                lambda msg, n=name, t=topic: self.on_sensor(n, t, msg), sensor_qos)
+            self.diag.subscribe(msg_type, topic, functools.partial(self.on_sensor, name, topic),
+                                sensor_qos)
         self.diag.values.update(ready="true", state="running")
         self.diag.set_status(OK, "ready")
 

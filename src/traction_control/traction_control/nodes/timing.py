@@ -19,7 +19,7 @@ import itertools
 import math
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -85,10 +85,11 @@ class TimingStats:
         ``misses_answered_within_period`` (the command came, but within T_s of its sample:
         the period was cut short by a late tick) and ``misses_unanswered`` (no command came
         at all: dropped, or overtaken by a newer sample)."""
-        latencies = self.latency_by_stamp.values()
+        latencies: Iterable[float] = self.latency_by_stamp.values()
         intervals_s = self.intervals_s
         if recent:  # the newest, in any order: the percentiles sort them
-            latencies = itertools.islice(reversed(latencies), RECENT_SAMPLES)
+            latencies = itertools.islice(reversed(self.latency_by_stamp.values()),
+                                         RECENT_SAMPLES)
             intervals_s = intervals_s[-RECENT_SAMPLES:]
         lat = np.sort(np.fromiter(latencies, float)) * 1e3
         intervals = np.fromiter(intervals_s, float) * 1e3
@@ -131,7 +132,7 @@ class TimingStats:
                 previous = tick
 
 
-def sorted_percentile(ascending: Sequence[float], q: float) -> float:
+def sorted_percentile(ascending: Sequence[float] | np.ndarray, q: float) -> float:
     """The ``q``-th percentile (0-100) of values sorted in ascending order, interpolated
     linearly between the two nearest ranks as ``numpy.percentile`` does by default (NaN
     when empty): a few microseconds, where ``numpy.percentile`` takes about 30 on a

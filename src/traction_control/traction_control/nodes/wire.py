@@ -164,7 +164,7 @@ class _Source:
         self.names[key] = value
         return key
 
-    def _walk(self, msg_type: type, var: str, where: str, prototype: Any) -> None:
+    def _walk(self, msg_type: Any, var: str, where: str, prototype: Any) -> None:
         """Emit ``var``'s fields; ``prototype`` (a default-constructed message) gives
         :meth:`Codec.new` the defaults the message file declares."""
         cls = self.name(msg_type)

@@ -13,6 +13,7 @@ from typing import Any
 from tqdm import tqdm
 
 from traction_control.analysis.plots import plot_runs
+from traction_control.analysis.trace import Trace
 from traction_control.analysis.report import write_step_mu_report
 from traction_control.control.settings import CONFIGURATIONS, PRESETS
 from traction_control.sim.experiment import Setup, run, write_run
@@ -39,7 +40,8 @@ def run_demo(out_dir: Path, *, scenario_name: str = "step-mu", presets: tuple[st
                     extra={"preset": preset, "solver": setup.controller.solver.kind})
                 traces[configuration] = result.trace
                 bar.update()
-            shown = {c: traces[c] for c in ("passive", "nmpc", "preview") if c in traces}
+            shown: dict[str, Trace] = {c: traces[c] for c in ("passive", "nmpc", "preview")
+                                       if c in traces}
             plot_runs(shown, out_dir / preset / "fig3_compare.png",
                       f"{scenario.name}, preset {preset}: passive, NMPC, Pre-NMPC")
     write_step_mu_report(out_dir / "report.md", results,

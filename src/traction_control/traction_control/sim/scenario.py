@@ -111,7 +111,8 @@ def parse_scenario(data: Any, name: str, where: str = "scenario") -> Scenario:
     if bad:
         raise ScenarioError(f"{where}: powertrain: unknown key(s) {bad}; expected "
                             f"{sorted(_POWERTRAIN_KEYS)}")
-    ranges = {f.name: f.metadata["range"] for f in dataclasses.fields(Powertrain)}
+    ranges: dict[str, tuple[float, float]] = {f.name: f.metadata["range"]
+                                              for f in dataclasses.fields(Powertrain)}
     for key in powertrain:
         _number(powertrain, key, *ranges[key], f"{where}: powertrain")
     return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration,
