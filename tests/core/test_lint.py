@@ -51,10 +51,12 @@ def test_the_mypy_configuration_finds_what_it_is_meant_to(tmp_path: Path) -> Non
                    "def f(x: int) -> str:\n    return x\n\n\n"
                    "def g(y: Optional[int]) -> int:\n    return y + 1\n\n\n"
                    "def h():\n    return len(3)\n\n\n"
+                   "def k(x: list) -> None:\n    pass\n\n\n"
                    "z = 1  # type: ignore[assignment]\n", encoding="utf-8")
     done = _mypy(tmp_path / "cache", bad)
     assert done.returncode == 1, done.stdout + done.stderr
-    # a wrong return type, None not handled, an untyped function's body checked, an unused
-    # ignore
-    for code in ("[return-value]", "[operator]", "[arg-type]", "[unused-ignore]"):
+    # a wrong return type, None not handled, an unannotated function (refused, and its body
+    # checked), a generic without its type argument, an unused ignore
+    for code in ("[return-value]", "[operator]", "[no-untyped-def]", "[arg-type]", "[type-arg]",
+                 "[unused-ignore]"):
         assert code in done.stdout, (code, done.stdout)

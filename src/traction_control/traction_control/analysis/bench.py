@@ -37,6 +37,7 @@ from traction_control.analysis.cpu_gaps import THRESHOLDS_MS as CPU_GAP_THRESHOL
 from traction_control.analysis.machine import describe_machine, machine_line
 from traction_control.analysis.metrics import compute_metrics
 from traction_control.control.nmpc import TractionController
+from traction_control.control.solution import SolveResult
 from traction_control.cpu_latency import LOW_LATENCY_US
 from traction_control.sched_fifo import DEFAULT_PRIORITY
 from traction_control.sim.experiment import Setup, run
@@ -86,11 +87,11 @@ class _SolverRuns:
         self.scenario = load_scenario("step-mu")
         self.controller = TractionController(self.setup.vehicle, self.setup.controller,
                                              configuration)
-        self.log: list = []
+        self.log: list[SolveResult] = []
         self.quality: dict[str, Any] = {}
         self.seeds = 0
 
-    def run_seed(self, bar: tqdm) -> None:
+    def run_seed(self, bar: tqdm[Any]) -> None:
         """One more run of step-mu, with the next noise seed (seed 1 gives the quality)."""
         self.seeds += 1
         self.controller.solve_log = self.log
@@ -116,7 +117,7 @@ class _SolverRuns:
 
 
 def measure_interleaved(entries: list[_SolverRuns], min_steps: int,
-                        bar: tqdm) -> list[tuple[str, int]]:
+                        bar: tqdm[Any]) -> list[tuple[str, int]]:
     """Run every entry one seed at a time, in turn, until each has ``min_steps`` timed steps;
     returns the (name, seed) of each run in the order they ran.
 

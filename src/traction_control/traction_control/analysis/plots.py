@@ -9,6 +9,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 import numpy as np  # noqa: E402
 
 from traction_control.analysis.metrics import MIN_SPEED_MPS, friction_step_index  # noqa: E402
@@ -32,7 +33,7 @@ def _slip_limits(traces: Sequence[Trace]) -> tuple[float, float]:
     return max(min(-0.05, lowest - 0.05), -1.05), 1.0
 
 
-def _mark_step(ax: plt.Axes, trace: Trace) -> None:
+def _mark_step(ax: Axes, trace: Trace) -> None:
     step = friction_step_index(trace)
     if step is not None:
         ax.axvline(trace["time_s"][step], color="k", linestyle=":", linewidth=1.0)

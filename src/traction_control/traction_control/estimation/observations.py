@@ -64,7 +64,8 @@ class ObservationBuilder:
         # per cell and side: (mu, confidence, time) of each confident estimate
         self._cells: dict[tuple[int, str], list[tuple[float, float, float]]] = (
             collections.defaultdict(list))
-        self._onsets: list[list] = [[None], [None]]  # per side: (position, assumed mu) or None
+        # per side: (position, assumed mu) or None
+        self._onsets: list[list[tuple[float, float] | None]] = [[None], [None]]
         self._filled: dict[tuple[int, str], tuple[float, float, float]] = {}
 
     def add(self, estimates: tuple[FrictionEstimate, FrictionEstimate],

@@ -56,7 +56,7 @@ class _TerminateAsInterrupt:
             signal.signal(signal.SIGTERM, self._previous)
 
 
-def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None,
+def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm[Any] | None = None,
                       after: AfterRun | None = None) -> dict[str, Any]:
     """Run one configuration through the graph; write its results; return metrics + timing.
 
@@ -94,7 +94,7 @@ def run_configuration(spec: GraphSpec, out_dir: Path, *, bar: tqdm | None = None
 
 
 def run_v2x_configuration(spec: GraphSpec, out_dir: Path, *,
-                          bar: tqdm | None = None) -> dict[str, Any]:
+                          bar: tqdm[Any] | None = None) -> dict[str, Any]:
     """One configuration with its map from a seeded cloud service through the bridge
     (see :mod:`traction_control.graph.v2x`); uploads what the wheels felt at the end."""
     from traction_control.graph import v2x

@@ -13,6 +13,7 @@ from typing import Callable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -172,7 +173,7 @@ class GraphMonitor:
             raise GraphError(f"{service} refused: {result.message}")
         return str(result.message)
 
-    def _request(self, client, service: str, timeout_s: float,
+    def _request(self, client: Client, service: str, timeout_s: float,
                  resend_s: float | None = None) -> tuple[Trigger.Response, int]:
         """Send a Trigger request (again every ``resend_s`` without an answer); returns the
         first answer and how many requests were sent."""

@@ -48,7 +48,7 @@ STATUS_NAME = {v: k for k, v in SOLVER_STATUS.items()}
 assert set(COMMAND_MODE) == set(MODES) and set(SOLVER_STATUS) == set(SOLVER_STATUSES)
 
 
-def doubles(values: np.ndarray) -> array.array:
+def doubles(values: np.ndarray) -> array.array[float]:
     """``values`` as the ``array.array('d')`` a float64[] field holds, copied as bytes."""
     return array.array("d", np.ascontiguousarray(values, dtype=np.float64).tobytes())
 
@@ -195,12 +195,12 @@ def preview_msg(preview: FrictionPreview, source: Time, sequence: int, *, mode: 
     return msg
 
 
-def _preview_arrays(msg: FrictionPreviewMsg) -> tuple[array.array, ...]:
+def _preview_arrays(msg: FrictionPreviewMsg) -> tuple[array.array[float], ...]:
     """The five float64[] fields, in the order of :func:`_preview_grid`'s rows."""
     return (msg.distance, msg.mu_left, msg.mu_right, msg.sigma_ref_left, msg.sigma_ref_right)
 
 
-def _preview_grid(msg: FrictionPreviewMsg, arrays: tuple[array.array, ...]
+def _preview_grid(msg: FrictionPreviewMsg, arrays: tuple[array.array[float], ...]
                   ) -> tuple[np.ndarray, FrictionPreview]:
     """``arrays`` (of equal length) as the rows of one array (one copy of their bytes), and
     the preview that views them."""

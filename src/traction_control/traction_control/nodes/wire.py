@@ -84,7 +84,8 @@ def _string(data: bytes, pos: int, where: str) -> tuple[int, str]:
     return pos + length, text
 
 
-def _sequence(data: bytes, pos: int, code: str, size: int, where: str) -> tuple[int, array.array]:
+def _sequence(data: bytes, pos: int, code: str, size: int,
+              where: str) -> tuple[int, array.array[Any]]:
     pos += _pad(pos - 4, 4)
     (count,) = _U32.unpack_from(data, pos)
     pos += 4

@@ -121,7 +121,7 @@ def parse_scenario(data: Any, name: str, where: str = "scenario") -> Scenario:
                     powertrain={k: float(v) for k, v in powertrain.items()})
 
 
-def _number(data: dict, key: str, lo: float, hi: float, where: str,
+def _number(data: dict[str, Any], key: str, lo: float, hi: float, where: str,
             default: float | None = None) -> float:
     if key not in data:
         if default is None:
