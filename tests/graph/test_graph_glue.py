@@ -24,6 +24,7 @@ from traction_control.estimation.speed import SpeedEstimator
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import PreviewSampler
 from traction_control.analysis.host_steal import StealSampler
+from traction_control.analysis.timing_csv import read_timing
 from traction_control.graph import bench as graph_bench
 from traction_control.graph.bench import steal_at_misses, wakeup_cost
 from traction_control.graph.demo import TIMING_KEYS
@@ -282,6 +283,10 @@ def test_timing_stats_percentiles_and_deadlines(tmp_path: Path) -> None:
     assert [float(r["interval_ms"]) for r in rows[1:4]] == pytest.approx([5.2, 4.8, 5.2])
     assert [r["on_time"] for r in rows[:5]] == ["0", "1", "1", "1", "0"]
     assert [float(r["latency_ms"]) for r in rows[:3]] == pytest.approx([1.0, 2.0, 3.0])
+    timing = read_timing(tmp_path / "timing.csv")  # what the bench and its figure read back
+    assert timing["tick_s"] == pytest.approx(ticks - ticks[0])
+    assert timing["on_time"].tolist() == [r["on_time"] == "1" for r in rows]
+    assert timing["latency_ms"][:3] == pytest.approx([1.0, 2.0, 3.0])
 
 
 def test_timing_stats_split_the_misses_by_whether_and_when_their_command_came() -> None:

@@ -19,6 +19,7 @@ import pytest
 from traction_msgs.msg import VehicleState
 
 from traction_control.analysis.metrics import compute_metrics
+from traction_control.analysis.timing_csv import read_timing
 from traction_control.analysis.trace import Trace
 from graph_probe import GraphProbe
 from graph_scenarios import delayed_step_mu
@@ -26,7 +27,6 @@ from traction_control.graph.processes import GraphError
 from traction_control.graph.session import GraphSession, GraphSpec
 from traction_control.graph.topology import NODES
 from traction_control.nodes import convert, qos, topics
-from traction_control.nodes.timing import read_ticks
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
 
@@ -123,7 +123,8 @@ def test_a_plant_stopped_before_the_end_writes_the_steps_it_ran(tmp_path: Path) 
     # the session has stopped every node (SIGINT first): the plant wrote what it had
     summary = json.loads((out / "run.json").read_text(encoding="utf-8"))
     trace = Trace.read_csv(out / "trace.csv")
-    ticks, on_time = read_ticks(out / "timing.csv")
+    timing = read_timing(out / "timing.csv")
+    ticks, on_time = timing["tick_s"], timing["on_time"]
     published = summary["steps_published"]
     assert summary["state"] == "interrupted"
     assert 100 <= published < summary["steps"]

@@ -117,9 +117,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         else:
             def graph() -> dict[str, Any]:
                 return graph_bench(realtime_s=args.realtime_s, work_dir=out / "graph")
-    bench = run_bench(out, min_steps=args.steps, graph=graph, show_progress=not args.quiet)
+    bench = run_bench(out, min_steps=args.steps, graph=graph,
+                      realtime_timing=out / "graph" / "realtime" / "timing.csv",
+                      show_progress=not args.quiet)
     print(format_table(bench))
-    print(f"wrote {args.out}/bench.json")
+    print(f"wrote {args.out}/bench.json and bench.png")
     return 0
 
 
@@ -231,8 +233,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="solver step times, quality and closed-loop speed",
                        description="Measure the fast RTI against the converged reference "
                        "(IPOPT) on the step-mu scenario for both presets, the in-process loop "
-                       "and the ROS graph (lockstep and realtime); write bench.json and "
-                       "print a table with the goals met or missed. Each graph run's "
+                       "and the ROS graph (lockstep and realtime); write bench.json, bench.png "
+                       "(the step times, the closed loop's runs and the realtime latency "
+                       "against the goals) and print a table with the goals met or missed. "
+                       "Each graph run's "
                        "output (metrics, trace, timing, diagnostics, logs) is kept in "
                        "OUT/graph/.")
     p.add_argument("--out", required=True, help="output directory")

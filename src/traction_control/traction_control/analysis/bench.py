@@ -33,9 +33,11 @@ from typing import Any, Callable
 import numpy as np
 from tqdm import tqdm
 
+from traction_control.analysis.bench_plot import plot_bench
 from traction_control.analysis.cpu_gaps import THRESHOLDS_MS as CPU_GAP_THRESHOLDS_MS
 from traction_control.analysis.machine import describe_machine, machine_line
 from traction_control.analysis.metrics import compute_metrics
+from traction_control.analysis.timing_csv import read_timing
 from traction_control.control.nmpc import TractionController
 from traction_control.control.solution import SolveResult
 from traction_control.cpu_latency import LOW_LATENCY_US
@@ -200,9 +202,13 @@ def _floor_under(bench: dict[str, Any], goal: str) -> str:
 
 def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "preview",
               graph: Callable[[], dict[str, Any]] | None = None,
+              realtime_timing: Path | None = None,
               show_progress: bool = True) -> dict[str, Any]:
-    """Measure everything and write ``out_dir/bench.json``; returns the dictionary."""
+    """Measure everything and write ``out_dir/bench.json`` and ``out_dir/bench.png``
+    (:func:`~traction_control.analysis.bench_plot.plot_bench`; ``realtime_timing``: where
+    ``graph`` leaves the realtime run's ``timing.csv``); returns the dictionary."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    step_times_ms: dict[str, dict[str, np.ndarray]] = {}
     bench: dict[str, Any] = {"configuration": configuration, "scenario": "step-mu",
                              "machine": describe_machine()}
     with tqdm(total=2 * len(ENTRIES) * min_steps, desc="bench", unit="step",
@@ -212,6 +218,8 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
             entries = [_SolverRuns(preset, configuration, *row) for row in ENTRIES]
             bench[preset] = {"order": measure_interleaved(entries, min_steps, bar)}
             bench[preset].update({e.name: e.entry() for e in entries})
+            step_times_ms[preset] = {e.name: 1e3 * np.array([r.solve_time_s for r in e.log])
+                                     for e in entries}
     for preset in ("experiment", "simulation"):
         b = bench[preset]
         b["speedup_median"] = b["reference"]["step_ms"]["median"] / b["fast"]["step_ms"]["median"]
@@ -233,6 +241,9 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
     bench["goals"] = check_goals(bench)
     with open(out_dir / "bench.json", "w", encoding="utf-8") as stream:
         json.dump(bench, stream, indent=2)
+    timing = (read_timing(realtime_timing) if bench["realtime"] and realtime_timing is not None
+              and realtime_timing.is_file() else None)
+    plot_bench(bench, step_times_ms, GOALS, out_dir / "bench.png", timing)
     return bench
 
 

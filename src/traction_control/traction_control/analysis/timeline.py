@@ -29,6 +29,7 @@ from typing import Callable, Sequence, TypeVar
 
 import numpy as np
 
+from traction_control.analysis.timing_csv import read_timing
 from traction_control.errors import TimelineError
 
 COLUMNS = ("kind", "topic", "start_ns", "end_ns", "cpu_ns", "stamp_ns")  # of a node's file
@@ -495,9 +496,8 @@ def _missed_samples(path: Path) -> list[int] | None:
         return None
     if json.loads(summary.read_text(encoding="utf-8")).get("mode") != "realtime":
         return None
-    with open(timing, encoding="utf-8", newline="") as stream:
-        return [round(float(row["sample_time_s"]) * 1e9) for row in csv.DictReader(stream)
-                if row["on_time"] == "0"]
+    columns = read_timing(timing)
+    return [round(t * 1e9) for t in columns["sample_time_s"][~columns["on_time"]].tolist()]
 
 
 def write_report(path: Path, out_dir: Path | None = None, skip_steps: int = 20,

@@ -62,6 +62,7 @@ from std_msgs.msg import Header
 from traction_control.analysis.cpu_gaps import measure_in_children as cpu_gaps
 from traction_control.analysis.host_steal import StealSampler, host_steal_s
 from traction_control.analysis.timer_floor import measure_in_child
+from traction_control.analysis.timing_csv import read_timing
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
                                           held_report, system_limit_us)
 from traction_control.graph.demo import run_configuration
@@ -69,7 +70,7 @@ from traction_control.graph.domains import DomainLease
 from traction_control.graph.floor import run_floor
 from traction_control.graph.session import (GraphSpec, isolated_environment, join_environment,
                                             restore_environment, with_cpu_wakeup_latency)
-from traction_control.nodes.timing import read_ticks
+from traction_control.errors import TractionError
 from traction_control.paths import scenario_file
 from traction_control.sched_fifo import DEFAULT_PRIORITY
 from traction_control.sched_fifo import held_report as fifo_report
@@ -194,13 +195,13 @@ def steal_at_misses(sampler: StealSampler, out: Path) -> dict[str, Any]:
     try:
         with open(out / "run.json", encoding="utf-8") as stream:
             first = float(json.load(stream)["first_sample_monotonic_s"])
-        ticks, on_time = read_ticks(out / "timing.csv")
-    except (OSError, KeyError, ValueError):
+        timing = read_timing(out / "timing.csv")
+    except (OSError, KeyError, ValueError, TractionError):
         return {}
-    if not ticks.size or not sampler.times_s or not np.isfinite(first):
+    if not timing["tick_s"].size or not sampler.times_s or not np.isfinite(first):
         return {}
-    ticks = first + ticks
-    missed = ~on_time
+    ticks = first + timing["tick_s"]
+    missed = ~timing["on_time"]
     stolen = np.nan_to_num(sampler.near(ticks, STEAL_WINDOW_S)) > 0.0
     return {"misses_near_host_steal": int(np.count_nonzero(stolen & missed)),
             "on_time_near_host_steal_share": float(np.mean(stolen[~missed]))

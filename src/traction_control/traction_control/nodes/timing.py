@@ -23,6 +23,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from traction_control.analysis.timing_csv import TIMING_COLUMNS
+
 
 RECENT_SAMPLES = 1000
 """How many of the latest latencies and tick intervals :meth:`TimingStats.summary` reads
@@ -118,7 +120,7 @@ class TimingStats:
         command came before the next tick, and its latency [ms] (NaN: no command)."""
         with open(path, "w", newline="", encoding="utf-8") as stream:
             writer = csv.writer(stream)
-            writer.writerow(("tick_s", "interval_ms", "sample_time_s", "on_time", "latency_ms"))
+            writer.writerow(TIMING_COLUMNS)
             sent = [self._published.get(ns, math.nan) if ns is not None else math.nan
                     for ns, _ in self.closed]
             start = self.first_published_s() if self._published else 0.0
@@ -145,11 +147,3 @@ def sorted_percentile(ascending: Sequence[float] | np.ndarray, q: float) -> floa
     high = min(low + 1, n - 1)
     return float(ascending[low] + (ascending[high] - ascending[low]) * (position - low))
 
-
-def read_ticks(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """A ``timing.csv`` of :meth:`TimingStats.write_csv` read back: each sample's tick from
-    the first sample's [s] and whether its command came in time (bool)."""
-    with open(path, encoding="utf-8", newline="") as stream:
-        rows = list(csv.DictReader(stream))
-    return (np.array([float(r["tick_s"]) for r in rows]),
-            np.array([r["on_time"] == "1" for r in rows], dtype=bool))
