@@ -116,10 +116,10 @@ def _plot_realtime(ax: Any, realtime: Mapping[str, Any] | None,
                   f"{2 * period_ms:g} ms)")
     ax.axhline(period_ms, color="tab:green", linestyle="--", linewidth=1.0,
                label=f"period {period_ms:g} ms")
-    ax.set_ylim(0.0, 2.2 * period_ms)
+    ax.set_ylim(0.0, 2.6 * period_ms)  # the legend above the never-answered row
     ax.set_xlabel("wall time since the first sample [s]")
     ax.set_ylabel("sensor sample to torque command [ms]")
     ax.set_title(f"realtime graph at {float(realtime['rate_hz']):g} Hz, as the machine comes")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="upper center", ncol=3)
 
