@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.ticker import FuncFormatter
 
 from traction_control.analysis.plots import plt
@@ -77,7 +78,7 @@ def plot_bench(bench: Mapping[str, Any], step_times_ms: Mapping[str, Mapping[str
     plt.close(fig)
 
 
-def _plot_loops(ax: Any, closed_loop: Mapping[str, Any],
+def _plot_loops(ax: Axes, closed_loop: Mapping[str, Any],
                 goals: Mapping[str, tuple[str, float]]) -> None:
     runs = loop_runs(closed_loop)
     for i, (key, _, factors) in enumerate(runs):
@@ -99,7 +100,7 @@ def _plot_loops(ax: Any, closed_loop: Mapping[str, Any],
     ax.grid(True, which="both", axis="y", alpha=0.3)
 
 
-def _plot_realtime(ax: Any, realtime: Mapping[str, Any] | None,
+def _plot_realtime(ax: Axes, realtime: Mapping[str, Any] | None,
                    timing: Mapping[str, np.ndarray] | None) -> None:
     if timing is None or realtime is None:
         ax.text(0.5, 0.5, "the realtime graph did not run", ha="center", va="center",
