@@ -79,6 +79,10 @@ def test_native_calls_equal_casadi_external_to_the_bit(setup) -> None:
         native["plant_substep"](np.zeros(3), 0.0, mu, brake)
     with pytest.raises(SolverError, match="2 arguments for 4 inputs"):
         native["plant_substep"](y, 0.0)
+    for one in (1.0, np.ones(1)):  # never spread over the four wheels
+        with pytest.raises(SolverError, match="an argument of 1 values for an input of "
+                                              r"shape \(4, 1\)"):
+            native["plant_substep"](y, 0.0, one, brake)
 
 
 def test_native_calls_refuse_sparse_inputs(tmp_path, monkeypatch) -> None:

@@ -90,6 +90,10 @@ class NativeFunction:
             if vector and type(value) is float and buffer.size == 1:
                 buffer[0] = value
                 continue
+            if (vector and type(value) is np.ndarray and value.ndim == 1
+                    and value.size == buffer.size):  # the plant's states and inputs
+                buffer[:] = value
+                continue
             flat = (value if vector and np.ndim(value) <= 1
                     else np.asarray(value, dtype=float).reshape(-1, order="F"))  # CasADi's order
             if np.size(flat) != buffer.size:
