@@ -110,11 +110,11 @@ def _plot_realtime(ax: Axes, realtime: Mapping[str, Any] | None,
     ticks, latency, on_time = timing["tick_s"], timing["latency_ms"], timing["on_time"]
     period_ms = 1e3 / float(realtime["rate_hz"])
     ax.plot(ticks, latency, ".", markersize=1.5, color="tab:blue", label="latency")
-    missed = ~on_time
-    shown = np.where(np.isnan(latency), 2.0 * period_ms, latency)  # never answered: on top
+    missed, unanswered_ms = ~on_time, 2.0 * period_ms  # never answered: drawn on top
+    shown = np.where(np.isnan(latency), unanswered_ms, latency)
     ax.plot(ticks[missed], shown[missed], "x", color="tab:red",
             label=f"deadline miss ({int(np.count_nonzero(missed))}; never answered: at "
-                  f"{2 * period_ms:g} ms)")
+                  f"{unanswered_ms:g} ms)")
     ax.axhline(period_ms, color="tab:green", linestyle="--", linewidth=1.0,
                label=f"period {period_ms:g} ms")
     ax.set_ylim(0.0, 2.6 * period_ms)  # the legend above the never-answered row

@@ -33,12 +33,13 @@ def read_timing(path: Path) -> dict[str, np.ndarray]:
     if not rows or tuple(rows[0]) != TIMING_COLUMNS:
         raise TractionError(f"{path}: expected the columns {', '.join(TIMING_COLUMNS)}")
     body, width = rows[1:], len(TIMING_COLUMNS)
+    malformed = TractionError(f"{path}: a row is not {width} numbers")
+    if any(len(row) != width for row in body):
+        raise malformed
     try:
-        if any(len(row) != width for row in body):
-            raise ValueError
         values = np.array(body, dtype=float).reshape(len(body), width)
     except ValueError:
-        raise TractionError(f"{path}: a row is not {width} numbers") from None
+        raise malformed from None
     columns = {name: values[:, i] for i, name in enumerate(TIMING_COLUMNS)}
     columns["on_time"] = columns["on_time"] == 1.0
     return columns

@@ -76,14 +76,19 @@ def rerun_spec(bag: Bag, *, configuration: str | None, scenario: str | None,
                      overrides=merged)
 
 
+def _keep_first(by_stamp: dict[int, Any], msg: Any) -> None:
+    """File ``msg`` under its sample stamp unless one came first (without a stamp it belongs
+    to no step)."""
+    stamp_ns = step_stamp_ns(msg)
+    if stamp_ns is not None:
+        by_stamp.setdefault(stamp_ns, msg)
+
+
 def _by_step(bag: Bag, topics_: list[str]) -> dict[str, dict[int, Any]]:
     """Recorded messages of ``topics_``, decoded, by topic and sample stamp (first wins)."""
     out: dict[str, dict[int, Any]] = {t: {} for t in topics_}
     for message in bag.messages(topics_):
-        msg = decode(message.data, message.msgtype)
-        stamp_ns = step_stamp_ns(msg)
-        if stamp_ns is not None:  # a message without a stamp belongs to no step
-            out[message.topic].setdefault(stamp_ns, msg)
+        _keep_first(out[message.topic], decode(message.data, message.msgtype))
     return out
 
 
@@ -110,10 +115,7 @@ class _Outputs:
 
     def callback(self, topic: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
-            msg = decode(data, self.types[topic])
-            stamp_ns = step_stamp_ns(msg)
-            if stamp_ns is not None:  # a message without a stamp belongs to no step
-                self.received[topic].setdefault(stamp_ns, msg)
+            _keep_first(self.received[topic], decode(data, self.types[topic]))
         return on_message
 
     def has(self, expected: Mapping[str, set[int]], key: int) -> bool:

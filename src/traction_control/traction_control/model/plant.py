@@ -241,7 +241,8 @@ class Plant:
         self._brake_demand = np.zeros(4)  # what the pedal asks per wheel [N m] (set_brake)
         self._brake = np.zeros(4)  # what each wheel gets, after the ABS [N m]
         self.antilock = AntiLockBrakes(vehicle.brakes, dt)
-        self._mu_cache: tuple[float, float, np.ndarray] | None = None  # (lo, hi, mu) of S
+        # (lo, hi, mu): mu under the wheels for S in [lo, hi); empty until the first lookup
+        self._mu_cache: tuple[float, float, np.ndarray] = (math.inf, -math.inf, np.zeros(4))
         self._outputs: PlantOutputs | None = None  # of the current state, once asked for
         bounds = sorted({b for seg in road.segments for b in (seg.start_m, seg.end_m)})
         self._bounds = np.array(bounds, dtype=float)
@@ -261,7 +262,7 @@ class Plant:
 
     def _wheel_mu(self, position_m: float) -> np.ndarray:
         cache = self._mu_cache
-        if cache is not None and cache[0] <= position_m < cache[1]:
+        if cache[0] <= position_m < cache[1]:
             return cache[2]
         front = self.road.sample(position_m)[:, 0]
         rear = self.road.sample(position_m - self.vehicle.body.wheelbase_m)[:, 0]
@@ -314,9 +315,9 @@ class Plant:
         when no wheel can reach a friction boundary meanwhile and the ABS has nothing to
         judge (bit-identical results: the same substep code, accumulated)."""
         mu = self._wheel_mu(self.y[Y.position])
-        lo, hi, _ = self._mu_cache or (0.0, 0.0, None)  # set by _wheel_mu
         reach = (abs(self.y[Y.speed]) + 20.0) * substeps * self.dt
-        constant_mu = lo <= self.y[Y.position] and self.y[Y.position] + reach < hi
+        constant_mu = self._mu_cache[0] <= self.y[Y.position] \
+            and self.y[Y.position] + reach < self._mu_cache[1]
         if substeps not in BATCHES or not constant_mu or self._antilock_decides:
             for _ in range(substeps):
                 self.step(torque_command_nm)
