@@ -70,6 +70,10 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
                                          host_steal_ms=40.0, peak_slip_fr=0.0516,
                                          misses_near_host_steal=3,
                                          on_time_near_host_steal_share=0.024,
+                                         misses_near_kernel_threads=5,
+                                         on_time_near_kernel_threads_share=0.021,
+                                         kernel_threads_cpu_ms={"kdamond.0": 412.4,
+                                                                "kworker/0:1": 3.0},
                                          misses_answered_within_period=2, misses_unanswered=1)
     bench["realtime_composed_low_latency"] = {"refused": "refused: no permission"}
     bench["cpu_wakeup_latency_system_us"] = 2000000000
@@ -90,7 +94,10 @@ def test_the_table_shows_the_low_latency_runs_and_says_why_one_was_not_measured(
     assert any(line.startswith(f"realtime graph, simulation preset {low} (200 Hz)")
                and line.endswith("deadline misses 7 of 12000 in 60 s, peak slip 0.052 "
                                  "(host steal 40 ms); 3 of the misses with host steal within "
-                                 "20 ms (on-time ticks: 2.4 %); of the misses 2 answered within "
+                                 "20 ms (on-time ticks: 2.4 %); 5 with the busiest kernel "
+                                 "threads running over 0.5 ms from 2 ms before their tick to 5 "
+                                 "ms after (on-time ticks: 2.1 %; kdamond.0 412 ms, "
+                                 "kworker/0:1 3 ms); of the misses 2 answered within "
                                  "a period of their sample, 1 never")
                for line in table)
     assert (f"realtime graph, simulation preset, composed, {low}: not measured "

@@ -23,10 +23,10 @@ from traction_control.errors import FrictionMapError
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import PreviewSampler
-from traction_control.analysis.host_steal import StealSampler
+from traction_control.analysis.host_steal import CounterSampler
 from traction_control.analysis.timing_csv import read_timing
 from traction_control.graph import bench as graph_bench
-from traction_control.graph.bench import steal_at_misses, wakeup_cost
+from traction_control.graph.bench import KTHREAD, interference_at_misses, wakeup_cost
 from traction_control.graph.demo import TIMING_KEYS
 from traction_control.graph.session import GraphSpec
 from traction_control.graph.topology import (ALL_NODES, GRAPH, NODES, TOOLS, expected_matches,
@@ -353,7 +353,8 @@ def test_timing_stats_recent_window_for_the_diagnostics() -> None:
         assert summary["commands_timed"] == n
 
 
-def test_misses_are_matched_with_the_host_steal_around_their_tick(tmp_path: Path) -> None:
+def test_misses_are_matched_with_the_host_steal_and_kernel_threads_around_their_tick(
+        tmp_path: Path) -> None:
     stats = TimingStats(0.005)
     ticks = 100.0 + 0.005 * np.arange(20)
     for k, tick in enumerate(ticks):
@@ -362,15 +363,31 @@ def test_misses_are_matched_with_the_host_steal_around_their_tick(tmp_path: Path
     stats.write_csv(tmp_path / "timing.csv")
     (tmp_path / "run.json").write_text(json.dumps(
         {"first_sample_monotonic_s": stats.first_published_s()}), encoding="utf-8")
-    sampler = StealSampler()                                     # filled by hand, not started
+    kthreads = {350: "kdamond.0", 7: "rcu_preempt"}
+    sampler = CounterSampler({"steal": lambda: None, f"{KTHREAD}350": lambda: None,
+                              f"{KTHREAD}7": lambda: None})  # filled by hand, not started
     sampler.times_s = list(99.9 + 0.002 * np.arange(150))
-    sampler.steal_s = [5.0 + 0.01 * (t > 100.041) for t in sampler.times_s]  # 10 ms, 100.042
+    times = np.array(sampler.times_s)
+    sampler.counts["steal"] = list(5.0 + 0.01 * (times > 100.041))  # 10 ms, seen at 100.042
+    # kdamond.0 runs 1 ms, seen at 100.024 (ticks 100.019 .. 100.026 see it: k = 4 and 5),
+    # and 3 ms, seen at 100.062 (ticks 100.057 .. 100.064: k = 12); rcu_preempt 0.2 ms,
+    # seen at 100.018: alone (k = 3) below the 0.5 ms that counts
+    sampler.counts[f"{KTHREAD}350"] = list(2.0 + 0.001 * (times > 100.023)
+                                           + 0.003 * (times > 100.061))
+    sampler.counts[f"{KTHREAD}7"] = list(1.0 + 0.0002 * (times > 100.017))
     # ticks within 20 ms of the sample at 100.042: k = 5 .. 12 (misses 8 and 12)
-    assert steal_at_misses(sampler, tmp_path) == {"misses_near_host_steal": 2,
-                                                  "on_time_near_host_steal_share": 6 / 15}
-    assert steal_at_misses(StealSampler(), tmp_path) == {}      # nothing sampled
+    assert interference_at_misses(sampler, kthreads, tmp_path) == {
+        "misses_near_host_steal": 2, "on_time_near_host_steal_share": 6 / 15,
+        "misses_near_kernel_threads": 2, "on_time_near_kernel_threads_share": 1 / 15,
+        "kernel_threads_cpu_ms": {"kdamond.0": pytest.approx(4.0),
+                                  "rcu_preempt": pytest.approx(0.2)}}
+    steal_only = CounterSampler({"steal": lambda: None})
+    steal_only.times_s, steal_only.counts["steal"] = sampler.times_s, sampler.counts["steal"]
+    assert interference_at_misses(steal_only, {}, tmp_path) == {
+        "misses_near_host_steal": 2, "on_time_near_host_steal_share": 6 / 15}
+    assert interference_at_misses(CounterSampler({}), {}, tmp_path) == {}  # nothing sampled
     (tmp_path / "run.json").write_text("{}", encoding="utf-8")
-    assert steal_at_misses(sampler, tmp_path) == {}              # a run without the origin
+    assert interference_at_misses(sampler, kthreads, tmp_path) == {}  # no origin
 
 
 def test_lockstep_runs_are_summarised_by_their_medians(monkeypatch: pytest.MonkeyPatch,

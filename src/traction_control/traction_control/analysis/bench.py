@@ -247,13 +247,23 @@ def run_bench(out_dir: Path, *, min_steps: int = 1000, configuration: str = "pre
     return bench
 
 
-def _steal_at_misses(rt: dict[str, Any]) -> str:
-    """'; 5 of the misses with host steal within 20 ms (on-time ticks: 2.4 %)' or ''."""
+def _interference_at_misses(rt: dict[str, Any]) -> str:
+    """'; 5 of the misses with host steal within 20 ms (on-time ticks: 2.4 %); 21 with the
+    kernel threads busy near their tick (on-time ticks: 2.0 %; kdamond.0 410 ms)' or ''."""
+    out = ""
     near, share = rt.get("misses_near_host_steal"), rt.get("on_time_near_host_steal_share")
-    if near is None or share is None:
-        return ""
-    return (f"; {near} of the misses with host steal within 20 ms "
-            f"(on-time ticks: {100 * share:.1f} %)")
+    if near is not None and share is not None:
+        out += (f"; {near} of the misses with host steal within 20 ms "
+                f"(on-time ticks: {100 * share:.1f} %)")
+    near = rt.get("misses_near_kernel_threads")
+    share = rt.get("on_time_near_kernel_threads_share")
+    if near is not None and share is not None:
+        busiest = ", ".join(f"{name} {ms:.0f} ms" for name, ms in
+                            (rt.get("kernel_threads_cpu_ms") or {}).items())
+        out += (f"; {near} with the busiest kernel threads running over 0.5 ms from 2 ms "
+                f"before their tick to 5 ms after (on-time ticks: {100 * share:.1f} %"
+                + (f"; {busiest}" if busiest else "") + ")")
+    return out
 
 
 def _miss_split(rt: dict[str, Any]) -> str:
@@ -343,7 +353,7 @@ def format_table(bench: dict[str, Any]) -> str:
                             else f", peak slip {rt['peak_slip_fr']:.3f}")
                          + ("" if rt.get("host_steal_ms") is None
                             else f" (host steal {rt['host_steal_ms']:.0f} ms)")
-                         + _steal_at_misses(rt) + _miss_split(rt))
+                         + _interference_at_misses(rt) + _miss_split(rt))
     wake = bench.get("wakeup")
     if wake:
         low_us = wake.get("sleep_low_latency_us")

@@ -38,7 +38,10 @@ realtime runs' misses.
 Each realtime entry has ``host_steal_ms``: the CPU time the hypervisor took from this
 virtual machine during the run (from /proc/stat), which no setting of the graph avoids;
 and ``misses_near_host_steal``: the deadline misses with steal accounted within 20 ms of
-their tick, with ``on_time_near_host_steal_share``, the same for the on-time ticks.
+their tick, with ``on_time_near_host_steal_share``, the same for the on-time ticks; and the
+same for the guest kernel's busiest threads (``misses_near_kernel_threads``, with
+``kernel_threads_cpu_ms``, :mod:`traction_control.analysis.kernel_threads`), which on a
+kernel without preemption hold their CPU until they yield.
 """
 
 from __future__ import annotations
@@ -60,7 +63,8 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
 from traction_control.analysis.cpu_gaps import measure_in_children as cpu_gaps
-from traction_control.analysis.host_steal import StealSampler, host_steal_s
+from traction_control.analysis.host_steal import CounterSampler, host_steal_s, increase_near
+from traction_control.analysis.kernel_threads import busiest_kernel_threads, cpu_counter
 from traction_control.analysis.timer_floor import measure_in_child
 from traction_control.analysis.timing_csv import read_timing
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
@@ -159,19 +163,23 @@ def graph_bench(realtime_s: float = 60.0, configuration: str = "preview",
 def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
     """One graph run; with ``latency_us``, nmpc_controller holds that wake-up latency limit
     (the summary gets ``refused`` with the reason when the request failed). A realtime
-    run's misses are compared with the host's steal time around them
-    (:func:`steal_at_misses`)."""
+    run's misses are compared with the host's steal time and the kernel threads' CPU time
+    around them (:func:`interference_at_misses`)."""
     spec = with_cpu_wakeup_latency(spec, latency_us)
     steal_before = host_steal_s()
-    # realtime runs only: a lockstep run has no ticks to match the steal with
-    sampler = StealSampler() if spec.mode == "realtime" else None
+    # realtime runs only: a lockstep run has no ticks to match with
+    sampler, kthreads = None, {}
+    if spec.mode == "realtime":
+        kthreads = busiest_kernel_threads()
+        sampler = CounterSampler({"steal": host_steal_s, **{
+            f"{KTHREAD}{pid}": cpu_counter([pid]) for pid in kthreads}})
     with sampler or contextlib.nullcontext():
         run = dict(run_configuration(spec, out))
     steal_after = host_steal_s()
     if steal_before is not None and steal_after is not None:
         run["host_steal_s"] = steal_after - steal_before
     if sampler is not None:
-        run.update(steal_at_misses(sampler, out))
+        run.update(interference_at_misses(sampler, kthreads, out))
     if latency_us is not None or spec.sched_fifo_priority:
         with open(out / "diagnostics.json", encoding="utf-8") as stream:
             controller = json.load(stream).get("nmpc_controller", {})
@@ -185,13 +193,24 @@ def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
 
 
 STEAL_WINDOW_S = 0.02  # [s] either side of a tick: two of /proc/stat's 10 ms ticks
+KERNEL_WINDOW_S = (0.002, 0.005)  # [s] before a tick (one sample) and after it (a period)
+KERNEL_BUSY_S = 0.0005  # [s] the kernel threads' CPU time in that window that counts
+KTHREAD = "kthread "  # the sampler's counter of kernel thread <pid>
 
 
-def steal_at_misses(sampler: StealSampler, out: Path) -> dict[str, Any]:
-    """How many of a realtime run's deadline misses had host steal time accounted within
-    :data:`STEAL_WINDOW_S` of their tick (``misses_near_host_steal``), and the share of the
-    on-time ticks that had (``on_time_near_host_steal_share``, the base rate to compare
-    with); empty when the run left no timing or no steal was sampled."""
+def interference_at_misses(sampler: CounterSampler, kthreads: dict[int, str],
+                           out: Path) -> dict[str, Any]:
+    """A realtime run's deadline misses against what else took the CPUs, each with the
+    share of the on-time ticks that had the same (the base rate to compare with):
+
+    * ``misses_near_host_steal``, ``on_time_near_host_steal_share``: host steal accounted
+      within :data:`STEAL_WINDOW_S` of the tick (the count ``steal``);
+    * ``misses_near_kernel_threads``, ``on_time_near_kernel_threads_share``: the kernel
+      threads ``kthreads`` (PID -> name; counts ``kthread <pid>``) ran for more than
+      :data:`KERNEL_BUSY_S` from 2 ms before the tick to 5 ms after it, in all; and
+      ``kernel_threads_cpu_ms``: each one's CPU time over the run, by name.
+
+    Empty when the run left no timing or nothing was sampled."""
     try:
         with open(out / "run.json", encoding="utf-8") as stream:
             first = float(json.load(stream)["first_sample_monotonic_s"])
@@ -202,10 +221,30 @@ def steal_at_misses(sampler: StealSampler, out: Path) -> dict[str, Any]:
         return {}
     ticks = first + timing["tick_s"]
     missed = ~timing["on_time"]
-    stolen = np.nan_to_num(sampler.near(ticks, STEAL_WINDOW_S)) > 0.0
-    return {"misses_near_host_steal": int(np.count_nonzero(stolen & missed)),
-            "on_time_near_host_steal_share": float(np.mean(stolen[~missed]))
-            if np.any(~missed) else None}
+    times = np.asarray(sampler.times_s)
+    during = (times >= ticks[0]) & (times <= ticks[-1])
+    per_thread = {pid: np.asarray(sampler.counts[f"{KTHREAD}{pid}"]) for pid in kthreads
+                  if f"{KTHREAD}{pid}" in sampler.counts}
+    result: dict[str, Any] = {}
+    if per_thread and np.any(during):
+        cpu_ms: dict[str, float] = {}
+        for pid, c in per_thread.items():  # threads of one name (kworkers) summed
+            cpu_ms[kthreads[pid]] = (cpu_ms.get(kthreads[pid], 0.0)
+                                     + 1e3 * float(c[during][-1] - c[during][0]))
+        result["kernel_threads_cpu_ms"] = cpu_ms
+    sources = [("host_steal", np.asarray(sampler.counts.get("steal", [])),
+                (STEAL_WINDOW_S, STEAL_WINDOW_S), 0.0)]
+    if per_thread:
+        sources.append(("kernel_threads", np.sum(list(per_thread.values()), axis=0),
+                        KERNEL_WINDOW_S, KERNEL_BUSY_S))
+    for key, counts, window, least in sources:
+        if counts.size != times.size or not np.any(np.isfinite(counts)):
+            continue
+        near = np.nan_to_num(increase_near(times, counts, ticks, *window)) > least
+        result[f"misses_near_{key}"] = int(np.count_nonzero(near & missed))
+        result[f"on_time_near_{key}_share"] = (float(np.mean(near[~missed]))
+                                               if np.any(~missed) else None)
+    return result
 
 
 def _lockstep(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
@@ -267,6 +306,9 @@ def _realtime(run: dict[str, Any], preset: str) -> dict[str, Any]:
             "misses_unanswered": run.get("misses_unanswered"),
             "misses_near_host_steal": run.get("misses_near_host_steal"),
             "on_time_near_host_steal_share": run.get("on_time_near_host_steal_share"),
+            "misses_near_kernel_threads": run.get("misses_near_kernel_threads"),
+            "on_time_near_kernel_threads_share": run.get("on_time_near_kernel_threads_share"),
+            "kernel_threads_cpu_ms": run.get("kernel_threads_cpu_ms"),
             "duration_s": run.get("wall_time_s"),
             "rate_hz": 1.0 / Setup.load(preset=preset).controller.horizon.step_s,
             "peak_slip_fr": run.get("peak_slip_fr"),

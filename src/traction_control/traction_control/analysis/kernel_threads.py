@@ -1,0 +1,79 @@
+"""The guest kernel's own threads: which of them use the CPUs, and how much CPU they took.
+
+A kernel thread competes with the nodes for the two CPUs like any thread, and on a kernel
+booted with ``preempt=none`` (these machines' kernels are) nothing preempts it while it runs
+in the kernel, not even a SCHED_FIFO thread: it gives up its CPU at its next
+``cond_resched()``. On these machines DAMON's ``kdamond.0`` (memory access monitoring for
+the host's page reclaim, configured under ``/sys/kernel/mm/damon/admin``) wakes every
+0.5 s and runs for 1-5 ms: at 200 Hz, a deadline miss whenever the control chain needs its
+CPU meanwhile.
+
+CPU time per thread comes from ``/proc/<pid>/schedstat`` (nanoseconds, not clock ticks).
+:func:`busiest_kernel_threads` finds the ones that run, :func:`cpu_counter` sums their CPU
+time for :class:`~traction_control.analysis.host_steal.CounterSampler`.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+PROC = Path("/proc")
+PF_KTHREAD = 0x00200000  # the ``flags`` field of /proc/<pid>/stat marks kernel threads
+
+
+def kernel_threads(proc: Path = PROC) -> dict[int, str]:
+    """PID -> name of every kernel thread (``PF_KTHREAD`` in /proc/<pid>/stat)."""
+    found: dict[int, str] = {}
+    for entry in proc.iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            text = (entry / "stat").read_text(encoding="ascii", errors="replace")
+        except OSError:  # ended meanwhile
+            continue
+        name, _, rest = text.partition(" (")[2].rpartition(") ")
+        fields = rest.split()
+        if len(fields) > 6 and int(fields[6]) & PF_KTHREAD:  # stat field 9
+            found[int(entry.name)] = name
+    return found
+
+
+def thread_cpu_s(pid: int, proc: Path = PROC) -> float | None:
+    """CPU time thread ``pid`` has run since it started [s] (None: it has ended)."""
+    try:
+        return int((proc / str(pid) / "schedstat").read_text().split()[0]) * 1e-9
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def busiest_kernel_threads(probe_s: float = 1.0, count: int = 4,
+                           proc: Path = PROC) -> dict[int, str]:
+    """The (at most ``count``) kernel threads that ran longest during ``probe_s`` of wall
+    time from now, longest first; PID -> name."""
+    threads = kernel_threads(proc)
+    before = {pid: thread_cpu_s(pid, proc) for pid in threads}
+    time.sleep(probe_s)
+    ran = {}
+    for pid, start in before.items():
+        now = thread_cpu_s(pid, proc)
+        if start is not None and now is not None and now > start:
+            ran[pid] = now - start
+    return {pid: threads[pid] for pid in sorted(ran, key=ran.__getitem__, reverse=True)[:count]}
+
+
+def cpu_counter(pids: list[int], proc: Path = PROC) -> Callable[[], float | None]:
+    """A reader of the CPU time the threads ``pids`` have run [s], summed: a count that only
+    grows (a thread that ends keeps its last value). None when ``pids`` is empty."""
+    last = {pid: thread_cpu_s(pid, proc) or 0.0 for pid in pids}
+
+    def read() -> float | None:
+        if not last:
+            return None
+        for pid in last:
+            now = thread_cpu_s(pid, proc)
+            if now is not None:
+                last[pid] = now
+        return sum(last.values())
+    return read

@@ -1,0 +1,81 @@
+"""The guest kernel's threads: found by their flag, their CPU time read, the busy ones picked."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+from traction_control.analysis.kernel_threads import (PF_KTHREAD, busiest_kernel_threads,
+                                                      cpu_counter, kernel_threads,
+                                                      thread_cpu_s)
+
+
+def _fake_proc(root: Path, threads: dict[int, tuple[str, int, int]]) -> Path:
+    """A /proc with ``pid -> (name, flags, CPU time [ns])``, in the kernel's formats."""
+    for pid, (name, flags, ns) in threads.items():
+        (root / str(pid)).mkdir()
+        rest = ["S", "2", "0", "0", "0", "-1", str(flags)] + ["0"] * 40
+        (root / str(pid) / "stat").write_text(f"{pid} ({name}) {' '.join(rest)}\n")
+        (root / str(pid) / "schedstat").write_text(f"{ns} 1000 7\n")
+    (root / "self").mkdir()
+    (root / "stat").write_text("cpu 1 2 3\n")
+    return root
+
+
+def test_kernel_threads_are_told_from_processes_by_their_flag(tmp_path: Path) -> None:
+    proc = _fake_proc(tmp_path, {350: ("kdamond.0", PF_KTHREAD | 0x40, 5),
+                                 12: ("kworker/0:1-events (x) y", PF_KTHREAD, 7),
+                                 4000: ("python3", 0x400100, 9)})
+    assert kernel_threads(proc) == {350: "kdamond.0", 12: "kworker/0:1-events (x) y"}
+    assert thread_cpu_s(350, proc) == pytest.approx(5e-9)
+    assert thread_cpu_s(9999, proc) is None  # ended
+
+
+def test_on_this_machine_kernel_threads_are_found_and_this_process_is_not_one() -> None:
+    found = kernel_threads()
+    assert 2 in found and found[2] == "kthreadd"
+    assert os.getpid() not in found
+
+
+def test_the_counter_sums_the_threads_and_keeps_the_last_value_of_one_that_ended(
+        tmp_path: Path) -> None:
+    proc = _fake_proc(tmp_path, {350: ("kdamond.0", PF_KTHREAD, 2_000_000),
+                                 12: ("kworker/0:1", PF_KTHREAD, 1_000_000)})
+    read = cpu_counter([350, 12], proc)
+    assert read() == pytest.approx(0.003)
+    (proc / "350" / "schedstat").write_text("5000000 0 1\n")
+    assert read() == pytest.approx(0.006)
+    for name in ("stat", "schedstat"):
+        (proc / "12" / name).unlink()
+    (proc / "12").rmdir()
+    assert read() == pytest.approx(0.006)  # the kworker ended: its 1 ms stays counted
+    assert cpu_counter([], proc)() is None
+
+
+def test_the_busiest_are_the_ones_that_ran_during_the_probe(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    proc = _fake_proc(tmp_path, {350: ("kdamond.0", PF_KTHREAD, 10),
+                                 12: ("kworker/0:1", PF_KTHREAD, 10),
+                                 13: ("idle_inject", PF_KTHREAD, 10**12),
+                                 4000: ("python3", 0, 10)})
+
+    def sleep(_: float) -> None:  # during a probe: kdamond runs 3 ms, the kworker 1 ms
+        for pid, ran_ns in ((350, 3_000_000), (12, 1_000_000), (4000, 9_000_000)):
+            now = int((proc / str(pid) / "schedstat").read_text().split()[0])
+            (proc / str(pid) / "schedstat").write_text(f"{now + ran_ns} 0 1\n")
+    monkeypatch.setattr(time, "sleep", sleep)
+    assert list(busiest_kernel_threads(1.0, count=4, proc=proc).items()) == [
+        (350, "kdamond.0"), (12, "kworker/0:1")]  # idle_inject ran long ago, not since;
+    assert list(busiest_kernel_threads(1.0, count=1, proc=proc)) == [350]  # python3 is no
+    # kernel thread
+
+
+def test_on_this_machine_the_busiest_are_kernel_threads_that_ran() -> None:
+    threads = busiest_kernel_threads(0.3)
+    assert len(threads) <= 4
+    every = kernel_threads()
+    for pid in threads:  # (a kworker's name changes with the work it does)
+        assert pid in every and (thread_cpu_s(pid) or 0.0) > 0.0
