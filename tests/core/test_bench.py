@@ -202,9 +202,14 @@ def test_the_table_shows_the_cpu_gaps() -> None:
                          "host_steal_ms": 140.0, "gaps": 300, "total_ms": 580.4,
                          "max_ms": 22.6, "over_1ms": 160, "over_2.5ms": 60, "over_5ms": 14}
     bench["goals"] = check_goals(bench)
-    assert ("a busy loop on each of 2 CPUs for 60 s (the machine taking a CPU away): 300 gaps "
+    line = ("a busy loop on each of 2 CPUs for 60 s (the machine taking a CPU away): 300 gaps "
             "over 0.5 ms, 160 over 1 ms, 60 over 2.5 ms, 14 over 5 ms, max 22.6 ms, 580 ms in "
-            "all (host steal accounted: 140 ms)") in format_table(bench).splitlines()
+            "all (host steal accounted: 140 ms)")
+    assert line in format_table(bench).splitlines()  # a bench.json from before 2026-12-24
+    bench["cpu_gaps"].update(kernel_threads_ms=421.3,
+                             kernel_threads_top_ms={"kdamond.0": 401.2, "kworker/1:1": 9.4})
+    assert (line + "; the guest kernel's threads ran 421 ms (kdamond.0 401 ms, kworker/1:1 "
+            "9 ms)") in format_table(bench).splitlines()
 
 
 def test_the_table_names_the_machine() -> None:

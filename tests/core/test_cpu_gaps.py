@@ -44,6 +44,8 @@ def test_one_loop_runs_on_each_usable_cpu_and_the_totals_add_up() -> None:
         assert out[key] == sum(entry[key] for entry in out["cpus"].values())
     assert out["max_ms"] == max(entry["max_ms"] for entry in out["cpus"].values())
     assert all(entry["duration_s"] >= 0.3 for entry in out["cpus"].values())
+    assert out["kernel_threads_ms"] >= sum(out["kernel_threads_top_ms"].values()) >= 0.0
+    assert len(out["kernel_threads_top_ms"]) <= 3
 
 
 def test_a_cpu_that_cannot_be_used_is_refused_by_name() -> None:

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from traction_control.analysis.kernel_threads import (PF_KTHREAD, busiest_kernel_threads,
-                                                      cpu_counter, kernel_threads,
+                                                      cpu_by_name, cpu_counter,
+                                                      kernel_threads, ran_since, snapshot,
                                                       thread_cpu_s)
 
 
@@ -79,3 +80,23 @@ def test_on_this_machine_the_busiest_are_kernel_threads_that_ran() -> None:
     every = kernel_threads()
     for pid in threads:  # (a kworker's name changes with the work it does)
         assert pid in every and (thread_cpu_s(pid) or 0.0) > 0.0
+
+
+def test_what_each_ran_over_a_stretch_is_summed_by_name_longest_first(tmp_path: Path) -> None:
+    proc = _fake_proc(tmp_path, {350: ("kdamond.0", PF_KTHREAD, 10_000_000),
+                                 12: ("kworker/0:1", PF_KTHREAD, 0),
+                                 13: ("kworker/0:1", PF_KTHREAD, 0),
+                                 14: ("rcu_preempt", PF_KTHREAD, 0),
+                                 15: ("ksoftirqd/0", PF_KTHREAD, 0)})
+    before = snapshot(proc)
+    assert before[350] == ("kdamond.0", pytest.approx(0.01))
+    for pid, ns in ((350, 50_000_000), (12, 2_000_000), (13, 3_000_000), (14, 1_000_000),
+                    (15, 4_000_000)):
+        (proc / str(pid) / "schedstat").write_text(f"{ns} 0 1\n")
+    ran = ran_since(before, proc)
+    assert ran == {350: pytest.approx(0.04), 12: pytest.approx(0.002),
+                   13: pytest.approx(0.003), 14: pytest.approx(0.001),
+                   15: pytest.approx(0.004)}
+    top = cpu_by_name(before, ran)
+    assert list(top) == ["kdamond.0", "kworker/0:1", "ksoftirqd/0"]  # 40, 5 (2 + 3), 4 ms
+    assert top["kworker/0:1"] == pytest.approx(5.0)

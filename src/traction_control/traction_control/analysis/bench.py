@@ -266,6 +266,16 @@ def _interference_at_misses(rt: dict[str, Any]) -> str:
     return out
 
 
+def _kernel_threads_ran(gaps: dict[str, Any]) -> str:
+    """'; the guest kernel's threads ran 420 ms (kdamond.0 401 ms, ...)' or ''."""
+    if gaps.get("kernel_threads_ms") is None:
+        return ""
+    top = ", ".join(f"{name} {ms:.0f} ms"
+                    for name, ms in (gaps.get("kernel_threads_top_ms") or {}).items())
+    return (f"; the guest kernel's threads ran {gaps['kernel_threads_ms']:.0f} ms"
+            + (f" ({top})" if top else ""))
+
+
 def _miss_split(rt: dict[str, Any]) -> str:
     """'; of the misses 9 answered within a period of their sample, 4 never' or ''."""
     within, never = rt.get("misses_answered_within_period"), rt.get("misses_unanswered")
@@ -387,7 +397,8 @@ def format_table(bench: dict[str, Any]) -> str:
                      + ", ".join(f"{gaps[f'over_{t:g}ms']} over {t:g} ms"
                                  for t in CPU_GAP_THRESHOLDS_MS)
                      + f", max {gaps['max_ms']:.1f} ms, {gaps['total_ms']:.0f} ms in all"
-                     + ("" if steal is None else f" (host steal accounted: {steal:.0f} ms)"))
+                     + ("" if steal is None else f" (host steal accounted: {steal:.0f} ms)")
+                     + _kernel_threads_ran(gaps))
     if bench.get("cpu_wakeup_latency_system_us") is not None:
         lines.append(f"the system's CPU wake-up latency limit in the other runs: "
                      f"{bench['cpu_wakeup_latency_system_us']} us")

@@ -27,6 +27,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from traction_control.analysis.host_steal import host_steal_s
+from traction_control.analysis.kernel_threads import cpu_by_name, ran_since, snapshot
 from traction_control.argtypes import positive_float
 
 GAP_MS = 0.5
@@ -64,9 +65,13 @@ def summary(gaps_ms: np.ndarray, duration_s: float) -> dict[str, Any]:
 def measure_in_children(duration_s: float) -> dict[str, Any]:
     """:func:`measure` in one child process per usable CPU, pinned to it, all at once:
     ``{"cpus": {cpu: summary}, "over_<t>ms": sum over the CPUs, ...}``, with
-    ``host_steal_ms``, the steal Linux accounted meanwhile (None where it cannot be read)."""
+    ``host_steal_ms``, the steal Linux accounted meanwhile (None where it cannot be read),
+    and ``kernel_threads_ms``, the CPU time the guest kernel's threads ran meanwhile (time
+    the loops lost inside the guest), with the three that ran longest
+    (``kernel_threads_top_ms``)."""
     cpus = sorted(os.sched_getaffinity(0))
     steal_before = host_steal_s()
+    kthreads = snapshot()
     children = {cpu: subprocess.Popen(
         [sys.executable, "-m", "traction_control.analysis.cpu_gaps", "--duration-s",
          repr(duration_s), "--cpu", str(cpu)], stdout=subprocess.PIPE, text=True)
@@ -78,9 +83,12 @@ def measure_in_children(duration_s: float) -> dict[str, Any]:
             raise RuntimeError(f"cpu_gaps on CPU {cpu} exited with {child.returncode}")
         per_cpu[str(cpu)] = json.loads(stdout)
     steal_after = host_steal_s()
+    ran = ran_since(kthreads)
     out: dict[str, Any] = {"duration_s": duration_s, "gap_ms": GAP_MS, "cpus": per_cpu,
                            "host_steal_ms": None if steal_before is None or steal_after is None
-                           else (steal_after - steal_before) * 1e3}
+                           else (steal_after - steal_before) * 1e3,
+                           "kernel_threads_ms": 1e3 * sum(ran.values()),
+                           "kernel_threads_top_ms": cpu_by_name(kthreads, ran)}
     for key in ("gaps", "total_ms", *(f"over_{t:g}ms" for t in THRESHOLDS_MS)):
         out[key] = sum(entry[key] for entry in per_cpu.values())
     out["max_ms"] = max(entry["max_ms"] for entry in per_cpu.values())

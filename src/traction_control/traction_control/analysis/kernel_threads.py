@@ -10,7 +10,8 @@ CPU meanwhile.
 
 CPU time per thread comes from ``/proc/<pid>/schedstat`` (nanoseconds, not clock ticks).
 :func:`busiest_kernel_threads` finds the ones that run, :func:`cpu_counter` sums their CPU
-time for :class:`~traction_control.analysis.host_steal.CounterSampler`.
+time for :class:`~traction_control.analysis.host_steal.CounterSampler`; :func:`snapshot`
+and :func:`ran_since` give what every kernel thread ran over a stretch of time.
 """
 
 from __future__ import annotations
@@ -48,19 +49,48 @@ def thread_cpu_s(pid: int, proc: Path = PROC) -> float | None:
         return None
 
 
+def snapshot(proc: Path = PROC) -> dict[int, tuple[str, float]]:
+    """PID -> (name, CPU time so far [s]) of every kernel thread."""
+    found = {}
+    for pid, name in kernel_threads(proc).items():
+        cpu = thread_cpu_s(pid, proc)
+        if cpu is not None:
+            found[pid] = (name, cpu)
+    return found
+
+
+def ran_since(before: dict[int, tuple[str, float]], proc: Path = PROC) -> dict[int, float]:
+    """PID -> CPU time [s] each kernel thread of ``before`` (a :func:`snapshot`) has run
+    since, for those that ran (threads that ended or started meanwhile are left out)."""
+    ran = {}
+    for pid, (_, start) in before.items():
+        now = thread_cpu_s(pid, proc)
+        if now is not None and now > start:
+            ran[pid] = now - start
+    return ran
+
+
 def busiest_kernel_threads(probe_s: float = 1.0, count: int = 4,
                            proc: Path = PROC) -> dict[int, str]:
     """The (at most ``count``) kernel threads that ran longest during ``probe_s`` of wall
     time from now, longest first; PID -> name."""
-    threads = kernel_threads(proc)
-    before = {pid: thread_cpu_s(pid, proc) for pid in threads}
+    before = snapshot(proc)
     time.sleep(probe_s)
-    ran = {}
-    for pid, start in before.items():
-        now = thread_cpu_s(pid, proc)
-        if start is not None and now is not None and now > start:
-            ran[pid] = now - start
-    return {pid: threads[pid] for pid in sorted(ran, key=ran.__getitem__, reverse=True)[:count]}
+    ran = ran_since(before, proc)
+    return {pid: before[pid][0]
+            for pid in sorted(ran, key=ran.__getitem__, reverse=True)[:count]}
+
+
+def cpu_by_name(before: dict[int, tuple[str, float]], ran: dict[int, float],
+                count: int = 3) -> dict[str, float]:
+    """The ``count`` names that ran longest in ``ran`` (from :func:`ran_since`), with their
+    CPU time [ms], longest first; threads of one name (kworkers) summed under their name
+    at ``before``."""
+    by_name: dict[str, float] = {}
+    for pid, seconds in ran.items():
+        name = before[pid][0]
+        by_name[name] = by_name.get(name, 0.0) + 1e3 * seconds
+    return dict(sorted(by_name.items(), key=lambda item: -item[1])[:count])
 
 
 def cpu_counter(pids: list[int], proc: Path = PROC) -> Callable[[], float | None]:
