@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import os
+import threading
 import time
 from pathlib import Path
 
 import pytest
 
 from traction_control.analysis.kernel_threads import (PF_KTHREAD, busiest_kernel_threads,
-                                                      cpu_by_name, cpu_counter,
+                                                      ThreadCpuCounter, cpu_by_name,
                                                       kernel_threads, ran_since, snapshot,
                                                       thread_cpu_s)
 
@@ -45,15 +46,43 @@ def test_the_counter_sums_the_threads_and_keeps_the_last_value_of_one_that_ended
         tmp_path: Path) -> None:
     proc = _fake_proc(tmp_path, {350: ("kdamond.0", PF_KTHREAD, 2_000_000),
                                  12: ("kworker/0:1", PF_KTHREAD, 1_000_000)})
-    read = cpu_counter([350, 12], proc)
-    assert read() == pytest.approx(0.003)
-    (proc / "350" / "schedstat").write_text("5000000 0 1\n")
-    assert read() == pytest.approx(0.006)
-    for name in ("stat", "schedstat"):
-        (proc / "12" / name).unlink()
-    (proc / "12").rmdir()
-    assert read() == pytest.approx(0.006)  # the kworker ended: its 1 ms stays counted
-    assert cpu_counter([], proc)() is None
+    with ThreadCpuCounter([350, 12, 9999], proc) as read:  # 9999: no such thread
+        assert read() == pytest.approx(0.003)
+        (proc / "350" / "schedstat").write_text("5000000 0 1\n")
+        assert read() == pytest.approx(0.006)
+        (proc / "12" / "schedstat").write_text("")  # what a thread that ended reads
+        assert read() == pytest.approx(0.006)  # the kworker ended: its 1 ms stays counted
+        (proc / "350" / "schedstat").write_text("6000000 0 1\n")
+        assert read() == pytest.approx(0.007)
+    assert read() == pytest.approx(0.007)  # closed: the last values
+    with ThreadCpuCounter([], proc) as nothing:
+        assert nothing() is None
+
+
+def test_on_this_machine_a_thread_that_ends_keeps_its_count() -> None:
+    """A real thread's schedstat held open: it grows while the thread spins, and once the
+    thread has ended the counter stays at its last value."""
+    started, stop = threading.Event(), threading.Event()
+    tids: list[int] = []
+
+    def spin() -> None:
+        tids.append(threading.get_native_id())
+        started.set()
+        while not stop.is_set():
+            pass
+    thread = threading.Thread(target=spin)
+    thread.start()
+    started.wait()
+    with ThreadCpuCounter(tids, Path(f"/proc/{os.getpid()}/task")) as read:
+        first = read()
+        time.sleep(0.05)
+        busy = read()
+        stop.set()
+        thread.join()
+        gone = read()
+        assert read() == gone  # ended: it grows no more
+    assert first is not None and busy is not None and gone is not None
+    assert gone >= busy > first  # it spun meanwhile
 
 
 def test_the_busiest_are_the_ones_that_ran_during_the_probe(

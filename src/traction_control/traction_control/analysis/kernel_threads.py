@@ -9,16 +9,16 @@ the host's page reclaim, configured under ``/sys/kernel/mm/damon/admin``) wakes 
 CPU meanwhile.
 
 CPU time per thread comes from ``/proc/<pid>/schedstat`` (nanoseconds, not clock ticks).
-:func:`busiest_kernel_threads` finds the ones that run, :func:`cpu_counter` sums their CPU
-time for :class:`~traction_control.analysis.host_steal.CounterSampler`; :func:`snapshot`
+:func:`busiest_kernel_threads` finds the ones that run, :class:`ThreadCpuCounter` sums their
+CPU time for :class:`~traction_control.analysis.host_steal.CounterSampler`; :func:`snapshot`
 and :func:`ran_since` give what every kernel thread ran over a stretch of time.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
-from typing import Callable
 
 PROC = Path("/proc")
 PF_KTHREAD = 0x00200000  # the ``flags`` field of /proc/<pid>/stat marks kernel threads
@@ -93,17 +93,43 @@ def cpu_by_name(before: dict[int, tuple[str, float]], ran: dict[int, float],
     return dict(sorted(by_name.items(), key=lambda item: -item[1])[:count])
 
 
-def cpu_counter(pids: list[int], proc: Path = PROC) -> Callable[[], float | None]:
+class ThreadCpuCounter:
     """A reader of the CPU time the threads ``pids`` have run [s], summed: a count that only
-    grows (a thread that ends keeps its last value). None when ``pids`` is empty."""
-    last = {pid: thread_cpu_s(pid, proc) or 0.0 for pid in pids}
+    grows (a thread that ends keeps its last value); None when none of them could be
+    opened. Each thread's ``schedstat`` stays open between reads: a read then costs about
+    2 us here instead of 25 with an open each time, which matters for a sampler running
+    every 2 ms beside the graph it watches. :meth:`close` (or leaving a ``with`` block)
+    closes the files."""
 
-    def read() -> float | None:
-        if not last:
+    def __init__(self, pids: list[int], proc: Path = PROC) -> None:
+        self._fds: dict[int, int] = {}
+        self._last: dict[int, float] = {}
+        for pid in pids:
+            try:
+                self._fds[pid] = os.open(proc / str(pid) / "schedstat", os.O_RDONLY)
+            except OSError:  # ended meanwhile
+                continue
+            self._last[pid] = 0.0
+        self()
+
+    def __call__(self) -> float | None:
+        if not self._last:
             return None
-        for pid in last:
-            now = thread_cpu_s(pid, proc)
-            if now is not None:
-                last[pid] = now
-        return sum(last.values())
-    return read
+        for pid, fd in list(self._fds.items()):
+            try:
+                self._last[pid] = int(os.pread(fd, 128, 0).split()[0]) * 1e-9
+            except (OSError, IndexError, ValueError):  # the thread ended: keep its last
+                os.close(self._fds.pop(pid))
+        return sum(self._last.values())
+
+    def close(self) -> None:
+        """Close every file still open."""
+        for fd in self._fds.values():
+            os.close(fd)
+        self._fds.clear()
+
+    def __enter__(self) -> "ThreadCpuCounter":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -64,7 +64,7 @@ from std_msgs.msg import Header
 
 from traction_control.analysis.cpu_gaps import measure_in_children as cpu_gaps
 from traction_control.analysis.host_steal import CounterSampler, host_steal_s, increase_near
-from traction_control.analysis.kernel_threads import busiest_kernel_threads, cpu_counter
+from traction_control.analysis.kernel_threads import ThreadCpuCounter, busiest_kernel_threads
 from traction_control.analysis.timer_floor import measure_in_child
 from traction_control.analysis.timing_csv import read_timing
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
@@ -169,11 +169,13 @@ def _run(spec: GraphSpec, out: Path, latency_us: int | None) -> dict[str, Any]:
     steal_before = host_steal_s()
     # realtime runs only: a lockstep run has no ticks to match with
     sampler, kthreads = None, {}
-    if spec.mode == "realtime":
-        kthreads = busiest_kernel_threads()
-        sampler = CounterSampler({"steal": host_steal_s, **{
-            f"{KTHREAD}{pid}": cpu_counter([pid]) for pid in kthreads}})
-    with sampler or contextlib.nullcontext():
+    with contextlib.ExitStack() as stack:
+        if spec.mode == "realtime":
+            kthreads = busiest_kernel_threads()
+            sampler = CounterSampler({"steal": host_steal_s, **{
+                f"{KTHREAD}{pid}": stack.enter_context(ThreadCpuCounter([pid]))
+                for pid in kthreads}})
+            stack.enter_context(sampler)  # left first: the counters close after it
         run = dict(run_configuration(spec, out))
     steal_after = host_steal_s()
     if steal_before is not None and steal_after is not None:
