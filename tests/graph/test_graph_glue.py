@@ -381,6 +381,11 @@ def test_misses_are_matched_with_the_host_steal_and_kernel_threads_around_their_
         "misses_near_kernel_threads": 2, "on_time_near_kernel_threads_share": 1 / 15,
         "kernel_threads_cpu_ms": {"kdamond.0": pytest.approx(4.0),
                                   "rcu_preempt": pytest.approx(0.2)}}
+    unread = CounterSampler({})  # a thread that ended before it could be read: all NaN
+    unread.times_s, unread.counts = sampler.times_s, {
+        **sampler.counts, f"{KTHREAD}8": [float("nan")] * len(sampler.times_s)}
+    assert interference_at_misses(unread, {**kthreads, 8: "gone"}, tmp_path) == (
+        interference_at_misses(sampler, kthreads, tmp_path))  # a thread never read: left out
     steal_only = CounterSampler({"steal": lambda: None})
     steal_only.times_s, steal_only.counts["steal"] = sampler.times_s, sampler.counts["steal"]
     assert interference_at_misses(steal_only, {}, tmp_path) == {

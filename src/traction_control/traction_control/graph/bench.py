@@ -227,6 +227,8 @@ def interference_at_misses(sampler: CounterSampler, kthreads: dict[int, str],
     during = (times >= ticks[0]) & (times <= ticks[-1])
     per_thread = {pid: np.asarray(sampler.counts[f"{KTHREAD}{pid}"]) for pid in kthreads
                   if f"{KTHREAD}{pid}" in sampler.counts}
+    per_thread = {pid: c for pid, c in per_thread.items()  # not one that could not be read
+                  if c.size == times.size and np.all(np.isfinite(c))}
     result: dict[str, Any] = {}
     if per_thread and np.any(during):
         cpu_ms: dict[str, float] = {}
