@@ -41,10 +41,15 @@ def kernel_threads(proc: Path = PROC) -> dict[int, str]:
     return found
 
 
+def _schedstat_s(text: str | bytes) -> float:
+    """The run time [s] in a ``schedstat`` (its first field, in ns)."""
+    return int(text.split()[0]) * 1e-9
+
+
 def thread_cpu_s(pid: int, proc: Path = PROC) -> float | None:
     """CPU time thread ``pid`` has run since it started [s] (None: it has ended)."""
     try:
-        return int((proc / str(pid) / "schedstat").read_text().split()[0]) * 1e-9
+        return _schedstat_s((proc / str(pid) / "schedstat").read_text())
     except (OSError, IndexError, ValueError):
         return None
 
@@ -117,7 +122,7 @@ class ThreadCpuCounter:
             return None
         for pid, fd in list(self._fds.items()):
             try:
-                self._last[pid] = int(os.pread(fd, 128, 0).split()[0]) * 1e-9
+                self._last[pid] = _schedstat_s(os.pread(fd, 128, 0))
             except (OSError, IndexError, ValueError):  # the thread ended: keep its last
                 os.close(self._fds.pop(pid))
         return sum(self._last.values())

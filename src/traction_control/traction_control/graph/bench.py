@@ -64,7 +64,8 @@ from std_msgs.msg import Header
 
 from traction_control.analysis.cpu_gaps import measure_in_children as cpu_gaps
 from traction_control.analysis.host_steal import CounterSampler, host_steal_s, increase_near
-from traction_control.analysis.kernel_threads import ThreadCpuCounter, busiest_kernel_threads
+from traction_control.analysis.kernel_threads import (ThreadCpuCounter, busiest_kernel_threads,
+                                                      cpu_by_name)
 from traction_control.analysis.timer_floor import measure_in_child
 from traction_control.analysis.timing_csv import read_timing
 from traction_control.cpu_latency import (LOW_LATENCY_US, CpuLatencyError, CpuLatencyRequest,
@@ -225,17 +226,14 @@ def interference_at_misses(sampler: CounterSampler, kthreads: dict[int, str],
     missed = ~timing["on_time"]
     times = np.asarray(sampler.times_s)
     during = (times >= ticks[0]) & (times <= ticks[-1])
-    per_thread = {pid: np.asarray(sampler.counts[f"{KTHREAD}{pid}"]) for pid in kthreads
-                  if f"{KTHREAD}{pid}" in sampler.counts}
-    per_thread = {pid: c for pid, c in per_thread.items()  # not one that could not be read
-                  if c.size == times.size and np.all(np.isfinite(c))}
+    per_thread = {pid: c for pid in kthreads  # not one that could not be read
+                  if (c := np.asarray(sampler.counts.get(f"{KTHREAD}{pid}", []))).size
+                  == times.size and np.all(np.isfinite(c))}
     result: dict[str, Any] = {}
     if per_thread and np.any(during):
-        cpu_ms: dict[str, float] = {}
-        for pid, c in per_thread.items():  # threads of one name (kworkers) summed
-            cpu_ms[kthreads[pid]] = (cpu_ms.get(kthreads[pid], 0.0)
-                                     + 1e3 * float(c[during][-1] - c[during][0]))
-        result["kernel_threads_cpu_ms"] = cpu_ms
+        start = {pid: (kthreads[pid], float(c[during][0])) for pid, c in per_thread.items()}
+        ran = {pid: float(c[during][-1]) - start[pid][1] for pid, c in per_thread.items()}
+        result["kernel_threads_cpu_ms"] = cpu_by_name(start, ran, count=len(ran))
     sources = [("host_steal", np.asarray(sampler.counts.get("steal", [])),
                 (STEAL_WINDOW_S, STEAL_WINDOW_S), 0.0)]
     if per_thread:
