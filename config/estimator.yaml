@@ -4,3 +4,13 @@ accel_noise_std_mps2: 0.3        # process noise: accelerometer noise plus pitch
 bias_walk_std_mps2_sqrt_s: 0.02  # random walk of the accelerometer bias
 speed_meas_std_mps: 0.01         # rear wheel speed x R: sensor noise plus rear tyre slip
 slip_ratio_floor_mps: 0.1        # floor of omega R in the reported slip ratio (9)
+gnss:                            # GNSS aiding of S (traction_control.estimation.gnss); used when fixes come
+  apply_delay_s: 0.1             # a fix acts 0.1 s after its stamp: above the receiver's latency (sensors.yaml: 0.05 s), so in lockstep it has arrived
+  default_std_m: 1.5             # along-road std of a fix that carries no covariance (a standard automotive receiver)
+  drift_var_m2_per_m: 0.002      # dead-reckoning error as a random walk: 1.4 m std after 1 km, above the 0.056 % (1.08 m in 1938 m) of endurance-60s (README)
+  initial_std_m: 0.0             # the scenarios start at S = 0 exactly; a car whose start is unknown sets metres here
+  error_correlation_s: 20.0      # the receiver's error wanders over this long (as sensors.yaml's model; for a real one, from a log at rest); 0: white
+  gate_sigma: 5.0                # innovations beyond 5 std are outliers (multipath)
+  reset_after_refused: 5         # ... unless 5 in a row are: then dead reckoning is wrong (locked wheels) and the filter restarts on the fix
+  max_lateral_m: 20.0            # a fix this far beside the road is not on it
+  history_s: 2.0                 # dead-reckoned S kept to match fixes up to 2 s late

@@ -7,3 +7,8 @@ accelerometer:
   bias_mps2: 0.03            # constant bias (mounting + offset), estimated by the state estimator
 motor_torque:
   noise_std_nm: 0.5          # inverter's torque estimate from phase currents
+gnss:                        # GNSS receiver, on in a scenario with `gnss:` (values chosen, not from a datasheet)
+  rate_hz: 10.0              # fixes per second, usual for automotive receivers
+  horizontal_std_m: 1.5      # east and north error of a single-frequency receiver; an RTK receiver: ~0.02
+  error_correlation_s: 20.0  # the error wanders (atmosphere, multipath): it does not average out within a fix or two
+  latency_s: 0.05            # from a fix's validity to its report

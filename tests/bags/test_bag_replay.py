@@ -157,7 +157,8 @@ def test_replay_publishes_every_message_and_clock_with_the_recorded_timing(
         recorded_run, venv_bin: Path) -> None:
     with open_bag(recorded_run.bag) as bag:
         bag_topics = {t: i.msgtype for t, i in bag.topics.items() if t != topics.DIAGNOSTICS}
-        in_bag = sum(bag.topics[t].count for t in bag_topics)
+        counts = {t: bag.topics[t].count for t in bag_topics}
+        in_bag = sum(counts.values())
         recorded = [m.data for m in bag.messages([topics.TORQUE_COMMAND])]
         clock_span_s = (max(m.timestamp_ns for m in bag.messages([topics.CLOCK]))
                         - min(m.timestamp_ns for m in bag.messages([topics.CLOCK]))) / 1e9
@@ -175,7 +176,9 @@ def test_replay_publishes_every_message_and_clock_with_the_recorded_timing(
     assert ", 3 s of it the wait for subscribers" in done.stdout  # the wall time says so
     assert "not acknowledged" not in done.stderr  # it waited for the last acknowledgements
     for topic in bag_topics:
-        expected = recorded_run.steps if topic != topics.FRICTION_MAP else 1
+        # one a step, the latched map once; no fixes: this scenario's car has no receiver
+        expected = {topics.FRICTION_MAP: 1, topics.GNSS_FIX: 0}.get(topic, recorded_run.steps)
+        assert counts[topic] == expected, topic
         if topic == topics.CLOCK:  # best effort, as the plant publishes it: DDS may drop one
             # under load (seen once in a fresh clone: 4840 of 4841 messages arrived)
             assert 0.98 * expected <= len(listener.received[topic]) <= expected, topic

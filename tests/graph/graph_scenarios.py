@@ -17,3 +17,13 @@ def delayed_step_mu(directory: Path) -> str:
     path = directory / "step-mu-delay40.yaml"
     path.write_text(yaml.safe_dump(data), encoding="utf-8")
     return str(path)
+
+
+def gnss_step_mu(directory: Path) -> str:
+    """step-mu with a GNSS receiver (0.5 m errors), so fixes cross the graph as NavSatFix and
+    correct S; returns the file's path."""
+    data = yaml.safe_load(scenario_file("step-mu").read_text(encoding="utf-8"))
+    data["gnss"] = {"horizontal_std_m": 0.5}
+    path = directory / "step-mu-gnss.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return str(path)

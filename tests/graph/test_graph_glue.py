@@ -14,12 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rclpy.exceptions import InvalidParameterValueException  # noqa: F401  (rclpy importable)
+from sensor_msgs.msg import NavSatFix, NavSatStatus
 
 from traction_control.control.predictor import DelayPredictor
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.command import TorqueCommand
 from traction_control.cpu_latency import DEVICE, system_limit_us
 from traction_control.errors import FrictionMapError
+from traction_control.estimation.gnss import GnssReading
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import PreviewSampler
@@ -582,3 +584,19 @@ def test_a_bench_run_whose_sched_fifo_was_not_held_says_so(
         assert run == {"refused": scheduling or "no report from nmpc_controller"}
     else:
         assert run["realtime_factor"] == 2.0
+
+
+def test_a_gnss_reading_crosses_navsatfix_unchanged_and_an_unknown_covariance_is_nan() -> None:
+    reading = GnssReading(12.3, 51.2431234567891, -0.5881234567891, 2.25, 1.21)
+    msg = convert.nav_sat_fix_msg(reading)
+    assert msg.position_covariance_type == NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+    assert math.isnan(msg.altitude) and msg.header.frame_id == convert.GNSS_FRAME
+    assert convert.gnss_reading(msg) == reading
+    msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
+    msg.status.status = NavSatStatus.STATUS_NO_FIX
+    back = convert.gnss_reading(msg)
+    assert math.isnan(back.var_east_m2) and math.isnan(back.var_north_m2) and not back.has_fix
+    no_fix = convert.nav_sat_fix_msg(dataclasses.replace(reading, has_fix=False,
+                                                         var_east_m2=math.nan))
+    assert no_fix.status.status == NavSatStatus.STATUS_NO_FIX
+    assert no_fix.position_covariance_type == NavSatFix.COVARIANCE_TYPE_UNKNOWN

@@ -8,6 +8,7 @@ plant's time is taken to the nanosecond, as a stamp carries it).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import signal
@@ -22,7 +23,7 @@ from traction_control.analysis.metrics import compute_metrics
 from traction_control.analysis.timing_csv import read_timing
 from traction_control.analysis.trace import Trace
 from graph_probe import GraphProbe
-from graph_scenarios import delayed_step_mu
+from graph_scenarios import delayed_step_mu, gnss_step_mu
 from traction_control.graph.processes import GraphError
 from traction_control.graph.session import GraphSession, GraphSpec
 from traction_control.graph.topology import NODES
@@ -43,16 +44,21 @@ def _agree(a: float, b: float) -> bool:
 @pytest.mark.parametrize("configuration,scenario_name,composed",
                          [("nmpc", "step-mu", False), ("preview", "step-mu", False),
                           ("preview", "delayed", False), ("preview", "delayed", True),
-                          ("preview", "brake-on-ice", False)],
+                          ("preview", "brake-on-ice", False), ("preview", "gnss", False)],
                          ids=["nmpc", "preview", "preview-delay40ms",
-                              "preview-delay40ms-composed", "preview-brake-on-ice"])
+                              "preview-delay40ms-composed", "preview-brake-on-ice",
+                              "preview-gnss"])
 def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name: str,
                                                composed: bool, tmp_path: Path) -> None:
     """``composed``: the four stack nodes as one traction_stack process; ``delayed``:
-    step-mu with a 40 ms delay; brake-on-ice: the plant's brakes and the car's ABS."""
+    step-mu with a 40 ms delay; brake-on-ice: the plant's brakes and the car's ABS; gnss:
+    step-mu with a receiver, its fixes on /vehicle/gnss/fix correcting S."""
     delayed = scenario_name == "delayed"
     if delayed:
         scenario_name = delayed_step_mu(tmp_path)
+    gnss = scenario_name == "gnss"
+    if gnss:
+        scenario_name = gnss_step_mu(tmp_path)
     scenario = load_scenario(scenario_name)
     spec = GraphSpec(configuration, mode="lockstep", scenario=scenario_name, composed=composed)
     with GraphSession(spec, tmp_path / "graph") as session:
@@ -104,6 +110,10 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name:
                                           err_msg=column)
     if delayed:
         assert summary["sim_time_s"] == pytest.approx(scenario.duration_s)
+    if gnss:  # the fixes did correct S (the same correction as in process, by the above)
+        without = run(Setup.load(), dataclasses.replace(scenario, gnss=None), configuration)
+        moved = np.abs(without.trace["position_est_m"] - graph.trace["position_est_m"])
+        assert moved.max() > 1e-3
     assert (summary["antilock_cycles"] > 20) == (scenario_name == "brake-on-ice")
     print(f"\n{configuration}{' delay 40 ms' if delayed else ''}: lockstep wall {wall_s:.2f} s "
           f"for {summary['sim_time_s']:.2f} s simulated, realtime factor "

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import serialize_message
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 from traction_msgs.msg import (DriverRequest, FrictionPreview, PredictedState, TorqueCommand,
                                VehicleState, WheelSpeeds)
 
@@ -73,6 +73,11 @@ def _garbage(kind: str, stamp, points: int):
     if kind == "imu":
         msg = Imu()
         msg.linear_acceleration.x = math.nan
+    elif kind == "gnss_no_fix":
+        msg = NavSatFix(latitude=51.243, longitude=-0.589)
+        msg.status.status = NavSatStatus.STATUS_NO_FIX
+    elif kind == "gnss_nan":
+        msg = NavSatFix(latitude=math.nan, longitude=-0.589)
     elif kind == "driver_nan":
         msg = DriverRequest(torque=math.nan, pedal=0.5)
     elif kind == "driver_negative":
@@ -105,6 +110,8 @@ GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected); th
     # also hears the preview with a delay to integrate over (DELAY_SUBSCRIPTIONS)
     "wheels": (topics.WHEEL_SPEEDS, WheelSpeeds, qos.SENSOR, ("state_estimator",)),
     "imu": (topics.IMU, Imu, qos.SENSOR, ("state_estimator",)),
+    "gnss_no_fix": (topics.GNSS_FIX, NavSatFix, qos.SENSOR, ("state_estimator",)),
+    "gnss_nan": (topics.GNSS_FIX, NavSatFix, qos.SENSOR, ("state_estimator",)),
     "driver_nan": (topics.DRIVER_REQUEST, DriverRequest, qos.CONTROL_LATEST, ("nmpc_controller",)),
     "driver_negative": (topics.DRIVER_REQUEST, DriverRequest, qos.CONTROL_LATEST,
                         ("nmpc_controller",)),

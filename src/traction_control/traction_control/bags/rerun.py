@@ -39,7 +39,9 @@ from traction_control.graph.session import (GraphSpec, isolated_environment, pre
 from traction_control.nodes import topics
 from traction_control.paths import config_file
 
-OPTIONAL_INPUTS = (topics.CLOCK, topics.V2X_FRICTION_MAP)  # made up / absent without V2X
+# made up / absent without V2X / absent without a GNSS receiver (a fix goes out with the
+# sample of its stamp: the estimator applies it at its stamp + apply_delay_s either way)
+OPTIONAL_INPUTS = (topics.CLOCK, topics.V2X_FRICTION_MAP, topics.GNSS_FIX)
 
 
 def output_qos(bag: Bag, topic: str) -> QoSProfile:

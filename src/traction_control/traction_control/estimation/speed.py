@@ -5,10 +5,12 @@ A two-state Kalman filter on x = [V, b] (speed [m/s], accelerometer bias [m/s^2]
     predict:  V <- V + T_s (a_meas - b),  b <- b
     update:   z = R (omega_RL + omega_RR) / 2  (the free rear wheels roll at about V)
 
-Position S integrates V (trapezoidal). Front slip speeds follow eq. (10) and slip
-ratios eq. (9); vertical front loads come from the static load and the load transfer
-m a h / L at the estimated acceleration, passed through the first-order lag of the
-suspension's pitch that the vehicle file gives (the load moves only as the body pitches).
+Position S integrates V (trapezoidal), corrected by GNSS fixes when they come
+(:mod:`~traction_control.estimation.gnss`; without them S is dead reckoning). Front slip
+speeds follow eq. (10) and slip ratios eq. (9); vertical front loads come from the static
+load and the load transfer m a h / L at the estimated acceleration, passed through the
+first-order lag of the suspension's pitch that the vehicle file gives (the load moves only
+as the body pitches).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from traction_control.estimation.gnss import GnssAidingSettings, GnssFix, PositionAiding
 from traction_control.estimation.state import VehicleState
 from traction_control.params import VehicleParams, bounded, from_mapping, load_yaml, register
 from traction_control.paths import config_file
@@ -27,8 +30,9 @@ from traction_control.paths import config_file
 @register
 @dataclasses.dataclass(frozen=True)
 class EstimatorSettings:
-    """Noise model of the Kalman filter (config/estimator.yaml)."""
+    """Noise model of the Kalman filter and the GNSS aiding (config/estimator.yaml)."""
 
+    gnss: GnssAidingSettings  # first: the fields below count as defaulted to mypy
     accel_noise_std_mps2: float = bounded(1e-4, 100.0, "process noise [m/s^2]")
     bias_walk_std_mps2_sqrt_s: float = bounded(0.0, 10.0, "bias random walk [m/s^2/sqrt(s)]")
     speed_meas_std_mps: float = bounded(1e-5, 10.0, "measurement noise [m/s]")
@@ -82,10 +86,21 @@ class SpeedEstimator:
         # at this size NumPy's per-call cost is most of the filter's time
         self.speed_mps, self.bias_mps2 = float(initial_speed_mps), 0.0
         self._p_vv, self._p_vb, self._p_bb = 0.01, 0.0, 0.05**2
-        self.position_m = 0.0
+        self.dead_reckoned_m = 0.0  # S integrated from V alone
+        self.aiding = PositionAiding(settings.gnss)
         self.load_accel_mps2 = 0.0  # acceleration as the load transfer sees it (pitch lag)
         self._last_time: float | None = None
         self.rejected = 0
+
+    @property
+    def position_m(self) -> float:
+        """S [m]: the dead reckoning plus its error as the GNSS fixes estimate it."""
+        return self.dead_reckoned_m + self.aiding.offset_m
+
+    def add_fix(self, fix: GnssFix) -> str | None:
+        """Queue a GNSS fix; it acts with the first sample at or after its stamp plus the
+        settings' ``apply_delay_s``. Returns why it is refused, or None."""
+        return self.aiding.offer(fix)
 
     def update(self, sample: SensorSample) -> VehicleState | None:
         """Fuse one sample; returns the new estimate, or None if the sample is refused.
@@ -120,7 +135,9 @@ class SpeedEstimator:
         self._p_vv = p_vv - gain_v * p_vv
         self._p_vb = p_vb - gain_v * p_vb
         self._p_bb -= gain_b * p_vb
-        self.position_m += 0.5 * dt * (speed_before + self.speed_mps)
+        driven = 0.5 * dt * (speed_before + self.speed_mps)
+        self.dead_reckoned_m += driven
+        self.aiding.step(sample.time_s, self.dead_reckoned_m, driven)
         accel = accel_meas - self.bias_mps2
         lag = 1.0 - math.exp(-dt / self.vehicle.body.pitch_time_constant_s)
         self.load_accel_mps2 += lag * (accel - self.load_accel_mps2)

@@ -10,6 +10,7 @@ import dataclasses
 from typing import Mapping
 
 from traction_control.control.settings import ControllerSettings, load_controller_settings
+from traction_control.estimation.road_frame import RoadFrame, load_road_frame
 from traction_control.estimation.speed import EstimatorSettings, load_estimator_settings
 from traction_control.friction.map import FrictionMap
 from traction_control.params import VehicleParams, load_vehicle
@@ -29,6 +30,7 @@ class StackContext:
         vehicle: vehicle.yaml with the scenario's powertrain overrides (tau, delay), the same
             for the plant and for the controller, as in the in-process loop.
         configuration: passive, nmpc, preview or preview-nocomp.
+        road: road.yaml (where the road is: GNSS fixes to S and back).
     """
 
     controller: ControllerSettings
@@ -37,6 +39,7 @@ class StackContext:
     scenario: Scenario | None
     vehicle: VehicleParams
     configuration: str
+    road: RoadFrame
 
     @property
     def initial_speed_mps(self) -> float:
@@ -63,4 +66,4 @@ def load_context(params: Mapping[str, object]) -> StackContext:
     return StackContext(controller=controller, sensors=load_sensor_settings(),
                         estimator=load_estimator_settings(), scenario=scenario,
                         vehicle=scenario.vehicle(base) if scenario else base,
-                        configuration=str(params["configuration"]))
+                        configuration=str(params["configuration"]), road=load_road_frame())

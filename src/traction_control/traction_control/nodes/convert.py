@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 from traction_msgs.msg import (ControllerDebug, DriverRequest, FrictionMap as FrictionMapMsg,
                                FrictionPreview as FrictionPreviewMsg, FrictionSegment as SegmentMsg,
                                PowertrainState, PredictedState as PredictedStateMsg,
@@ -24,6 +24,7 @@ from traction_msgs.msg import (ControllerDebug, DriverRequest, FrictionMap as Fr
 
 from traction_control.control.command import MODES, SOLVER_STATUSES, TorqueCommand
 from traction_control.control.predictor import PredictedState
+from traction_control.estimation.gnss import GnssReading
 from traction_control.estimation.speed import SensorSample
 from traction_control.estimation.state import VehicleState
 from traction_control.friction.map import FrictionMap, FrictionSegment
@@ -99,6 +100,43 @@ def imu_msg(sample: SensorSample, accel_noise_std_mps2: float) -> Imu:
     msg.angular_velocity_covariance[0] = -1.0
     msg.linear_acceleration_covariance[0] = accel_noise_std_mps2**2
     return msg
+
+
+GNSS_FRAME = "gnss"
+"""frame_id of the receiver's fixes."""
+
+
+def nav_sat_fix_msg(reading: GnssReading) -> NavSatFix:
+    """A receiver's fix as ``sensor_msgs/NavSatFix``: stamped with the time it is valid at,
+    the east and north variances on the diagonal of the ENU covariance
+    (``COVARIANCE_TYPE_DIAGONAL_KNOWN``, or ``UNKNOWN`` when NaN). The receiver model has no
+    altitude: NaN, as NavSatFix asks, with a NaN variance."""
+    msg = wire.new(NavSatFix)
+    msg.header.stamp = stamp(reading.time_s)
+    msg.header.frame_id = GNSS_FRAME
+    msg.status.status = NavSatStatus.STATUS_FIX if reading.has_fix else NavSatStatus.STATUS_NO_FIX
+    msg.status.service = NavSatStatus.SERVICE_GPS
+    msg.latitude, msg.longitude, msg.altitude = (float(reading.latitude_deg),
+                                                 float(reading.longitude_deg), math.nan)
+    known = math.isfinite(reading.var_east_m2) and math.isfinite(reading.var_north_m2)
+    msg.position_covariance[0] = reading.var_east_m2
+    msg.position_covariance[4] = reading.var_north_m2
+    msg.position_covariance[8] = math.nan
+    msg.position_covariance_type = (NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN if known
+                                    else NavSatFix.COVARIANCE_TYPE_UNKNOWN)
+    return msg
+
+
+def gnss_reading(msg: NavSatFix) -> GnssReading:
+    """The fix in a ``sensor_msgs/NavSatFix``: a status below ``STATUS_FIX`` is no fix, an
+    ``UNKNOWN`` covariance gives NaN variances (the estimator's default is used)."""
+    known = msg.position_covariance_type != NavSatFix.COVARIANCE_TYPE_UNKNOWN
+    cov = msg.position_covariance
+    return GnssReading(time_s=seconds(msg.header.stamp), latitude_deg=float(msg.latitude),
+                       longitude_deg=float(msg.longitude),
+                       var_east_m2=float(cov[0]) if known else math.nan,
+                       var_north_m2=float(cov[4]) if known else math.nan,
+                       has_fix=msg.status.status >= NavSatStatus.STATUS_FIX)
 
 
 def powertrain_msg(sample: SensorSample, motor_speed_radps: float,

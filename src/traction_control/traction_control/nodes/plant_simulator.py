@@ -32,7 +32,7 @@ from typing import Any, Sequence
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, NavSatFix
 from std_srvs.srv import Trigger
 from traction_msgs.msg import (DriverRequest, GroundTruth, PowertrainState, TorqueCommand,
                                WheelSpeeds)
@@ -97,7 +97,8 @@ class PlantSimulator(Node):
         self.steps = int(round(duration / self.step_s))
         self.plant = Plant(self.vehicle, self.scenario.road, PLANT_STEP_S,
                            self.scenario.initial_speed_mps)
-        self.sensors = Sensors(context.sensors, self.scenario.seed)
+        self.sensors = Sensors(self.scenario.sensors(context.sensors), self.scenario.seed,
+                               context.road if self.scenario.gnss is not None else None)
         self.recorder = TraceRecorder(ReferenceSlipMap(self.vehicle.tire,
                                                        context.controller.reference_slip))
         self.timing = TimingStats(self.step_s)
@@ -125,6 +126,8 @@ class PlantSimulator(Node):
         self.imu_pub = self.diag.endpoint(wire.publisher(self, Imu, topics.IMU, sensor_qos))
         self.powertrain_pub = self.diag.endpoint(
             wire.publisher(self, PowertrainState, topics.POWERTRAIN_STATE, sensor_qos))
+        self.gnss_pub = self.diag.endpoint(
+            wire.publisher(self, NavSatFix, topics.GNSS_FIX, sensor_qos))
         self.driver_pub = self.diag.endpoint(
             wire.publisher(self, DriverRequest, topics.DRIVER_REQUEST, control))
         self.truth_pub = self.diag.endpoint(self.create_publisher(GroundTruth,
@@ -200,6 +203,9 @@ class PlantSimulator(Node):
                                                                         self.sequence)))
         self.driver_pub.publish(wire.encoded(convert.driver_msg(
             time_s, self.torque_driver, self.scenario.driver.pedal_at(time_s), self.sequence)))
+        for reading in self.sensors.gnss_reports(plant):  # a scenario with a receiver
+            self.gnss_pub.publish(wire.encoded(convert.nav_sat_fix_msg(reading)))
+            self.diag.tick(topics.GNSS_FIX)
         # the truth after the samples are out (the estimator works meanwhile); no reply
         # can come before it is noted: callbacks run once this method has returned
         truth = self.recorder.truth(self.sample_ns, plant)

@@ -1,7 +1,8 @@
 """``state_estimator``: vehicle speed, distance, slip speeds and ratios from the sensors.
 
 Wraps :class:`~traction_control.estimation.speed.SpeedEstimator` (Kalman filter of V fusing the
-undriven rear wheels with the longitudinal accelerometer; S, eq. 9-10, front loads).
+undriven rear wheels with the longitudinal accelerometer; S, eq. 9-10, front loads) and its
+GNSS aiding of S (:mod:`~traction_control.estimation.gnss`), when fixes come.
 """
 
 from __future__ import annotations
@@ -11,9 +12,10 @@ import sys
 from typing import Sequence
 
 from rclpy.node import Node
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, NavSatFix
 from traction_msgs.msg import PowertrainState, VehicleState, WheelSpeeds
 
+from traction_control.estimation.gnss import match_to_road
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
@@ -29,7 +31,9 @@ class StateEstimator(Node):
 
     Subscribes /vehicle/wheel_speeds, /vehicle/imu, /powertrain/state (sensor QoS), joined by
     stamp; publishes /vehicle/state. A sample with a non-finite value or a stamp that does not
-    advance is refused by the filter, counted and not published.
+    advance is refused by the filter, counted and not published. Fixes on /vehicle/gnss/fix
+    (sensor_msgs/NavSatFix, optional) are matched to the road of config/road.yaml and correct
+    S; a refused fix (no fix, non-finite, off the road, an outlier) is counted by reason.
     """
 
     PARAMETERS = COMMON + (INPUT_TIMEOUT,)
@@ -42,9 +46,8 @@ class StateEstimator(Node):
                                         context.initial_speed_mps)
         self.matcher = StampMatcher(SENSORS)
         self.sequence = 0
-        self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=lambda: {
-            "dropped_incomplete_samples": str(self.matcher.dropped),
-            "refused_samples": str(self.estimator.rejected)})
+        self.road = context.road
+        self.diag = Diagnostics(self, self.params["diagnostics_period_s"], extra=self.report)
         self.watch = self.diag.watch = InputWatch(self, {name: self.params["input_timeout_s"]
                                             for name in SENSORS})
         sensor_qos = qos.sensor_profile(bool(self.params["lockstep"]))
@@ -56,8 +59,28 @@ class StateEstimator(Node):
                                       ("powertrain", PowertrainState, topics.POWERTRAIN_STATE)):
             self.diag.subscribe(msg_type, topic, functools.partial(self.on_sensor, name, topic),
                                 sensor_qos)
+        self.diag.subscribe(NavSatFix, topics.GNSS_FIX, self.on_fix, sensor_qos)
         self.diag.values.update(ready="true", state="running")
         self.diag.set_status(OK, "ready")
+
+    def report(self) -> dict[str, str]:
+        """Counters for /diagnostics."""
+        aiding = self.estimator.aiding
+        values = {"dropped_incomplete_samples": str(self.matcher.dropped),
+                  "refused_samples": str(self.estimator.rejected),
+                  "gnss_fixes_applied": str(aiding.applied),
+                  "gnss_restarts": str(aiding.resets),
+                  "gnss_position_correction_m": f"{aiding.offset_m:.3f}"}
+        values.update({f"gnss_refused {kind}": str(n) for kind, n in aiding.refused.items()})
+        return values
+
+    def on_fix(self, msg: NavSatFix) -> None:
+        """A GNSS fix: matched to the road and queued (it acts at its stamp plus the
+        estimator's apply delay)."""
+        self.diag.tick(topics.GNSS_FIX)
+        reason = self.estimator.add_fix(match_to_road(convert.gnss_reading(msg), self.road))
+        if reason is not None:
+            self.diag.reject(topics.GNSS_FIX, reason)
 
     def on_sensor(self, name: str, topic: str, msg: WheelSpeeds | Imu | PowertrainState) -> None:
         """Join the three sensor messages of one stamp; estimate when all are there."""

@@ -1,7 +1,8 @@
 """The closed loop in one process: plant, sensors, driver and the vehicle stack.
 
-Per control step k (t_k = k T_s): sample the sensors, compute the driver's request,
-run the stack (estimator, preview, predictor, NMPC), record, then integrate the plant
+Per control step k (t_k = k T_s): sample the sensors (and hand the estimator the GNSS
+fixes reported now, matched to the road), compute the driver's request, run the stack
+(estimator, preview, predictor, NMPC), record, then integrate the plant
 over T_s with the command held (zero-order hold).
 """
 
@@ -18,6 +19,8 @@ from traction_control.control.command import MODES
 from traction_control.control.nmpc import TractionController
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.settings import ControllerSettings
+from traction_control.estimation.gnss import match_to_road
+from traction_control.estimation.road_frame import RoadFrame, load_road_frame
 from traction_control.estimation.speed import EstimatorSettings
 from traction_control.friction.arbiter import FrictionArbiter
 from traction_control.model.plant import Plant, true_slip_ratio
@@ -71,7 +74,8 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
                     controller: TractionController | None = None,
                     progress: Callable[[float], None] | None = None,
                     arbiter: FrictionArbiter | None = None,
-                    on_step: Callable[[StackOutput], None] | None = None) -> RunResult:
+                    on_step: Callable[[StackOutput], None] | None = None,
+                    road: RoadFrame | None = None) -> RunResult:
     """Run ``scenario`` with the controller in ``configuration``.
 
     Args:
@@ -82,10 +86,15 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         arbiter: friction from V2X/file maps policed by the on-board estimate (see
             :class:`~traction_control.sim.stack.VehicleStack`) instead of the scenario's map.
         on_step: called with every step's stack output.
+        road: where the road is, for a scenario with a GNSS receiver (default
+            config/road.yaml).
     """
     vehicle = scenario.vehicle(base_vehicle)
     plant = Plant(vehicle, scenario.road, PLANT_STEP_S, scenario.initial_speed_mps)
-    sensors = Sensors(sensor_settings, scenario.seed)
+    if scenario.gnss is not None and road is None:
+        road = load_road_frame()
+    sensors = Sensors(scenario.sensors(sensor_settings), scenario.seed,
+                      road if scenario.gnss is not None else None)
     stack = VehicleStack(vehicle, settings, configuration, scenario.controller_map,
                          estimator_settings, scenario.initial_speed_mps, controller, arbiter)
     reference = ReferenceSlipMap(vehicle.tire, settings.reference_slip)
@@ -95,6 +104,9 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
     pt = vehicle.powertrain
     for k in range(steps):
         sample = sensors.sample(plant)
+        for reading in sensors.gnss_reports(plant):
+            assert road is not None
+            stack.estimator.add_fix(match_to_road(reading, road))
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         torque_driver = scenario.driver.torque_request(plant.time_s, motor_speed, pt)
         out = stack.step(sample, torque_driver)

@@ -3,8 +3,9 @@
 A scenario names the road's ground-truth friction per side, what the controller's
 map says about it (by default the road itself; optionally shifted or scaled, or an
 entirely different list of segments), the driver's pedal, the run length, the
-initial speed, powertrain overrides (tau, delay) and the noise seed. A malformed file
-is refused with a :class:`~traction_control.errors.ScenarioError` naming the field.
+initial speed, powertrain overrides (tau, delay), the noise seed, and whether the car has a
+GNSS receiver (``gnss:``, a mapping of changes to sensors.yaml's receiver, may be empty).
+A malformed file is refused with a :class:`~traction_control.errors.ScenarioError` naming the field.
 """
 
 from __future__ import annotations
@@ -19,9 +20,10 @@ from traction_control.friction.map import FrictionMap
 from traction_control.params import Powertrain, VehicleParams, from_mapping, load_yaml
 from traction_control.paths import scenario_file
 from traction_control.sim.driver import DriverProfile
+from traction_control.sim.sensors import GnssReceiver, SensorSettings
 
 _KEYS = {"description", "duration_s", "initial_speed_mps", "seed", "driver", "road", "map",
-         "powertrain"}
+         "powertrain", "gnss"}
 _POWERTRAIN_KEYS = {"time_constant_s", "delay_s"}
 ROAD_DEFAULT_MU = 1.0
 """The road's friction outside its segments when the file gives no ``default_mu``: dry
@@ -42,6 +44,8 @@ class Scenario:
         road: ground-truth friction under the wheels.
         controller_map: the friction map the controller is given.
         powertrain: overrides of the vehicle's powertrain (``time_constant_s``, ``delay_s``).
+        gnss: changes to the GNSS receiver of sensors.yaml, or None: no receiver (S is dead
+            reckoning, as in the paper's experiments).
     """
 
     name: str
@@ -53,6 +57,11 @@ class Scenario:
     road: FrictionMap
     controller_map: FrictionMap
     powertrain: dict[str, float]
+    gnss: dict[str, float] | None = None
+
+    def sensors(self, base: SensorSettings) -> SensorSettings:
+        """``base`` with this scenario's changes to the GNSS receiver."""
+        return base.with_gnss(**self.gnss) if self.gnss else base
 
     def vehicle(self, base: VehicleParams) -> VehicleParams:
         """``base`` with this scenario's powertrain overrides."""
@@ -104,21 +113,27 @@ def parse_scenario(data: Any, name: str, where: str = "scenario") -> Scenario:
         raise ScenarioError(str(exc)) from None
     road = _friction(data["road"], f"{where}: road", road=True)
     controller_map = _controller_map(data.get("map"), road, f"{where}: map")
-    powertrain = data.get("powertrain") or {}
-    if not isinstance(powertrain, dict):
-        raise ScenarioError(f"{where}: powertrain: expected a mapping")
-    bad = sorted(set(powertrain) - _POWERTRAIN_KEYS)
-    if bad:
-        raise ScenarioError(f"{where}: powertrain: unknown key(s) {bad}; expected "
-                            f"{sorted(_POWERTRAIN_KEYS)}")
-    ranges: dict[str, tuple[float, float]] = {f.name: f.metadata["range"]
-                                              for f in dataclasses.fields(Powertrain)}
-    for key in powertrain:
-        _number(powertrain, key, *ranges[key], f"{where}: powertrain")
+    powertrain = _changes(data.get("powertrain") or {}, Powertrain, _POWERTRAIN_KEYS,
+                          f"{where}: powertrain")
+    gnss = data.get("gnss")
+    if gnss is not None:
+        gnss = _changes(gnss, GnssReceiver, {f.name for f in dataclasses.fields(GnssReceiver)},
+                        f"{where}: gnss")
     return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration,
                     initial_speed_mps=v0, seed=seed, driver=driver, road=road,
-                    controller_map=controller_map,
-                    powertrain={k: float(v) for k, v in powertrain.items()})
+                    controller_map=controller_map, powertrain=powertrain, gnss=gnss)
+
+
+def _changes(data: Any, cls: type, keys: set[str], where: str) -> dict[str, float]:
+    """Changes to some fields of the parameter class ``cls``, each checked against its range."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: expected a mapping")
+    bad = sorted(set(data) - keys)
+    if bad:
+        raise ScenarioError(f"{where}: unknown key(s) {bad}; expected {sorted(keys)}")
+    ranges: dict[str, tuple[float, float]] = {f.name: f.metadata["range"]
+                                              for f in dataclasses.fields(cls)}
+    return {key: _number(data, key, *ranges[key], where) for key in data}
 
 
 def _number(data: dict[str, Any], key: str, lo: float, hi: float, where: str,

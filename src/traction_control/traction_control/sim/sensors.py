@@ -1,12 +1,16 @@
-"""Sensor models: what the vehicle's wheel-speed sensors, IMU and inverter report."""
+"""Sensor models: what the vehicle's wheel-speed sensors, IMU, inverter and GNSS receiver
+report."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
 
+from traction_control.estimation.gnss import GnssReading
+from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.speed import SensorSample
 from traction_control.model.plant import Plant
 from traction_control.params import bounded, from_mapping, load_yaml, register
@@ -41,12 +45,33 @@ class TorqueSensor:
 
 @register
 @dataclasses.dataclass(frozen=True)
+class GnssReceiver:
+    """GNSS receiver: fix rate, horizontal error and its correlation time, latency.
+
+    The east and north errors are each a first-order Gauss-Markov process of standard
+    deviation ``horizontal_std_m`` (white when ``error_correlation_s`` is 0); a fix valid
+    at t is reported at t + ``latency_s`` with that variance as its covariance.
+    """
+
+    rate_hz: float = bounded(0.1, 100.0, "fixes per second [Hz]")
+    horizontal_std_m: float = bounded(0.0, 100.0, "std of the east and the north error [m]")
+    error_correlation_s: float = bounded(0.0, 3600.0, "correlation time of the error [s]")
+    latency_s: float = bounded(0.0, 1.0, "from a fix's validity to its report [s]")
+
+
+@register
+@dataclasses.dataclass(frozen=True)
 class SensorSettings:
     """All sensor models (config/sensors.yaml)."""
 
     wheel_speed: WheelSpeedSensor
     accelerometer: Accelerometer
     motor_torque: TorqueSensor
+    gnss: GnssReceiver
+
+    def with_gnss(self, **changes: float) -> "SensorSettings":
+        """A copy with some of the receiver's values changed (a scenario's ``gnss``)."""
+        return dataclasses.replace(self, gnss=dataclasses.replace(self.gnss, **changes))
 
 
 def load_sensor_settings(path: Path | None = None) -> SensorSettings:
@@ -61,11 +86,20 @@ class Sensors:
     Args:
         settings: noise models.
         seed: seed of the noise (same seed, same noise).
+        road: where the road is, for the GNSS receiver; None: the car has no receiver.
     """
 
-    def __init__(self, settings: SensorSettings, seed: int) -> None:
+    def __init__(self, settings: SensorSettings, seed: int, road: RoadFrame | None = None) -> None:
         self.settings = settings
         self.rng = np.random.default_rng(seed)
+        self.road = road
+        # the receiver draws from a stream of its own: the other sensors' noise is the same
+        # with a receiver as without
+        self._gnss_rng = np.random.default_rng([seed, 1])
+        self._gnss_error = self._gnss_rng.standard_normal(2) * settings.gnss.horizontal_std_m
+        self._epochs = 0  # fixes taken so far: the next is due at epochs / rate_hz
+        self._last_fix_s: float | None = None
+        self._in_flight: list[GnssReading] = []
         self._noise_std = np.array([settings.wheel_speed.noise_std_radps] * 4
                                    + [settings.accelerometer.noise_std_mps2,
                                       settings.motor_torque.noise_std_nm])
@@ -85,3 +119,40 @@ class Sensors:
         torque = out.motor_torque_nm + noise[5]
         return SensorSample(time_s=plant.time_s, omega=omega, accel_mps2=float(accel),
                             motor_torque_nm=float(torque))
+
+    def gnss_reports(self, plant: Plant) -> list[GnssReading]:
+        """The fixes the receiver reports at the plant's current time (none without one).
+
+        A fix is taken at the first sample at or after each epoch (k / rate_hz) and
+        reported with the first sample at or after its time plus the latency.
+        """
+        if self.road is None:
+            return []
+        g = self.settings.gnss
+        now = plant.time_s
+        if now >= self._epochs / g.rate_hz - 1e-9:
+            self._in_flight.append(self._measure(plant))
+            while self._epochs / g.rate_hz <= now + 1e-9:
+                self._epochs += 1
+        due = [r for r in self._in_flight if r.time_s + g.latency_s <= now + 1e-9]
+        self._in_flight = [r for r in self._in_flight if r.time_s + g.latency_s > now + 1e-9]
+        return due
+
+    def _measure(self, plant: Plant) -> GnssReading:
+        assert self.road is not None
+        g = self.settings.gnss
+        now = plant.time_s
+        if self._last_fix_s is not None:  # Gauss-Markov: e <- a e + sqrt(1 - a^2) std w
+            a = (math.exp(-(now - self._last_fix_s) / g.error_correlation_s)
+                 if g.error_correlation_s > 0.0 else 0.0)
+            self._gnss_error = (a * self._gnss_error + math.sqrt(1.0 - a * a)
+                                * g.horizontal_std_m * self._gnss_rng.standard_normal(2))
+        self._last_fix_s = now
+        east, north = self._gnss_error.tolist()
+        h = math.radians(self.road.heading_deg)
+        # the error as along-road and lateral offsets, so the point goes through one mapping
+        along = east * math.sin(h) + north * math.cos(h)
+        lateral = -east * math.cos(h) + north * math.sin(h)
+        lat, lon = self.road.to_geodetic(plant.position_m + along, lateral)
+        var = g.horizontal_std_m ** 2
+        return GnssReading(now, lat, lon, var, var)

@@ -1,0 +1,233 @@
+"""GNSS aiding of the dead-reckoned position S: map matching and an error-state filter.
+
+The speed filter (:mod:`~traction_control.estimation.speed`) integrates V into S; with
+nothing absolute its error grows with the distance driven. A GNSS fix, matched to the
+road (:class:`~traction_control.estimation.road_frame.RoadFrame`), measures S directly.
+:class:`PositionAiding` estimates the dead reckoning's error d (S = S_dr + d) with a
+Kalman filter of its own, so the speed filter is left exactly as it is. A receiver's error
+is not white: it wanders over tens of seconds (atmosphere, multipath), and a filter that
+took each fix as independent would follow it. So the fix's along-road error g is a state
+too, a first-order Gauss-Markov process of the fix's variance r and correlation time tau:
+
+    predict:  d <- d,  P_dd <- P_dd + q |dS_dr|           (a random walk per metre driven)
+              at a fix, dt after the last one:  a = exp(-dt / tau),
+              g <- a g,  P_gg <- a^2 P_gg + (1 - a^2) r,  P_dg <- a P_dg
+    update:   z = S_fix - S_dr(t_fix) = d + g,  H = [1, 1]
+
+With tau = 0 the error is white and this is the plain one-state filter with R = r.
+
+A fix is valid at its stamp t_fix but reaches the estimator later (the receiver's
+latency). The dead-reckoned S at t_fix comes from a short history, so the latency costs
+nothing. A fix is applied with the first sample at or after ``t_fix + apply_delay_s``
+(a late fix with the next sample after it arrives): in lockstep this fixes the sample it
+acts on whatever order the messages come in, and the ROS graph gives the in-process
+loop's numbers.
+
+A fix whose innovation exceeds ``gate_sigma`` standard deviations is refused as an
+outlier (multipath), unless ``reset_after_refused`` fixes in a row were refused: then the
+dead reckoning is what is wrong (locked wheels carry S with them) and the filter restarts
+on the fix.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+
+from traction_control.estimation.road_frame import RoadFrame
+from traction_control.params import bounded, register
+
+_FLOOR_M2 = 1e-8
+"""White part of a fix's error [m^2] (0.1 mm): keeps the update defined for a perfect fix."""
+_SAME_INSTANT_S = 1e-9
+"""Times this close are one instant: below a stamp's 1 ns, so seconds computed from
+stamps and from a sum of steps agree on which sample a fix acts on."""
+
+
+@dataclasses.dataclass(frozen=True)
+class GnssReading:
+    """What a receiver reports (``sensor_msgs/NavSatFix`` in the graph).
+
+    Attributes:
+        time_s: time the fix is valid at [s].
+        latitude_deg, longitude_deg: WGS84 position [deg].
+        var_east_m2, var_north_m2: variances of the east and north errors [m^2], NaN when
+            the receiver gives none.
+        has_fix: false when the receiver has no fix (the position means nothing).
+    """
+
+    time_s: float
+    latitude_deg: float
+    longitude_deg: float
+    var_east_m2: float
+    var_north_m2: float
+    has_fix: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class GnssFix:
+    """One reading matched to the road.
+
+    Attributes:
+        time_s: time the fix is valid at [s].
+        position_m: distance along the road [m].
+        lateral_m: offset to the left of the road's line [m].
+        position_var_m2: variance of ``position_m`` [m^2], or NaN when the receiver gives none.
+        has_fix: the receiver's flag.
+    """
+
+    time_s: float
+    position_m: float
+    lateral_m: float
+    position_var_m2: float
+    has_fix: bool = True
+
+
+def match_to_road(reading: GnssReading, road: RoadFrame) -> GnssFix:
+    """The reading as a position along ``road`` (non-finite numbers stay non-finite, and
+    :meth:`PositionAiding.offer` refuses them)."""
+    position, lateral = road.to_road(reading.latitude_deg, reading.longitude_deg)
+    return GnssFix(reading.time_s, position, lateral,
+                   road.along_variance_m2(reading.var_east_m2, reading.var_north_m2),
+                   reading.has_fix)
+
+
+@register
+@dataclasses.dataclass(frozen=True)
+class GnssAidingSettings:
+    """How the estimator uses GNSS fixes (config/estimator.yaml: gnss)."""
+
+    apply_delay_s: float = bounded(0.0, 2.0, "a fix acts at its stamp plus this [s]")
+    default_std_m: float = bounded(0.01, 100.0, "along-road std of a fix without covariance [m]")
+    drift_var_m2_per_m: float = bounded(0.0, 1.0, "growth of the dead reckoning's error "
+                                        "variance per metre driven [m^2/m]")
+    initial_std_m: float = bounded(0.0, 1000.0, "std of S at the first sample [m]")
+    error_correlation_s: float = bounded(0.0, 3600.0, "correlation time of the receiver's "
+                                         "error [s] (0: white)")
+    gate_sigma: float = bounded(1.0, 100.0, "innovation gate [standard deviations]")
+    reset_after_refused: int = bounded(1, 1000, "refused fixes in a row that restart the filter")
+    max_lateral_m: float = bounded(0.0, 1000.0, "fixes farther from the road are refused [m]")
+    history_s: float = bounded(0.1, 60.0, "dead-reckoned S kept for late fixes [s]")
+
+
+class PositionAiding:
+    """The dead reckoning's error d [m] and the fixes' error g [m], from GNSS fixes.
+
+    Args:
+        settings: the filter's settings.
+    """
+
+    def __init__(self, settings: GnssAidingSettings) -> None:
+        self.settings = settings
+        self.offset_m = 0.0        # d
+        self.fix_error_m = 0.0     # g
+        self.variance_m2 = settings.initial_std_m ** 2  # P_dd
+        self._p_dg, self._p_gg = 0.0, 0.0
+        self._last_fix_s: float | None = None
+        self._history: collections.deque[tuple[float, float]] = collections.deque()
+        self._queue: list[GnssFix] = []
+        self.applied = 0
+        self.refused: collections.Counter[str] = collections.Counter()
+        self.resets = 0
+        self._refused_in_row = 0
+        self.last_innovation_m = math.nan
+
+    def offer(self, fix: GnssFix) -> str | None:
+        """Queue a fix; returns why it is refused at once (non-finite, a negative variance,
+        off the road), else None. Refusals are counted by kind in ``refused``."""
+        problem = self._invalid(fix)
+        if problem is not None:
+            kind, reason = problem
+            self.refused[kind] += 1
+            return reason
+        self._queue.append(fix)
+        return None
+
+    def _invalid(self, fix: GnssFix) -> tuple[str, str] | None:
+        if not fix.has_fix:
+            return "no fix", "the receiver reports no fix"
+        if not all(map(math.isfinite, (fix.time_s, fix.position_m, fix.lateral_m))):
+            return "non-finite", "time_s, position_m and lateral_m must be finite"
+        var = fix.position_var_m2
+        if not (math.isnan(var) or 0.0 <= var < math.inf):
+            return "variance", f"position_var_m2={var!r}: expected a value in [0, inf) or NaN"
+        limit = self.settings.max_lateral_m
+        if abs(fix.lateral_m) > limit:
+            return "off the road", f"lateral_m={fix.lateral_m:.1f}: expected within +-{limit} m"
+        return None
+
+    def step(self, time_s: float, dead_reckoned_m: float, driven_m: float) -> None:
+        """One sample: the random walk over ``driven_m`` [m] driven since the last one, the
+        history, and every due fix."""
+        s = self.settings
+        self.variance_m2 += s.drift_var_m2_per_m * abs(driven_m)
+        history = self._history
+        history.append((time_s, dead_reckoned_m))
+        while history[0][0] < time_s - s.history_s:
+            history.popleft()
+        if not self._queue:
+            return
+        due_before = time_s + _SAME_INSTANT_S - s.apply_delay_s
+        due = [f for f in self._queue if f.time_s <= due_before]
+        if not due:
+            return
+        self._queue = [f for f in self._queue if f.time_s > due_before]
+        for fix in sorted(due, key=lambda f: f.time_s):
+            self._update(fix)
+
+    def _update(self, fix: GnssFix) -> None:
+        s = self.settings
+        at_fix = self._dead_reckoned_at(fix.time_s)
+        if at_fix is None:
+            self.refused["older than the history"] += 1
+            return
+        r = s.default_std_m ** 2 if math.isnan(fix.position_var_m2) else fix.position_var_m2
+        # the fix error's Gauss-Markov step from the last fix (none yet: its stationary law)
+        a = 0.0
+        if self._last_fix_s is not None and s.error_correlation_s > 0.0:
+            a = math.exp(-max(fix.time_s - self._last_fix_s, 0.0) / s.error_correlation_s)
+        g, p_dg, p_gg = a * self.fix_error_m, a * self._p_dg, a * a * self._p_gg + (1 - a * a) * r
+        p_dd = self.variance_m2
+        innovation = fix.position_m - at_fix - self.offset_m - g
+        spread = p_dd + 2.0 * p_dg + p_gg + _FLOOR_M2
+        self.last_innovation_m = innovation
+        self._last_fix_s = fix.time_s
+        if innovation * innovation > s.gate_sigma ** 2 * spread:
+            self._refused_in_row += 1
+            # the refused fix still ages the error state: the next one is dt from it
+            self.fix_error_m, self._p_dg, self._p_gg = g, p_dg, p_gg
+            if self._refused_in_row < s.reset_after_refused:
+                self.refused["outside the gate"] += 1
+                return
+            # restart on the fix: d + g = z, each with the fix's variance
+            self.offset_m, self.fix_error_m = fix.position_m - at_fix, 0.0
+            self.variance_m2, self._p_dg, self._p_gg = r, -r if a > 0.0 else 0.0, r
+            self.resets += 1
+            self._refused_in_row = 0
+            return
+        self._refused_in_row = 0
+        k_d, k_g = (p_dd + p_dg) / spread, (p_dg + p_gg) / spread
+        self.offset_m += k_d * innovation
+        self.fix_error_m = g + k_g * innovation
+        # P <- P - K H P with H P = [p_dd + p_dg, p_dg + p_gg]
+        h_d, h_g = p_dd + p_dg, p_dg + p_gg
+        self.variance_m2 = p_dd - k_d * h_d
+        self._p_dg = p_dg - k_d * h_g
+        self._p_gg = p_gg - k_g * h_g
+        self.applied += 1
+
+    def _dead_reckoned_at(self, time_s: float) -> float | None:
+        """S_dr at ``time_s``, linear between the samples around it (None if not kept)."""
+        history = self._history
+        if (not history or time_s < history[0][0] - _SAME_INSTANT_S
+                or time_s > history[-1][0] + _SAME_INSTANT_S):
+            return None
+        hi = len(history) - 1
+        while hi > 0 and history[hi - 1][0] >= time_s - _SAME_INSTANT_S:
+            hi -= 1
+        t1, s1 = history[hi]
+        if hi == 0 or abs(t1 - time_s) <= _SAME_INSTANT_S:
+            return s1
+        t0, s0 = history[hi - 1]
+        return s0 + (s1 - s0) * (time_s - t0) / (t1 - t0)
