@@ -175,6 +175,20 @@ def test_an_rtk_receiver_keeps_s_within_centimetres_over_endurance_60s(setup) ->
     assert np.max(np.abs(errors[1])) < 0.05
 
 
+def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
+    """long-drive-gnss: 10.8 km in 300 s. Dead reckoning ends 5.5 m short; with the
+    scenario's receiver (1.5 m errors wandering over 20 s) S ends within a metre."""
+    data = yaml.safe_load(scenario_file("long-drive-gnss").read_text(encoding="utf-8"))
+    aided = run(setup, parse_scenario(data, "long-drive-gnss"), "preview").trace
+    del data["gnss"]
+    alone = run(setup, parse_scenario(data, "long-drive"), "preview").trace
+    error_aided = aided["position_est_m"] - aided["position_m"]
+    error_alone = alone["position_est_m"] - alone["position_m"]
+    assert alone["position_m"][-1] > 10_000.0
+    assert error_alone[-1] < -4.0 and abs(error_aided[-1]) < 1.5
+    assert np.sqrt(np.mean(error_aided**2)) < 0.5 * np.sqrt(np.mean(error_alone**2))
+
+
 @pytest.mark.parametrize("gnss,message", [
     ({"rate_hz": 0.0}, "gnss: rate_hz=0.0: expected a number in [0.1, 100.0]"),
     ({"std_m": 1.0}, "gnss: unknown key(s) ['std_m']"),

@@ -45,15 +45,17 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     with tqdm(total=100, desc=f"{scenario.name} {args.controller}", unit="%",
               disable=args.quiet) as bar:
         def progress(frac: float) -> None:
-            bar.n = round(frac * 100)
-            bar.refresh()
+            done = round(frac * 100)
+            if done != bar.n:  # once a per cent, not every step (60 000 on a long drive)
+                bar.n = done
+                bar.refresh()
         result = run(setup, scenario, args.controller, progress=progress)
     metrics = write_run(result, out, extra={"preset": setup.controller.preset,
                                             "solver": setup.controller.solver.kind})
     if not args.quiet:
         keys = ("peak_slip_fr", "rmse_slip_fr", "peak_slip_fr_low_mu", "mean_accel_low_mu_mps2",
-                "distance_m", "final_speed_mps", "solve_ms_median", "solve_ms_max",
-                "solver_failures")
+                "distance_m", "position_error_max_m", "final_speed_mps", "solve_ms_median",
+                "solve_ms_max", "solver_failures")
         for key in keys:
             print(f"{key:28s} {metrics[key]}")
         print(f"wrote {args.out}/metrics.json, trace.csv, fig3.png")
