@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from graph_scenarios import delayed_step_mu
+from graph_scenarios import delayed_step_mu, gnss_step_mu
 from traction_control.bags.messages import message_class
 from traction_control.bags.parts import part
 from traction_control.bags.reader import open_bag
@@ -25,6 +25,7 @@ from traction_control.graph.demo import run_configuration
 from traction_control.graph.domains import DomainLease
 from traction_control.graph.session import GraphSpec, isolated_environment
 from traction_control.nodes import topics
+from traction_control.sim.scenario import load_scenario
 
 
 def _traction(venv_bin: Path, *args: str, env: dict[str, str] | None = None,
@@ -83,6 +84,24 @@ def test_a_delayed_runs_predictor_is_replayed_with_the_recorded_previews(
         topics.PREDICTED_STATE]
     assert predicted["steps_compared"] == predicted["identical_steps"] == metrics["steps"]
     assert predicted["fields"]["dt_delay"]["max_abs"] == 0.0
+
+
+def test_a_run_with_gnss_replays_its_fixes_into_the_estimator(venv_bin: Path,
+                                                              tmp_path: Path) -> None:
+    """The fixes are recorded with the sensors; the estimator re-run on them gives every
+    recorded estimate, the corrections of S included."""
+    scenario = gnss_step_mu(tmp_path)
+    metrics = run_configuration(GraphSpec("preview", scenario=scenario, record=True),
+                                tmp_path / "run")
+    with open_bag(tmp_path / "run" / "bag") as bag:
+        fixes = bag.topics[topics.GNSS_FIX].count
+    assert fixes == round(10.0 * load_scenario(scenario).duration_s)  # 10 Hz, 50 ms late
+    done = _traction(venv_bin, "replay", str(tmp_path / "run" / "bag"), "--inputs-for",
+                     "estimator", "--out", str(tmp_path / "rerun"), "--quiet")
+    assert done.returncode == 0, done.stderr + done.stdout
+    state = json.loads((tmp_path / "rerun" / "compare.json").read_text())["topics"][
+        topics.VEHICLE_STATE]
+    assert state["steps_compared"] == state["identical_steps"] == metrics["steps"]
 
 
 def test_sensors_and_driver_replayed_into_the_stack_give_every_recorded_output(
