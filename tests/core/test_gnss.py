@@ -39,6 +39,8 @@ def test_the_road_frame_maps_distance_to_the_ellipsoid_and_back() -> None:
         assert back == pytest.approx((s, y), abs=1e-6)
     assert north.along_variance_m2(4.0, 1.0) == pytest.approx(1.0)
     assert RoadFrame(51.243, -0.589, 90.0).along_variance_m2(4.0, 1.0) == pytest.approx(4.0)
+    # heading 45 deg: along = (east + north) / sqrt 2, so its variance is (4 + 1 + 2 c) / 2
+    assert RoadFrame(51.243, -0.589, 45.0).along_variance_m2(4.0, 1.0, 1.5) == pytest.approx(4.0)
     assert all(map(math.isnan, road.to_road(math.inf, 0.0)))
 
 

@@ -596,6 +596,9 @@ def test_a_gnss_reading_crosses_navsatfix_unchanged_and_an_unknown_covariance_is
     msg.status.status = NavSatStatus.STATUS_NO_FIX
     back = convert.gnss_reading(msg)
     assert math.isnan(back.var_east_m2) and math.isnan(back.var_north_m2) and not back.has_fix
+    msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_KNOWN
+    msg.position_covariance[1] = msg.position_covariance[3] = 0.5
+    assert convert.gnss_reading(msg).cov_east_north_m2 == 0.5
     no_fix = convert.nav_sat_fix_msg(dataclasses.replace(reading, has_fix=False,
                                                          var_east_m2=math.nan))
     assert no_fix.status.status == NavSatStatus.STATUS_NO_FIX

@@ -55,6 +55,7 @@ class GnssReading:
         var_east_m2, var_north_m2: variances of the east and north errors [m^2], NaN when
             the receiver gives none.
         has_fix: false when the receiver has no fix (the position means nothing).
+        cov_east_north_m2: covariance of the east and north errors [m^2].
     """
 
     time_s: float
@@ -63,6 +64,7 @@ class GnssReading:
     var_east_m2: float
     var_north_m2: float
     has_fix: bool = True
+    cov_east_north_m2: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +91,8 @@ def match_to_road(reading: GnssReading, road: RoadFrame) -> GnssFix:
     :meth:`PositionAiding.offer` refuses them)."""
     position, lateral = road.to_road(reading.latitude_deg, reading.longitude_deg)
     return GnssFix(reading.time_s, position, lateral,
-                   road.along_variance_m2(reading.var_east_m2, reading.var_north_m2),
+                   road.along_variance_m2(reading.var_east_m2, reading.var_north_m2,
+                                          reading.cov_east_north_m2),
                    reading.has_fix)
 
 

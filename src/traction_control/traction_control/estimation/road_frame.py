@@ -73,11 +73,14 @@ class RoadFrame:
         h = math.radians(self.heading_deg)
         return east * math.sin(h) + north * math.cos(h), -east * math.cos(h) + north * math.sin(h)
 
-    def along_variance_m2(self, var_east_m2: float, var_north_m2: float) -> float:
-        """Variance of the along-road component of a position with independent east and
-        north errors of these variances [m^2]."""
+    def along_variance_m2(self, var_east_m2: float, var_north_m2: float,
+                          cov_east_north_m2: float = 0.0) -> float:
+        """Variance of the along-road component of a position whose east and north errors
+        have these variances and covariance [m^2]."""
         h = math.radians(self.heading_deg)
-        return var_east_m2 * math.sin(h) ** 2 + var_north_m2 * math.cos(h) ** 2
+        sin_h, cos_h = math.sin(h), math.cos(h)
+        return (var_east_m2 * sin_h**2 + var_north_m2 * cos_h**2
+                + 2.0 * cov_east_north_m2 * sin_h * cos_h)
 
     def _plane_from_road(self, position_m: float, lateral_m: float) -> tuple[float, float]:
         h = math.radians(self.heading_deg)

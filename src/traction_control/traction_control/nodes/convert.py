@@ -129,14 +129,18 @@ def nav_sat_fix_msg(reading: GnssReading) -> NavSatFix:
 
 def gnss_reading(msg: NavSatFix) -> GnssReading:
     """The fix in a ``sensor_msgs/NavSatFix``: a status below ``STATUS_FIX`` is no fix, an
-    ``UNKNOWN`` covariance gives NaN variances (the estimator's default is used)."""
-    known = msg.position_covariance_type != NavSatFix.COVARIANCE_TYPE_UNKNOWN
+    ``UNKNOWN`` covariance gives NaN variances (the estimator's default is used), and a
+    ``KNOWN`` one its east-north covariance too (row-major ENU: element 1)."""
+    kind = msg.position_covariance_type
+    known = kind != NavSatFix.COVARIANCE_TYPE_UNKNOWN
     cov = msg.position_covariance
     return GnssReading(time_s=seconds(msg.header.stamp), latitude_deg=float(msg.latitude),
                        longitude_deg=float(msg.longitude),
                        var_east_m2=float(cov[0]) if known else math.nan,
                        var_north_m2=float(cov[4]) if known else math.nan,
-                       has_fix=msg.status.status >= NavSatStatus.STATUS_FIX)
+                       has_fix=msg.status.status >= NavSatStatus.STATUS_FIX,
+                       cov_east_north_m2=(float(cov[1]) if kind == NavSatFix.COVARIANCE_TYPE_KNOWN
+                                          else 0.0))
 
 
 def powertrain_msg(sample: SensorSample, motor_speed_radps: float,
