@@ -12,3 +12,4 @@ gnss:                        # GNSS receiver, on in a scenario with `gnss:` (val
   horizontal_std_m: 1.5      # east and north error of a single-frequency receiver; an RTK receiver: ~0.02
   error_correlation_s: 20.0  # the error wanders (atmosphere, multipath): it does not average out within a fix or two
   latency_s: 0.05            # from a fix's validity to its report
+  speed_std_mps: 0.05        # east and north Doppler velocity error, white

@@ -88,14 +88,14 @@ def test_a_delayed_runs_predictor_is_replayed_with_the_recorded_previews(
 
 def test_a_run_with_gnss_replays_its_fixes_into_the_estimator(venv_bin: Path,
                                                               tmp_path: Path) -> None:
-    """The fixes are recorded with the sensors; the estimator re-run on them gives every
-    recorded estimate, the corrections of S included."""
+    """The fixes and velocities are recorded with the sensors; the estimator re-run on them
+    gives every recorded estimate, the corrections of S and V included."""
     scenario = gnss_step_mu(tmp_path)
     metrics = run_configuration(GraphSpec("preview", scenario=scenario, record=True),
                                 tmp_path / "run")
     with open_bag(tmp_path / "run" / "bag") as bag:
-        fixes = bag.topics[topics.GNSS_FIX].count
-    assert fixes == round(10.0 * load_scenario(scenario).duration_s)  # 10 Hz, 50 ms late
+        counts = [bag.topics[t].count for t in (topics.GNSS_FIX, topics.GNSS_VELOCITY)]
+    assert counts == [round(10.0 * load_scenario(scenario).duration_s)] * 2  # 10 Hz
     done = _traction(venv_bin, "replay", str(tmp_path / "run" / "bag"), "--inputs-for",
                      "estimator", "--out", str(tmp_path / "rerun"), "--quiet")
     assert done.returncode == 0, done.stderr + done.stdout
@@ -196,7 +196,8 @@ def test_replay_publishes_every_message_and_clock_with_the_recorded_timing(
     assert "not acknowledged" not in done.stderr  # it waited for the last acknowledgements
     for topic in bag_topics:
         # one a step, the latched map once; no fixes: this scenario's car has no receiver
-        expected = {topics.FRICTION_MAP: 1, topics.GNSS_FIX: 0}.get(topic, recorded_run.steps)
+        expected = {topics.FRICTION_MAP: 1, topics.GNSS_FIX: 0,
+                    topics.GNSS_VELOCITY: 0}.get(topic, recorded_run.steps)
         assert counts[topic] == expected, topic
         if topic == topics.CLOCK:  # best effort, as the plant publishes it: DDS may drop one
             # under load (seen once in a fresh clone: 4840 of 4841 messages arrived)

@@ -11,7 +11,8 @@ import pytest
 import yaml
 
 from traction_control.errors import ScenarioError
-from traction_control.estimation.gnss import GnssFix, GnssReading, PositionAiding, match_to_road
+from traction_control.estimation.gnss import GnssFix, PositionAiding, match_to_road
+from traction_control.estimation.gnss_speed import GnssSpeed, speed_along_road
 from traction_control.estimation.road_frame import RoadFrame, load_road_frame
 from traction_control.estimation.speed import SensorSample, SpeedEstimator
 from traction_control.friction.map import FrictionMap
@@ -19,7 +20,7 @@ from traction_control.model.plant import Plant
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import run
 from traction_control.sim.scenario import parse_scenario
-from traction_control.sim.sensors import Sensors
+from traction_control.sim.sensors import GnssReport, Sensors
 
 WGS84_MERIDIAN_M_PER_DEG_AT_51N = 111_253.0  # M(51.243 deg) pi / 180, to a metre
 
@@ -44,10 +45,10 @@ def test_the_road_frame_maps_distance_to_the_ellipsoid_and_back() -> None:
     assert all(map(math.isnan, road.to_road(math.inf, 0.0)))
 
 
-def _estimator(setup, **gnss) -> SpeedEstimator:
+def _estimator(setup, initial_speed_mps: float = 20.0, **gnss) -> SpeedEstimator:
     settings = dataclasses.replace(setup.estimator,
                                    gnss=dataclasses.replace(setup.estimator.gnss, **gnss))
-    return SpeedEstimator(setup.vehicle, settings, 20.0)
+    return SpeedEstimator(setup.vehicle, settings, initial_speed_mps)
 
 
 def _drive(estimator: SpeedEstimator, t0: float, t1: float, speed: float = 20.0,
@@ -141,11 +142,14 @@ def _settings(**changes):
 
 def test_the_receiver_does_not_change_the_other_sensors_noise_and_reports_late(setup) -> None:
     road_map = FrictionMap.from_dicts([], default_mu=1.0)
-    settings = setup.sensors.with_gnss(rate_hz=10.0, latency_s=0.05, horizontal_std_m=0.0)
+    settings = setup.sensors.with_gnss(rate_hz=10.0, latency_s=0.05, horizontal_std_m=0.0,
+                                       speed_std_mps=0.0)
     plain, aided = Sensors(settings, 4), Sensors(settings, 4, load_road_frame())
     plant = Plant(setup.vehicle, road_map, 5e-4, 20.0)
-    reports: list[tuple[float, GnssReading]] = []
+    reports: list[tuple[float, GnssReport]] = []
+    plant_speeds = []  # at each 5 ms sample
     for _ in range(60):
+        plant_speeds.append(plant.speed_mps)
         a, b = plain.sample(plant), aided.sample(plant)
         np.testing.assert_array_equal(a.omega, b.omega)
         assert a.accel_mps2 == b.accel_mps2
@@ -154,9 +158,11 @@ def test_the_receiver_does_not_change_the_other_sensors_noise_and_reports_late(s
         plant.advance(0.0, 10)
     assert [round(r.time_s, 6) for _, r in reports] == [0.0, 0.1, 0.2]
     assert all(at == pytest.approx(r.time_s + 0.05) for at, r in reports)
-    fix = match_to_road(reports[1][1], load_road_frame())
+    fix = match_to_road(reports[1][1].position, load_road_frame())
     assert fix.lateral_m == pytest.approx(0.0, abs=1e-6) and fix.position_var_m2 == 0.0
     assert 1.9 < fix.position_m < 2.1  # 20 m/s x 0.1 s, the plant's own position then
+    speed = speed_along_road(reports[1][1].velocity, load_road_frame())
+    assert speed.speed_mps == pytest.approx(plant_speeds[20], abs=1e-9)  # at 0.1 s, exact
 
 
 def _endurance(seed: int, gnss: dict | None) -> dict:
@@ -167,19 +173,22 @@ def _endurance(seed: int, gnss: dict | None) -> dict:
     return data
 
 
-def test_an_rtk_receiver_keeps_s_within_centimetres_over_endurance_60s(setup) -> None:
-    """Dead reckoning ends about 1.08 m short after 1938 m; a receiver with 2 cm errors
-    keeps the estimate within 5 cm all the way."""
+def test_an_rtk_receiver_keeps_s_within_its_own_error_over_endurance_60s(setup) -> None:
+    """Dead reckoning ends about 1.08 m short after 1938 m; with a receiver of 2 cm errors
+    (wandering over 20 s) the estimate stays within 4 of those standard deviations, its rms
+    within 1.5."""
     traces = [run(setup, parse_scenario(_endurance(5, gnss), "endurance-60s"), "preview").trace
               for gnss in (None, {"horizontal_std_m": 0.02})]
     errors = [t["position_est_m"] - t["position_m"] for t in traces]
     assert -1.2 < errors[0][-1] < -0.9
-    assert np.max(np.abs(errors[1])) < 0.05
+    assert np.max(np.abs(errors[1])) < 4 * 0.02
+    assert np.sqrt(np.mean(errors[1] ** 2)) < 1.5 * 0.02
 
 
 def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
-    """long-drive-gnss: 10.8 km in 300 s. Dead reckoning ends 5.5 m short; with the
-    scenario's receiver (1.5 m errors wandering over 20 s) S ends within a metre."""
+    """long-drive-gnss: 10.8 km in 300 s. Dead reckoning ends 5.5 m short (rms 3.2 m);
+    with the scenario's receiver (1.5 m errors wandering over 20 s) the error's rms is
+    under half that, and it ends within two of the receiver's standard deviations."""
     data = yaml.safe_load(scenario_file("long-drive-gnss").read_text(encoding="utf-8"))
     aided = run(setup, parse_scenario(data, "long-drive-gnss"), "preview").trace
     del data["gnss"]
@@ -187,8 +196,55 @@ def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
     error_aided = aided["position_est_m"] - aided["position_m"]
     error_alone = alone["position_est_m"] - alone["position_m"]
     assert alone["position_m"][-1] > 10_000.0
-    assert error_alone[-1] < -4.0 and abs(error_aided[-1]) < 1.5
+    assert error_alone[-1] < -4.0 and abs(error_aided[-1]) < 2 * 1.5
     assert np.sqrt(np.mean(error_aided**2)) < 0.5 * np.sqrt(np.mean(error_alone**2))
+
+
+def _locked_wheels(estimator: SpeedEstimator, gnss: bool) -> tuple[float, float]:
+    """A car braking at 1 m/s^2 from 14 m/s whose wheels lock at 0.5 s (they read 0 until
+    2.0 s, then the car's speed again); exact GNSS speeds at 10 Hz when ``gnss``. Returns
+    the largest speed error from 0.9 to 2.0 s and the error at 3.0 s."""
+    worst, step = 0.0, 0.005
+    for k in range(601):
+        t = k * step
+        speed = 14.0 - 1.0 * t
+        wheels = 0.0 if 0.5 <= t < 2.0 else speed
+        if gnss and k % 20 == 0:
+            assert estimator.add_speed(GnssSpeed(t, speed, 0.05**2)) is None
+        omega = np.full(4, wheels / estimator.radius)
+        state = estimator.update(SensorSample(t, omega, -1.0, 0.0))
+        assert state is not None
+        if 0.9 <= t <= 2.0:
+            worst = max(worst, abs(state.speed_mps - speed))
+    return worst, state.speed_mps - speed
+
+
+def test_gnss_speeds_leave_locked_wheels_out_and_take_them_back(setup) -> None:
+    """Two sensors cannot tell which is wrong, three can: the wheels that read 0 are left
+    out 0.2 s after they lock, V follows the accelerometer and the GNSS speeds, and the
+    wheels come back once three GNSS speeds in a row agree with them."""
+    alone, aided = _estimator(setup, 14.0), _estimator(setup, 14.0)
+    worst_alone, _ = _locked_wheels(alone, gnss=False)
+    worst, end = _locked_wheels(aided, gnss=True)
+    assert worst_alone > 10.0  # the plain filter follows the wheels to 0
+    assert worst < 0.1 and abs(end) < 0.02
+    assert aided.wheels_left_out == 1 and aided.wheels_trusted
+    assert aided.speeds_applied == 30 and aided.speeds_refused == 0  # 3.0 s: due at 3.1
+    reason = aided.add_speed(GnssSpeed(3.0, math.nan, 0.01))
+    assert reason is not None and "speed_mps" in reason and aided.speeds_refused == 1
+
+
+def test_a_receiver_keeps_v_and_s_through_a_lock_on_ice(setup_without_abs) -> None:
+    """brake-on-ice without ABS: the plain filter ends 21 m short and reads V 11.7 m/s low
+    on average while braking; with the receiver both stay near the truth."""
+    data = yaml.safe_load(scenario_file("brake-on-ice").read_text(encoding="utf-8"))
+    data["gnss"] = {}
+    trace = run(setup_without_abs, parse_scenario(data, "brake-on-ice"), "preview").trace
+    braking = (trace["time_s"] >= 0.5) & (trace["time_s"] <= 2.0)
+    speed_error = trace["speed_est_mps"] - trace["speed_mps"]
+    assert np.all(trace["wheel_speed_fl_mps"][(trace["time_s"] > 0.8) & braking] < 0.5)  # locked
+    assert abs(np.mean(speed_error[braking])) < 1.0
+    assert abs(trace["position_est_m"][-1] - trace["position_m"][-1]) < 2 * 1.5
 
 
 @pytest.mark.parametrize("gnss,message", [

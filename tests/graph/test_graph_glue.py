@@ -22,6 +22,7 @@ from traction_control.control.command import TorqueCommand
 from traction_control.cpu_latency import DEVICE, system_limit_us
 from traction_control.errors import FrictionMapError
 from traction_control.estimation.gnss import GnssReading
+from traction_control.estimation.gnss_speed import GnssVelocityReading
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.friction.map import FrictionMap, FrictionSegment
 from traction_control.friction.preview import PreviewSampler
@@ -603,3 +604,12 @@ def test_a_gnss_reading_crosses_navsatfix_unchanged_and_an_unknown_covariance_is
                                                          var_east_m2=math.nan))
     assert no_fix.status.status == NavSatStatus.STATUS_NO_FIX
     assert no_fix.position_covariance_type == NavSatFix.COVARIANCE_TYPE_UNKNOWN
+
+
+def test_a_gnss_velocity_crosses_twist_with_covariance_unchanged() -> None:
+    reading = GnssVelocityReading(12.3, 11.234567890123, -6.54321098765, 0.0025, 0.0036)
+    msg = convert.gnss_velocity_msg(reading)
+    assert msg.header.frame_id == convert.GNSS_FRAME and msg.twist.covariance[14] == -1.0
+    assert convert.gnss_velocity(msg) == reading
+    msg.twist.covariance[0] = -1.0  # not measured
+    assert math.isnan(convert.gnss_velocity(msg).var_east_m2s2)

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import serialize_message
+from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 from traction_msgs.msg import (DriverRequest, FrictionPreview, PredictedState, TorqueCommand,
                                VehicleState, WheelSpeeds)
@@ -78,6 +79,9 @@ def _garbage(kind: str, stamp, points: int):
         msg.status.status = NavSatStatus.STATUS_NO_FIX
     elif kind == "gnss_nan":
         msg = NavSatFix(latitude=math.nan, longitude=-0.589)
+    elif kind == "gnss_velocity_nan":
+        msg = TwistWithCovarianceStamped()
+        msg.twist.twist.linear.x = math.nan
     elif kind == "driver_nan":
         msg = DriverRequest(torque=math.nan, pedal=0.5)
     elif kind == "driver_negative":
@@ -112,6 +116,8 @@ GARBAGE = {  # kind -> (topic, type, QoS, nodes that must count it rejected); th
     "imu": (topics.IMU, Imu, qos.SENSOR, ("state_estimator",)),
     "gnss_no_fix": (topics.GNSS_FIX, NavSatFix, qos.SENSOR, ("state_estimator",)),
     "gnss_nan": (topics.GNSS_FIX, NavSatFix, qos.SENSOR, ("state_estimator",)),
+    "gnss_velocity_nan": (topics.GNSS_VELOCITY, TwistWithCovarianceStamped, qos.SENSOR,
+                          ("state_estimator",)),
     "driver_nan": (topics.DRIVER_REQUEST, DriverRequest, qos.CONTROL_LATEST, ("nmpc_controller",)),
     "driver_negative": (topics.DRIVER_REQUEST, DriverRequest, qos.CONTROL_LATEST,
                         ("nmpc_controller",)),

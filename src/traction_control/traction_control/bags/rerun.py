@@ -41,7 +41,8 @@ from traction_control.paths import config_file
 
 # made up / absent without V2X / absent without a GNSS receiver (a fix goes out with the
 # sample of its stamp: the estimator applies it at its stamp + apply_delay_s either way)
-OPTIONAL_INPUTS = (topics.CLOCK, topics.V2X_FRICTION_MAP, topics.GNSS_FIX)
+OPTIONAL_INPUTS = (topics.CLOCK, topics.V2X_FRICTION_MAP, topics.GNSS_FIX,
+                   topics.GNSS_VELOCITY)
 
 
 def output_qos(bag: Bag, topic: str) -> QoSProfile:

@@ -35,14 +35,12 @@ import collections
 import dataclasses
 import math
 
+from traction_control.estimation.recent import DueQueue, Recent
 from traction_control.estimation.road_frame import RoadFrame
 from traction_control.params import bounded, register
 
 _FLOOR_M2 = 1e-8
 """White part of a fix's error [m^2] (0.1 mm): keeps the update defined for a perfect fix."""
-_SAME_INSTANT_S = 1e-9
-"""Times this close are one instant: below a stamp's 1 ns, so seconds computed from
-stamps and from a sum of steps agree on which sample a fix acts on."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,6 +110,12 @@ class GnssAidingSettings:
     reset_after_refused: int = bounded(1, 1000, "refused fixes in a row that restart the filter")
     max_lateral_m: float = bounded(0.0, 1000.0, "fixes farther from the road are refused [m]")
     history_s: float = bounded(0.1, 60.0, "dead-reckoned S kept for late fixes [s]")
+    default_speed_std_mps: float = bounded(0.001, 10.0, "std of a GNSS speed without "
+                                           "covariance [m/s]")
+    wheel_gate_mps: float = bounded(0.0, 100.0, "wheels this far from a GNSS speed are left "
+                                    "out [m/s]")
+    wheel_agreements_to_trust: int = bounded(1, 100, "GNSS speeds in a row that must agree "
+                                             "with left-out wheels to take them back")
 
 
 class PositionAiding:
@@ -128,8 +132,8 @@ class PositionAiding:
         self.variance_m2 = settings.initial_std_m ** 2  # P_dd
         self._p_dg, self._p_gg = 0.0, 0.0
         self._last_fix_s: float | None = None
-        self._history: collections.deque[tuple[float, float]] = collections.deque()
-        self._queue: list[GnssFix] = []
+        self._history = Recent(settings.history_s)  # S_dr by time
+        self._queue: DueQueue[GnssFix] = DueQueue(settings.apply_delay_s)
         self.applied = 0
         self.refused: collections.Counter[str] = collections.Counter()
         self.resets = 0
@@ -144,7 +148,7 @@ class PositionAiding:
             kind, reason = problem
             self.refused[kind] += 1
             return reason
-        self._queue.append(fix)
+        self._queue.put(fix)
         return None
 
     def _invalid(self, fix: GnssFix) -> tuple[str, str] | None:
@@ -163,28 +167,18 @@ class PositionAiding:
     def step(self, time_s: float, dead_reckoned_m: float, driven_m: float) -> None:
         """One sample: the random walk over ``driven_m`` [m] driven since the last one, the
         history, and every due fix."""
-        s = self.settings
-        self.variance_m2 += s.drift_var_m2_per_m * abs(driven_m)
-        history = self._history
-        history.append((time_s, dead_reckoned_m))
-        while history[0][0] < time_s - s.history_s:
-            history.popleft()
-        if not self._queue:
-            return
-        due_before = time_s + _SAME_INSTANT_S - s.apply_delay_s
-        due = [f for f in self._queue if f.time_s <= due_before]
-        if not due:
-            return
-        self._queue = [f for f in self._queue if f.time_s > due_before]
-        for fix in sorted(due, key=lambda f: f.time_s):
+        self.variance_m2 += self.settings.drift_var_m2_per_m * abs(driven_m)
+        self._history.add(time_s, dead_reckoned_m)
+        for fix in self._queue.due(time_s):
             self._update(fix)
 
     def _update(self, fix: GnssFix) -> None:
         s = self.settings
-        at_fix = self._dead_reckoned_at(fix.time_s)
-        if at_fix is None:
+        then = self._history.at(fix.time_s)
+        if then is None:
             self.refused["older than the history"] += 1
             return
+        at_fix = then[0]
         r = s.default_std_m ** 2 if math.isnan(fix.position_var_m2) else fix.position_var_m2
         # the fix error's Gauss-Markov step from the last fix (none yet: its stationary law)
         a = 0.0
@@ -219,18 +213,3 @@ class PositionAiding:
         self._p_dg = p_dg - k_d * h_g
         self._p_gg = p_gg - k_g * h_g
         self.applied += 1
-
-    def _dead_reckoned_at(self, time_s: float) -> float | None:
-        """S_dr at ``time_s``, linear between the samples around it (None if not kept)."""
-        history = self._history
-        if (not history or time_s < history[0][0] - _SAME_INSTANT_S
-                or time_s > history[-1][0] + _SAME_INSTANT_S):
-            return None
-        hi = len(history) - 1
-        while hi > 0 and history[hi - 1][0] >= time_s - _SAME_INSTANT_S:
-            hi -= 1
-        t1, s1 = history[hi]
-        if hi == 0 or abs(t1 - time_s) <= _SAME_INSTANT_S:
-            return s1
-        t0, s0 = history[hi - 1]
-        return s0 + (s1 - s0) * (time_s - t0) / (t1 - t0)

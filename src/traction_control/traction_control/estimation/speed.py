@@ -5,8 +5,10 @@ A two-state Kalman filter on x = [V, b] (speed [m/s], accelerometer bias [m/s^2]
     predict:  V <- V + T_s (a_meas - b),  b <- b
     update:   z = R (omega_RL + omega_RR) / 2  (the free rear wheels roll at about V)
 
-Position S integrates V (trapezoidal), corrected by GNSS fixes when they come
-(:mod:`~traction_control.estimation.gnss`; without them S is dead reckoning). Front slip
+With a GNSS receiver, its speeds judge the wheels and join them as a measurement of V
+(:mod:`~traction_control.estimation.gnss_speed`). Position S integrates V (trapezoidal),
+corrected by GNSS fixes when they come (:mod:`~traction_control.estimation.gnss`; without
+them S is dead reckoning). Front slip
 speeds follow eq. (10) and slip ratios eq. (9); vertical front loads come from the static
 load and the load transfer m a h / L at the estimated acceleration, passed through the
 first-order lag of the suspension's pitch that the vehicle file gives (the load moves only
@@ -22,6 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from traction_control.estimation.gnss import GnssAidingSettings, GnssFix, PositionAiding
+from traction_control.estimation.gnss_speed import GnssSpeed, speed_problem
+from traction_control.estimation.recent import DueQueue, Recent
 from traction_control.estimation.state import VehicleState
 from traction_control.params import VehicleParams, bounded, from_mapping, load_yaml, register
 from traction_control.paths import config_file
@@ -91,6 +95,18 @@ class SpeedEstimator:
         self.load_accel_mps2 = 0.0  # acceleration as the load transfer sees it (pitch lag)
         self._last_time: float | None = None
         self.rejected = 0
+        # GNSS speed: queued until due, judged against the wheels as they were at its stamp
+        self._speeds: DueQueue[GnssSpeed] = DueQueue(settings.gnss.apply_delay_s)
+        # (V and the bias before the wheels' update, the wheels' speed, the accelerometer's
+        # integral) by time
+        self._recent = Recent(settings.gnss.history_s)
+        self._accel_integral = 0.0  # of the accelerometer as measured [m/s]
+        self.wheels_trusted = True
+        self._agreed_in_row = 0     # GNSS speeds in a row that agreed with the wheels
+        self._good_bias: float | None = None  # the bias at the last of those [m/s^2]
+        self.speeds_applied = 0
+        self.wheels_left_out = 0    # times a GNSS speed found the wheels wrong
+        self.speeds_refused = 0
 
     @property
     def position_m(self) -> float:
@@ -101,6 +117,59 @@ class SpeedEstimator:
         """Queue a GNSS fix; it acts with the first sample at or after its stamp plus the
         settings' ``apply_delay_s``. Returns why it is refused, or None."""
         return self.aiding.offer(fix)
+
+    def add_speed(self, speed: GnssSpeed) -> str | None:
+        """Queue a GNSS speed (acts as a fix does); returns why it is refused, or None."""
+        problem = speed_problem(speed)
+        if problem is not None:
+            self.speeds_refused += 1
+            return problem
+        self._speeds.put(speed)
+        return None
+
+    def _fuse_speed(self, innovation: float, variance: float) -> None:
+        """Update with a measurement z of V (innovation z - V [m/s], variance r [m^2/s^2]):
+        gain K = P[:, 0] / (P_vv + r), P <- P - K P[0, :]."""
+        denominator = self._p_vv + variance
+        gain_v, gain_b = self._p_vv / denominator, self._p_vb / denominator
+        self.speed_mps += gain_v * innovation
+        self.bias_mps2 += gain_b * innovation
+        p_vv, p_vb = self._p_vv, self._p_vb
+        self._p_vv = p_vv - gain_v * p_vv
+        self._p_vb = p_vb - gain_v * p_vb
+        self._p_bb -= gain_b * p_vb
+
+    def _gnss_speeds(self, time_s: float) -> None:
+        """Judge the wheels with every GNSS speed due now and fuse it (module
+        :mod:`~traction_control.estimation.gnss_speed`)."""
+        g, wheel_var = self.settings.gnss, self.settings.speed_meas_std_mps**2
+        for m in self._speeds.due(time_s):
+            then = self._recent.at(m.time_s)
+            if then is None:
+                self.speeds_refused += 1
+                continue
+            speed_then, wheels_then, integral_then, bias_then = then  # V, b: as predicted
+            r = g.default_speed_std_mps**2 if math.isnan(m.speed_var_m2s2) else m.speed_var_m2s2
+            agree = abs(wheels_then - m.speed_mps) <= max(g.wheel_gate_mps,
+                                                          5.0 * math.sqrt(r + wheel_var))
+            if not agree and self.wheels_trusted:
+                # restart on the GNSS speed plus the accelerometer since its stamp, with the
+                # bias as it was at the last GNSS speed that agreed with the wheels: since
+                # then they may have pulled both V and the bias
+                bias = bias_then if self._good_bias is None else self._good_bias
+                self.bias_mps2 = bias
+                self.speed_mps = m.speed_mps + (self._accel_integral - integral_then) \
+                    - bias * (time_s - m.time_s)
+                self._p_vv, self._p_vb = r, 0.0
+                self.wheels_left_out += 1
+            else:  # one more measurement of V, its innovation against V at its stamp
+                self._fuse_speed(m.speed_mps - speed_then, r)
+            if agree:
+                self._good_bias = bias_then
+            self._agreed_in_row = self._agreed_in_row + 1 if agree else 0
+            self.wheels_trusted = self._agreed_in_row >= (1 if self.wheels_trusted
+                                                          else g.wheel_agreements_to_trust)
+            self.speeds_applied += 1
 
     def update(self, sample: SensorSample) -> VehicleState | None:
         """Fuse one sample; returns the new estimate, or None if the sample is refused.
@@ -124,17 +193,13 @@ class SpeedEstimator:
                 + (s.accel_noise_std_mps2 * dt) ** 2
             self._p_vb = p_vb
             self._p_bb += s.bias_walk_std_mps2_sqrt_s**2 * dt
-        # update with z = V: gain K = P[:, 0] / (P_vv + r), P <- P - K P[0, :]
+            self._accel_integral += dt * accel_meas
+        self._gnss_speeds(sample.time_s)
         z = self.radius * 0.5 * (omega_rl + omega_rr)
-        innovation = z - self.speed_mps
-        denominator = self._p_vv + s.speed_meas_std_mps**2
-        gain_v, gain_b = self._p_vv / denominator, self._p_vb / denominator
-        self.speed_mps += gain_v * innovation
-        self.bias_mps2 += gain_b * innovation
-        p_vv, p_vb = self._p_vv, self._p_vb
-        self._p_vv = p_vv - gain_v * p_vv
-        self._p_vb = p_vb - gain_v * p_vb
-        self._p_bb -= gain_b * p_vb
+        # V and the bias as predicted, before this sample's wheels act on them
+        self._recent.add(sample.time_s, self.speed_mps, z, self._accel_integral, self.bias_mps2)
+        if self.wheels_trusted:
+            self._fuse_speed(z - self.speed_mps, s.speed_meas_std_mps**2)
         driven = 0.5 * dt * (speed_before + self.speed_mps)
         self.dead_reckoned_m += driven
         self.aiding.step(sample.time_s, self.dead_reckoned_m, driven)

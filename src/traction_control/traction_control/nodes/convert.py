@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 from traction_msgs.msg import (ControllerDebug, DriverRequest, FrictionMap as FrictionMapMsg,
                                FrictionPreview as FrictionPreviewMsg, FrictionSegment as SegmentMsg,
@@ -25,6 +26,7 @@ from traction_msgs.msg import (ControllerDebug, DriverRequest, FrictionMap as Fr
 from traction_control.control.command import MODES, SOLVER_STATUSES, TorqueCommand
 from traction_control.control.predictor import PredictedState
 from traction_control.estimation.gnss import GnssReading
+from traction_control.estimation.gnss_speed import GnssVelocityReading
 from traction_control.estimation.speed import SensorSample
 from traction_control.estimation.state import VehicleState
 from traction_control.friction.map import FrictionMap, FrictionSegment
@@ -141,6 +143,34 @@ def gnss_reading(msg: NavSatFix) -> GnssReading:
                        has_fix=msg.status.status >= NavSatStatus.STATUS_FIX,
                        cov_east_north_m2=(float(cov[1]) if kind == NavSatFix.COVARIANCE_TYPE_KNOWN
                                           else 0.0))
+
+
+def gnss_velocity_msg(reading: GnssVelocityReading) -> TwistWithCovarianceStamped:
+    """A receiver's velocity over ground as ``geometry_msgs/TwistWithCovarianceStamped``:
+    stamped with the time it is valid at, linear x east and y north (ENU, as NavSatFix's
+    covariance), their variances at [0] and [7]; the rest is not measured (variance -1 on
+    the diagonal, as sensor_msgs marks an unmeasured quantity)."""
+    msg = wire.new(TwistWithCovarianceStamped)
+    msg.header.stamp = stamp(reading.time_s)
+    msg.header.frame_id = GNSS_FRAME
+    linear = msg.twist.twist.linear
+    linear.x, linear.y = float(reading.east_mps), float(reading.north_mps)
+    cov = msg.twist.covariance
+    for i in (14, 21, 28, 35):
+        cov[i] = -1.0
+    cov[0], cov[7] = reading.var_east_m2s2, reading.var_north_m2s2
+    return msg
+
+
+def gnss_velocity(msg: TwistWithCovarianceStamped) -> GnssVelocityReading:
+    """The velocity in a ``TwistWithCovarianceStamped`` (x east, y north); a variance below
+    0 (unmeasured) becomes NaN."""
+    cov = msg.twist.covariance
+    def variance(value: float) -> float:
+        return float(value) if value >= 0.0 else math.nan
+    linear = msg.twist.twist.linear
+    return GnssVelocityReading(seconds(msg.header.stamp), float(linear.x), float(linear.y),
+                               variance(cov[0]), variance(cov[7]))
 
 
 def powertrain_msg(sample: SensorSample, motor_speed_radps: float,

@@ -32,6 +32,7 @@ from typing import Any, Sequence
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import Imu, NavSatFix
 from std_srvs.srv import Trigger
 from traction_msgs.msg import (DriverRequest, GroundTruth, PowertrainState, TorqueCommand,
@@ -128,6 +129,8 @@ class PlantSimulator(Node):
             wire.publisher(self, PowertrainState, topics.POWERTRAIN_STATE, sensor_qos))
         self.gnss_pub = self.diag.endpoint(
             wire.publisher(self, NavSatFix, topics.GNSS_FIX, sensor_qos))
+        self.gnss_velocity_pub = self.diag.endpoint(wire.publisher(
+            self, TwistWithCovarianceStamped, topics.GNSS_VELOCITY, sensor_qos))
         self.driver_pub = self.diag.endpoint(
             wire.publisher(self, DriverRequest, topics.DRIVER_REQUEST, control))
         self.truth_pub = self.diag.endpoint(self.create_publisher(GroundTruth,
@@ -203,9 +206,12 @@ class PlantSimulator(Node):
                                                                         self.sequence)))
         self.driver_pub.publish(wire.encoded(convert.driver_msg(
             time_s, self.torque_driver, self.scenario.driver.pedal_at(time_s), self.sequence)))
-        for reading in self.sensors.gnss_reports(plant):  # a scenario with a receiver
-            self.gnss_pub.publish(wire.encoded(convert.nav_sat_fix_msg(reading)))
+        for report in self.sensors.gnss_reports(plant):  # a scenario with a receiver
+            self.gnss_pub.publish(wire.encoded(convert.nav_sat_fix_msg(report.position)))
+            self.gnss_velocity_pub.publish(wire.encoded(convert.gnss_velocity_msg(
+                report.velocity)))
             self.diag.tick(topics.GNSS_FIX)
+            self.diag.tick(topics.GNSS_VELOCITY)
         # the truth after the samples are out (the estimator works meanwhile); no reply
         # can come before it is noted: callbacks run once this method has returned
         truth = self.recorder.truth(self.sample_ns, plant)

@@ -12,10 +12,12 @@ import sys
 from typing import Sequence
 
 from rclpy.node import Node
+from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import Imu, NavSatFix
 from traction_msgs.msg import PowertrainState, VehicleState, WheelSpeeds
 
 from traction_control.estimation.gnss import match_to_road
+from traction_control.estimation.gnss_speed import speed_along_road
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
@@ -34,6 +36,8 @@ class StateEstimator(Node):
     advance is refused by the filter, counted and not published. Fixes on /vehicle/gnss/fix
     (sensor_msgs/NavSatFix, optional) are matched to the road of config/road.yaml and correct
     S; a refused fix (no fix, non-finite, off the road, an outlier) is counted by reason.
+    Velocities on /vehicle/gnss/velocity (geometry_msgs/TwistWithCovarianceStamped, x east,
+    y north) judge the wheels and measure V.
     """
 
     PARAMETERS = COMMON + (INPUT_TIMEOUT,)
@@ -60,6 +64,8 @@ class StateEstimator(Node):
             self.diag.subscribe(msg_type, topic, functools.partial(self.on_sensor, name, topic),
                                 sensor_qos)
         self.diag.subscribe(NavSatFix, topics.GNSS_FIX, self.on_fix, sensor_qos)
+        self.diag.subscribe(TwistWithCovarianceStamped, topics.GNSS_VELOCITY, self.on_velocity,
+                            sensor_qos)
         self.diag.values.update(ready="true", state="running")
         self.diag.set_status(OK, "ready")
 
@@ -70,7 +76,11 @@ class StateEstimator(Node):
                   "refused_samples": str(self.estimator.rejected),
                   "gnss_fixes_applied": str(aiding.applied),
                   "gnss_restarts": str(aiding.resets),
-                  "gnss_position_correction_m": f"{aiding.offset_m:.3f}"}
+                  "gnss_position_correction_m": f"{aiding.offset_m:.3f}",
+                  "gnss_speeds_applied": str(self.estimator.speeds_applied),
+                  "gnss_speeds_refused": str(self.estimator.speeds_refused),
+                  "wheels_left_out": str(self.estimator.wheels_left_out),
+                  "wheels_trusted": str(self.estimator.wheels_trusted).lower()}
         values.update({f"gnss_refused {kind}": str(n) for kind, n in aiding.refused.items()})
         return values
 
@@ -81,6 +91,14 @@ class StateEstimator(Node):
         reason = self.estimator.add_fix(match_to_road(convert.gnss_reading(msg), self.road))
         if reason is not None:
             self.diag.reject(topics.GNSS_FIX, reason)
+
+    def on_velocity(self, msg: TwistWithCovarianceStamped) -> None:
+        """A GNSS velocity: its speed along the road, queued as a fix is."""
+        self.diag.tick(topics.GNSS_VELOCITY)
+        reason = self.estimator.add_speed(speed_along_road(convert.gnss_velocity(msg),
+                                                           self.road))
+        if reason is not None:
+            self.diag.reject(topics.GNSS_VELOCITY, reason)
 
     def on_sensor(self, name: str, topic: str, msg: WheelSpeeds | Imu | PowertrainState) -> None:
         """Join the three sensor messages of one stamp; estimate when all are there."""

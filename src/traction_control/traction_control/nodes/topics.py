@@ -5,6 +5,7 @@ from __future__ import annotations
 WHEEL_SPEEDS = "/vehicle/wheel_speeds"          # traction_msgs/WheelSpeeds, sensor
 IMU = "/vehicle/imu"                            # sensor_msgs/Imu, sensor (linear_acceleration.x)
 GNSS_FIX = "/vehicle/gnss/fix"                  # sensor_msgs/NavSatFix, sensor (stamp: valid at)
+GNSS_VELOCITY = "/vehicle/gnss/velocity"  # geometry_msgs/TwistWithCovarianceStamped (x E, y N)
 POWERTRAIN_STATE = "/powertrain/state"          # traction_msgs/PowertrainState, sensor
 DRIVER_REQUEST = "/driver/torque_request"       # traction_msgs/DriverRequest
 VEHICLE_STATE = "/vehicle/state"                # traction_msgs/VehicleState

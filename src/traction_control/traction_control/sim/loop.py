@@ -1,9 +1,9 @@
 """The closed loop in one process: plant, sensors, driver and the vehicle stack.
 
 Per control step k (t_k = k T_s): sample the sensors (and hand the estimator the GNSS
-fixes reported now, matched to the road), compute the driver's request, run the stack
-(estimator, preview, predictor, NMPC), record, then integrate the plant
-over T_s with the command held (zero-order hold).
+fixes and speeds reported now, matched to the road), compute the driver's request, run
+the stack (estimator, preview, predictor, NMPC), record, then integrate the plant over
+T_s with the command held (zero-order hold).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from traction_control.control.nmpc import TractionController
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.settings import ControllerSettings
 from traction_control.estimation.gnss import match_to_road
+from traction_control.estimation.gnss_speed import speed_along_road
 from traction_control.estimation.road_frame import RoadFrame, load_road_frame
 from traction_control.estimation.speed import EstimatorSettings
 from traction_control.friction.arbiter import FrictionArbiter
@@ -104,9 +105,10 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
     pt = vehicle.powertrain
     for k in range(steps):
         sample = sensors.sample(plant)
-        for reading in sensors.gnss_reports(plant):
+        for report in sensors.gnss_reports(plant):
             assert road is not None
-            stack.estimator.add_fix(match_to_road(reading, road))
+            stack.estimator.add_fix(match_to_road(report.position, road))
+            stack.estimator.add_speed(speed_along_road(report.velocity, road))
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         torque_driver = scenario.driver.torque_request(plant.time_s, motor_speed, pt)
         out = stack.step(sample, torque_driver)

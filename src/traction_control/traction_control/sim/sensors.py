@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from traction_control.estimation.gnss import GnssReading
+from traction_control.estimation.gnss_speed import GnssVelocityReading
 from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.speed import SensorSample
 from traction_control.model.plant import Plant
@@ -50,13 +51,29 @@ class GnssReceiver:
 
     The east and north errors are each a first-order Gauss-Markov process of standard
     deviation ``horizontal_std_m`` (white when ``error_correlation_s`` is 0); a fix valid
-    at t is reported at t + ``latency_s`` with that variance as its covariance.
+    at t is reported at t + ``latency_s`` with that variance as its covariance, with the
+    velocity over ground (Doppler: white errors of ``speed_std_mps``) of the same epoch.
     """
 
     rate_hz: float = bounded(0.1, 100.0, "fixes per second [Hz]")
     horizontal_std_m: float = bounded(0.0, 100.0, "std of the east and the north error [m]")
     error_correlation_s: float = bounded(0.0, 3600.0, "correlation time of the error [s]")
     latency_s: float = bounded(0.0, 1.0, "from a fix's validity to its report [s]")
+    speed_std_mps: float = bounded(0.0, 10.0, "std of the east and the north velocity, "
+                                   "white [m/s]")
+
+
+@dataclasses.dataclass(frozen=True)
+class GnssReport:
+    """One epoch of the receiver: its position and its velocity."""
+
+    position: GnssReading
+    velocity: GnssVelocityReading
+
+    @property
+    def time_s(self) -> float:
+        """Time both are valid at [s]."""
+        return self.position.time_s
 
 
 @register
@@ -99,7 +116,7 @@ class Sensors:
         self._gnss_error = self._gnss_rng.standard_normal(2) * settings.gnss.horizontal_std_m
         self._epochs = 0  # fixes taken so far: the next is due at epochs / rate_hz
         self._last_fix_s: float | None = None
-        self._in_flight: list[GnssReading] = []
+        self._in_flight: list[GnssReport] = []
         self._noise_std = np.array([settings.wheel_speed.noise_std_radps] * 4
                                    + [settings.accelerometer.noise_std_mps2,
                                       settings.motor_torque.noise_std_nm])
@@ -120,7 +137,7 @@ class Sensors:
         return SensorSample(time_s=plant.time_s, omega=omega, accel_mps2=float(accel),
                             motor_torque_nm=float(torque))
 
-    def gnss_reports(self, plant: Plant) -> list[GnssReading]:
+    def gnss_reports(self, plant: Plant) -> list[GnssReport]:
         """The fixes the receiver reports at the plant's current time (none without one).
 
         A fix is taken at the first sample at or after each epoch (k / rate_hz) and
@@ -138,7 +155,7 @@ class Sensors:
         self._in_flight = [r for r in self._in_flight if r.time_s + g.latency_s > now + 1e-9]
         return due
 
-    def _measure(self, plant: Plant) -> GnssReading:
+    def _measure(self, plant: Plant) -> GnssReport:
         assert self.road is not None
         g = self.settings.gnss
         now = plant.time_s
@@ -155,4 +172,9 @@ class Sensors:
         lateral = -east * math.cos(h) + north * math.sin(h)
         lat, lon = self.road.to_geodetic(plant.position_m + along, lateral)
         var = g.horizontal_std_m ** 2
-        return GnssReading(now, lat, lon, var, var)
+        noise_east, noise_north = (self._gnss_rng.standard_normal(2) * g.speed_std_mps).tolist()
+        speed_var = g.speed_std_mps ** 2
+        velocity = GnssVelocityReading(now, plant.speed_mps * math.sin(h) + noise_east,
+                                       plant.speed_mps * math.cos(h) + noise_north,
+                                       speed_var, speed_var)
+        return GnssReport(GnssReading(now, lat, lon, var, var), velocity)
