@@ -69,6 +69,15 @@ def test_the_predictor_replayed_on_its_inputs_gives_the_recorded_predictions(
     assert predicted["steps_compared"] == predicted["identical_steps"] == recorded_run.steps
 
 
+def _rerun(venv_bin: Path, tmp_path: Path, part_name: str) -> dict:
+    """``traction replay`` of ``tmp_path/run/bag`` into ``part_name``; its comparison per
+    topic."""
+    done = _traction(venv_bin, "replay", str(tmp_path / "run" / "bag"), "--inputs-for",
+                     part_name, "--out", str(tmp_path / "rerun"), "--quiet")
+    assert done.returncode == 0, done.stderr + done.stdout
+    return json.loads((tmp_path / "rerun" / "compare.json").read_text())["topics"]
+
+
 def test_a_delayed_runs_predictor_is_replayed_with_the_recorded_previews(
         venv_bin: Path, tmp_path: Path) -> None:
     """With a 40 ms delay the predictor integrates with the friction under the wheels, so
@@ -77,11 +86,7 @@ def test_a_delayed_runs_predictor_is_replayed_with_the_recorded_previews(
     assert topics.FRICTION_PREVIEW in part("predictor", delay=True).inputs
     spec = GraphSpec("preview", scenario=delayed_step_mu(tmp_path), record=True)
     metrics = run_configuration(spec, tmp_path / "run")
-    done = _traction(venv_bin, "replay", str(tmp_path / "run" / "bag"), "--inputs-for",
-                     "predictor", "--out", str(tmp_path / "rerun"), "--quiet")
-    assert done.returncode == 0, done.stderr + done.stdout
-    predicted = json.loads((tmp_path / "rerun" / "compare.json").read_text())["topics"][
-        topics.PREDICTED_STATE]
+    predicted = _rerun(venv_bin, tmp_path, "predictor")[topics.PREDICTED_STATE]
     assert predicted["steps_compared"] == predicted["identical_steps"] == metrics["steps"]
     assert predicted["fields"]["dt_delay"]["max_abs"] == 0.0
 
@@ -96,11 +101,7 @@ def test_a_run_with_gnss_replays_its_fixes_into_the_estimator(venv_bin: Path,
     with open_bag(tmp_path / "run" / "bag") as bag:
         counts = [bag.topics[t].count for t in (topics.GNSS_FIX, topics.GNSS_VELOCITY)]
     assert counts == [round(10.0 * load_scenario(scenario).duration_s)] * 2  # 10 Hz
-    done = _traction(venv_bin, "replay", str(tmp_path / "run" / "bag"), "--inputs-for",
-                     "estimator", "--out", str(tmp_path / "rerun"), "--quiet")
-    assert done.returncode == 0, done.stderr + done.stdout
-    state = json.loads((tmp_path / "rerun" / "compare.json").read_text())["topics"][
-        topics.VEHICLE_STATE]
+    state = _rerun(venv_bin, tmp_path, "estimator")[topics.VEHICLE_STATE]
     assert state["steps_compared"] == state["identical_steps"] == metrics["steps"]
 
 
