@@ -84,6 +84,19 @@ class GnssFix:
     has_fix: bool = True
 
 
+def variance_problem(name: str, value: float) -> str | None:
+    """Why ``value`` is not a variance (NaN, unknown, is one), naming ``name``; or None."""
+    if math.isnan(value) or 0.0 <= value < math.inf:
+        return None
+    return f"{name}={value!r}: expected a value in [0, inf) or NaN"
+
+
+def gauss_markov_decay(dt_s: float, correlation_s: float) -> float:
+    """exp(-dt / tau) of a first-order Gauss-Markov process over ``dt_s`` [s] (0 when
+    ``correlation_s`` is 0: white)."""
+    return math.exp(-dt_s / correlation_s) if correlation_s > 0.0 else 0.0
+
+
 def match_to_road(reading: GnssReading, road: RoadFrame) -> GnssFix:
     """The reading as a position along ``road`` (non-finite numbers stay non-finite, and
     :meth:`PositionAiding.offer` refuses them)."""
@@ -138,7 +151,6 @@ class PositionAiding:
         self.refused: collections.Counter[str] = collections.Counter()
         self.resets = 0
         self._refused_in_row = 0
-        self.last_innovation_m = math.nan
 
     def offer(self, fix: GnssFix) -> str | None:
         """Queue a fix; returns why it is refused at once (non-finite, a negative variance,
@@ -156,9 +168,9 @@ class PositionAiding:
             return "no fix", "the receiver reports no fix"
         if not all(map(math.isfinite, (fix.time_s, fix.position_m, fix.lateral_m))):
             return "non-finite", "time_s, position_m and lateral_m must be finite"
-        var = fix.position_var_m2
-        if not (math.isnan(var) or 0.0 <= var < math.inf):
-            return "variance", f"position_var_m2={var!r}: expected a value in [0, inf) or NaN"
+        problem = variance_problem("position_var_m2", fix.position_var_m2)
+        if problem is not None:
+            return "variance", problem
         limit = self.settings.max_lateral_m
         if abs(fix.lateral_m) > limit:
             return "off the road", f"lateral_m={fix.lateral_m:.1f}: expected within +-{limit} m"
@@ -181,14 +193,12 @@ class PositionAiding:
         at_fix = then[0]
         r = s.default_std_m ** 2 if math.isnan(fix.position_var_m2) else fix.position_var_m2
         # the fix error's Gauss-Markov step from the last fix (none yet: its stationary law)
-        a = 0.0
-        if self._last_fix_s is not None and s.error_correlation_s > 0.0:
-            a = math.exp(-max(fix.time_s - self._last_fix_s, 0.0) / s.error_correlation_s)
+        a = (0.0 if self._last_fix_s is None else
+             gauss_markov_decay(max(fix.time_s - self._last_fix_s, 0.0), s.error_correlation_s))
         g, p_dg, p_gg = a * self.fix_error_m, a * self._p_dg, a * a * self._p_gg + (1 - a * a) * r
         p_dd = self.variance_m2
         innovation = fix.position_m - at_fix - self.offset_m - g
         spread = p_dd + 2.0 * p_dg + p_gg + _FLOOR_M2
-        self.last_innovation_m = innovation
         self._last_fix_s = fix.time_s
         if innovation * innovation > s.gate_sigma ** 2 * spread:
             self._refused_in_row += 1

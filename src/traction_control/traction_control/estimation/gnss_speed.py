@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from traction_control.estimation.gnss import variance_problem
 from traction_control.estimation.road_frame import RoadFrame
 
 
@@ -55,9 +56,8 @@ class GnssSpeed:
 
 def speed_along_road(reading: GnssVelocityReading, road: RoadFrame) -> GnssSpeed:
     """The reading's component along ``road``."""
-    h = math.radians(road.heading_deg)
-    return GnssSpeed(reading.time_s, reading.east_mps * math.sin(h)
-                     + reading.north_mps * math.cos(h),
+    along, _ = road.road_axes(reading.east_mps, reading.north_mps)
+    return GnssSpeed(reading.time_s, along,
                      road.along_variance_m2(reading.var_east_m2s2, reading.var_north_m2s2))
 
 
@@ -65,7 +65,4 @@ def speed_problem(speed: GnssSpeed) -> str | None:
     """Why ``speed`` cannot be used (the field and what was expected), or None."""
     if not (math.isfinite(speed.time_s) and math.isfinite(speed.speed_mps)):
         return "time_s and speed_mps must be finite"
-    var = speed.speed_var_m2s2
-    if not (math.isnan(var) or 0.0 <= var < math.inf):
-        return f"speed_var_m2s2={var!r}: expected a value in [0, inf) or NaN"
-    return None
+    return variance_problem("speed_var_m2s2", speed.speed_var_m2s2)

@@ -54,7 +54,7 @@ class RoadFrame:
     def to_geodetic(self, position_m: float, lateral_m: float = 0.0) -> tuple[float, float]:
         """Latitude and longitude [deg] of the point ``position_m`` along the road and
         ``lateral_m`` to its left [m]."""
-        east, north = self._plane_from_road(position_m, lateral_m)
+        east, north = self.plane_axes(position_m, lateral_m)
         lat0 = math.radians(self.origin_lat_deg)
         lat = lat0 + north / _meridional_radius(lat0)
         lon = math.radians(self.origin_lon_deg) + east / (_prime_vertical_radius(lat)
@@ -70,8 +70,7 @@ class RoadFrame:
         north = _meridional_radius(lat0) * (lat - lat0)
         dlon = math.remainder(math.radians(lon_deg - self.origin_lon_deg), math.tau)
         east = _prime_vertical_radius(lat) * math.cos(lat) * dlon
-        h = math.radians(self.heading_deg)
-        return east * math.sin(h) + north * math.cos(h), -east * math.cos(h) + north * math.sin(h)
+        return self.road_axes(east, north)
 
     def along_variance_m2(self, var_east_m2: float, var_north_m2: float,
                           cov_east_north_m2: float = 0.0) -> float:
@@ -82,11 +81,16 @@ class RoadFrame:
         return (var_east_m2 * sin_h**2 + var_north_m2 * cos_h**2
                 + 2.0 * cov_east_north_m2 * sin_h * cos_h)
 
-    def _plane_from_road(self, position_m: float, lateral_m: float) -> tuple[float, float]:
+    def road_axes(self, east: float, north: float) -> tuple[float, float]:
+        """A vector's east and north components as its components along the road and to
+        its left (a position [m], a velocity [m/s])."""
         h = math.radians(self.heading_deg)
-        east = position_m * math.sin(h) - lateral_m * math.cos(h)
-        north = position_m * math.cos(h) + lateral_m * math.sin(h)
-        return east, north
+        return east * math.sin(h) + north * math.cos(h), -east * math.cos(h) + north * math.sin(h)
+
+    def plane_axes(self, along: float, left: float) -> tuple[float, float]:
+        """The inverse of :meth:`road_axes`: east and north from along and left."""
+        h = math.radians(self.heading_deg)
+        return along * math.sin(h) - left * math.cos(h), along * math.cos(h) + left * math.sin(h)
 
 
 def load_road_frame(path: Path | None = None) -> RoadFrame:

@@ -92,10 +92,8 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
     """
     vehicle = scenario.vehicle(base_vehicle)
     plant = Plant(vehicle, scenario.road, PLANT_STEP_S, scenario.initial_speed_mps)
-    if scenario.gnss is not None and road is None:
-        road = load_road_frame()
-    sensors = Sensors(scenario.sensors(sensor_settings), scenario.seed,
-                      road if scenario.gnss is not None else None)
+    receiver_road = (road or load_road_frame()) if scenario.gnss is not None else None
+    sensors = Sensors(scenario.sensors(sensor_settings), scenario.seed, receiver_road)
     stack = VehicleStack(vehicle, settings, configuration, scenario.controller_map,
                          estimator_settings, scenario.initial_speed_mps, controller, arbiter)
     reference = ReferenceSlipMap(vehicle.tire, settings.reference_slip)
@@ -106,9 +104,9 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
     for k in range(steps):
         sample = sensors.sample(plant)
         for report in sensors.gnss_reports(plant):
-            assert road is not None
-            stack.estimator.add_fix(match_to_road(report.position, road))
-            stack.estimator.add_speed(speed_along_road(report.velocity, road))
+            assert receiver_road is not None  # reports come only from a receiver
+            stack.estimator.add_fix(match_to_road(report.position, receiver_road))
+            stack.estimator.add_speed(speed_along_road(report.velocity, receiver_road))
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         torque_driver = scenario.driver.torque_request(plant.time_s, motor_speed, pt)
         out = stack.step(sample, torque_driver)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from traction_control.estimation.gnss import GnssReading
+from traction_control.estimation.gnss import GnssReading, gauss_markov_decay
 from traction_control.estimation.gnss_speed import GnssVelocityReading
 from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.speed import SensorSample
@@ -160,21 +160,17 @@ class Sensors:
         g = self.settings.gnss
         now = plant.time_s
         if self._last_fix_s is not None:  # Gauss-Markov: e <- a e + sqrt(1 - a^2) std w
-            a = (math.exp(-(now - self._last_fix_s) / g.error_correlation_s)
-                 if g.error_correlation_s > 0.0 else 0.0)
+            a = gauss_markov_decay(now - self._last_fix_s, g.error_correlation_s)
             self._gnss_error = (a * self._gnss_error + math.sqrt(1.0 - a * a)
                                 * g.horizontal_std_m * self._gnss_rng.standard_normal(2))
         self._last_fix_s = now
-        east, north = self._gnss_error.tolist()
-        h = math.radians(self.road.heading_deg)
         # the error as along-road and lateral offsets, so the point goes through one mapping
-        along = east * math.sin(h) + north * math.cos(h)
-        lateral = -east * math.cos(h) + north * math.sin(h)
+        along, lateral = self.road.road_axes(*self._gnss_error.tolist())
         lat, lon = self.road.to_geodetic(plant.position_m + along, lateral)
         var = g.horizontal_std_m ** 2
         noise_east, noise_north = (self._gnss_rng.standard_normal(2) * g.speed_std_mps).tolist()
+        east, north = self.road.plane_axes(plant.speed_mps, 0.0)
         speed_var = g.speed_std_mps ** 2
-        velocity = GnssVelocityReading(now, plant.speed_mps * math.sin(h) + noise_east,
-                                       plant.speed_mps * math.cos(h) + noise_north,
+        velocity = GnssVelocityReading(now, east + noise_east, north + noise_north,
                                        speed_var, speed_var)
         return GnssReport(GnssReading(now, lat, lon, var, var), velocity)
