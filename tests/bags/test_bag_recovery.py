@@ -100,11 +100,12 @@ def test_report_on_the_killed_bag_says_what_was_recovered(recorded_run, venv_bin
     # the run info given at the start is in the bag from its first bytes
     assert metrics["configuration"] == recorded_run.killed_info["configuration"]
     assert "complete chunks" in metrics["bag_recovery"]
-    # the metrics of the run's first steps, as many as were recovered (solve times aside: the
-    # last step's command may have been lost with the chunk in memory while its truth was not)
+    # the metrics of the run's first steps, as many as were recovered (solve times and the
+    # position error aside: the last step's command and estimate may have been lost with the
+    # chunk in memory while its truth was not)
     arrays = Trace.read_csv(recorded_run.out / "trace.csv").arrays()
     prefix = Trace.from_rows({c: float(v[i]) for c, v in arrays.items()}
                              for i in range(metrics["steps"]))
     for key, value in json_ready(compute_metrics(prefix, 0)).items():
-        if not key.startswith("solve_ms"):
+        if not key.startswith(("solve_ms", "position_error")):
             assert metrics[key] == value, key

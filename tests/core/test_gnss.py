@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 import yaml
 
+from traction_control.analysis.metrics import compute_metrics
+from traction_control.analysis.trace import Trace
 from traction_control.errors import ScenarioError
 from traction_control.estimation.gnss import GnssFix, PositionAiding, match_to_road
 from traction_control.estimation.gnss_speed import GnssSpeed, speed_along_road
@@ -256,3 +258,19 @@ def test_a_scenarios_bad_receiver_is_refused_naming_the_field(gnss, message) -> 
     with pytest.raises(ScenarioError) as err:
         parse_scenario(_endurance(5, gnss), "x")
     assert message in str(err.value)
+
+
+def test_the_position_error_metrics_skip_steps_without_an_estimate(setup) -> None:
+    """A graph run's trace may lack the last estimates (a recorder killed before its chunk
+    was written): the position error is over the steps that have one."""
+    trace = run(setup, parse_scenario(_endurance(5, None) | {"duration_s": 1.0}, "x"),
+                "preview").trace
+    full = compute_metrics(trace, 0)
+    error = trace["position_est_m"] - trace["position_m"]
+    arrays = {column: values.copy() for column, values in trace.arrays().items()}
+    arrays["position_est_m"][-3:] = math.nan
+    cut = compute_metrics(Trace.from_rows(dict(zip(arrays, row, strict=True))
+                                          for row in zip(*arrays.values(), strict=True)), 0)
+    assert full["position_error_final_m"] == error[-1]
+    assert cut["position_error_final_m"] == error[-4]
+    assert cut["position_error_max_m"] == np.max(np.abs(error[:-3]))

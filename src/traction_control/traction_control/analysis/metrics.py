@@ -51,9 +51,13 @@ def compute_metrics(trace: Trace, solver_failures: int) -> dict[str, Any]:
     out["peak_slip_fr_time_s"] = float(t[peak_index])
     out["peak_slip_fr_mu"] = float(trace["mu_fr"][peak_index])
     out["distance_m"] = float(trace["position_m"][-1])
-    position_error = trace["position_est_m"] - trace["position_m"]  # the preview's S [m]
-    out["position_error_final_m"] = float(position_error[-1])
-    out["position_error_max_m"] = float(np.max(np.abs(position_error)))
+    # the preview's S [m], over the steps that have an estimate (a graph run may lack some)
+    position_error = trace["position_est_m"] - trace["position_m"]
+    position_error = position_error[np.isfinite(position_error)]
+    out["position_error_final_m"] = (float(position_error[-1]) if position_error.size
+                                     else math.nan)
+    out["position_error_max_m"] = (float(np.max(np.abs(position_error))) if position_error.size
+                                   else math.nan)
     out["final_speed_mps"] = float(trace["speed_mps"][-1])
     if step is not None and t[-1] > t[step]:
         out["friction_step_time_s"] = float(t[step])
