@@ -26,7 +26,7 @@ from graph_probe import GraphProbe
 from graph_scenarios import delayed_step_mu, gnss_step_mu
 from traction_control.graph.processes import GraphError
 from traction_control.graph.session import GraphSession, GraphSpec
-from traction_control.graph.topology import NODES
+from traction_control.graph.topology import NODES, graph
 from traction_control.nodes import convert, qos, topics
 from traction_control.sim.experiment import Setup, run
 from traction_control.sim.scenario import load_scenario
@@ -189,14 +189,17 @@ def test_a_publisher_of_another_graph_on_the_domain_stops_the_run_before_it_star
     """A foreign /vehicle/state publisher on the run's domain: the run refuses to start,
     naming the domain and the subscriptions that hear it, instead of mixing its messages."""
     spec = GraphSpec("nmpc", mode="lockstep", scenario="step-mu")
+    hearing = next(t.subscribers for t in graph() if t.name == topics.VEHICLE_STATE)
     with GraphSession(spec, tmp_path) as session:
         probe = GraphProbe(session.domain_id, topics=())
         try:
             foreign = probe.publisher(topics.VEHICLE_STATE, VehicleState,
                                       qos.control_profile(True))
-            deadline = time.monotonic() + 60.0  # the nodes' four subscriptions hear it
-            while foreign.get_subscription_count() < 4 and time.monotonic() < deadline:
+            deadline = time.monotonic() + 60.0  # until the nodes' subscriptions hear it
+            while (foreign.get_subscription_count() < len(hearing)
+                   and time.monotonic() < deadline):
                 time.sleep(0.05)
+            assert foreign.get_subscription_count() == len(hearing)
             with pytest.raises(GraphError) as refused:
                 session.wait_ready()
         finally:
@@ -204,5 +207,5 @@ def test_a_publisher_of_another_graph_on_the_domain_stops_the_run_before_it_star
         assert session.step()[0] == 0  # never started
     message = str(refused.value)
     assert f"another ROS 2 graph publishes on DDS domain {session.domain_id}" in message
-    for node in ("friction_map_server", "state_predictor"):
+    for node in hearing:
         assert f"{node} sub {topics.VEHICLE_STATE} 2/1" in message
