@@ -15,5 +15,6 @@ gnss:                            # GNSS aiding of S (traction_control.estimation
   max_lateral_m: 20.0            # a fix this far beside the road is not on it
   history_s: 2.0                 # dead-reckoned S kept to match fixes up to 2 s late
   default_speed_std_mps: 0.1     # std of a GNSS speed that carries no covariance
-  wheel_gate_mps: 0.3            # rear wheels this far from a GNSS speed are left out until one agrees (ABS slip: 0.7-2 m/s at 50 km/h; free rolling: < 0.05)
+  wheel_gate_mps: 0.3            # rear wheels this far from a GNSS speed (or, between GNSS speeds, from the predicted V) are left out until one agrees (ABS slip: 0.7-2 m/s at 50 km/h; free rolling: < 0.05)
   wheel_agreements_to_trust: 3   # ... and taken back once 3 in a row (0.3 s) agree: the ABS lets a wheel spin up between its dumps
+  speed_timeout_s: 0.5            # no GNSS speed for 0.5 s (5 missed at 10 Hz): the receiver is gone, and the wheels are trusted again

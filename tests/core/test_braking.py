@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from traction_control.errors import ConfigError
+from traction_control.estimation.gnss_speed import GnssSpeed
 from traction_control.estimation.speed import SensorSample, SpeedEstimator
 from traction_control.friction.map import FrictionMap
 from traction_control.model.plant import Plant, true_slip_ratio
@@ -97,14 +98,18 @@ def test_the_brake_on_ice_trace_without_abs_reads_locked_wheels_as_minus_one(bra
 
 
 def drive(estimator: SpeedEstimator, times: np.ndarray, speed, wheel, accel,
-          seed: int = 1) -> np.ndarray:
+          seed: int = 1, gnss: bool = False) -> np.ndarray:
     """Feed synthetic samples: car speed ``speed(t)`` [m/s] with acceleration ``accel(t)``
-    [m/s^2], rear wheels at ``wheel(t, V)`` [m/s]; returns the estimates [m/s]."""
+    [m/s^2], rear wheels at ``wheel(t, V)`` [m/s], and with ``gnss`` a GNSS speed of the
+    car's (0.05 m/s noise) every 0.1 s; returns the estimates [m/s]."""
     rng = np.random.default_rng(seed)
     radius = estimator.radius
-    out = []
+    out, next_fix = [], 0.0
     for t in times:
         v = speed(t)
+        if gnss and t >= next_fix:
+            estimator.add_speed(GnssSpeed(float(t), v + rng.normal(0, 0.05), 0.05**2))
+            next_fix += 0.1
         omega = np.array([v, v, wheel(t, v), wheel(t, v)]) / radius + rng.normal(0, 0.02, 4)
         estimator.update(SensorSample(float(t), omega, accel(t) + rng.normal(0, 0.05), 0.0))
         out.append(estimator.speed_mps)
@@ -116,34 +121,39 @@ def drive(estimator: SpeedEstimator, times: np.ndarray, speed, wheel, accel,
 # wheels out while braking were each found worse than it in some plausible case; the tests
 # below are the cases where the plain filter is right, and any such design must keep them.
 
-def test_irregular_sample_times_do_no_harm(setup) -> None:
+@pytest.mark.parametrize("gnss", [False, True], ids=["plain", "gnss"])
+def test_irregular_sample_times_do_no_harm(setup, gnss) -> None:
     """One sample in ten 1 ms after the last instead of 5 ms (a per-sample wheel
     acceleration test left 38 % of those out)."""
     estimator = SpeedEstimator(setup.vehicle, setup.estimator, 10.0)
     times = np.cumsum([0.001 if k % 10 == 5 else 0.005 for k in range(4000)])
-    estimate = drive(estimator, times, lambda t: 10.0, lambda t, v: v, lambda t: 0.0)
+    estimate = drive(estimator, times, lambda t: 10.0, lambda t, v: v, lambda t: 0.0,
+                     gnss=gnss)
     assert np.max(np.abs(estimate - 10.0)[times > 0.2]) < 0.02
 
 
-def test_a_grade_coming_up_is_learnt_as_bias(setup) -> None:
+@pytest.mark.parametrize("gnss", [False, True], ids=["plain", "gnss"])
+def test_a_grade_coming_up_is_learnt_as_bias(setup, gnss) -> None:
     """The accelerometer reads 1 m/s^2 more from 5 s on (a 10 % grade, or an offset): the
     filter learns it as bias (a design that distrusted wheels disagreeing with the
     accelerometer drifted 34 m/s in 60 s)."""
     estimator = SpeedEstimator(setup.vehicle, setup.estimator, 10.0)
     times = np.arange(0.0, 15.0, 0.005)
     estimate = drive(estimator, times, lambda t: 10.0, lambda t, v: v,
-                     lambda t: 1.0 if t >= 5.0 else 0.0)
+                     lambda t: 1.0 if t >= 5.0 else 0.0, gnss=gnss)
     assert np.max(np.abs(estimate - 10.0)[times > 5.2]) < 0.05
     assert estimator.bias_mps2 == pytest.approx(1.0, abs=0.1)
 
 
+@pytest.mark.parametrize("gnss", [False, True], ids=["plain", "gnss"])
 @pytest.mark.parametrize("initial_error,knock", [(2.0, 0.0), (-1.0, 0.0), (0.0, 100.0)])
-def test_a_wrong_start_or_a_knock_at_rest_is_soon_undone(setup, initial_error, knock) -> None:
+def test_a_wrong_start_or_a_knock_at_rest_is_soon_undone(setup, initial_error, knock,
+                                                          gnss) -> None:
     """An initial speed 2 m/s high or 1 m/s low; or, at rest, the accelerometer knocked
     (100 m/s^2 for 5 ms at 2 s): gated designs kept such errors for 1-14 s."""
     estimator = SpeedEstimator(setup.vehicle, setup.estimator, initial_error)
     times = np.arange(0.0, 5.0, 0.005)
     estimate = drive(estimator, times, lambda t: 0.0, lambda t, v: v,
-                     lambda t: knock if 2.0 <= t < 2.005 - 1e-9 else 0.0)
+                     lambda t: knock if 2.0 <= t < 2.005 - 1e-9 else 0.0, gnss=gnss)
     assert np.max(np.abs(estimate)[(times > 0.2) & (times < 2.0)]) < 0.05
     assert np.max(np.abs(estimate)[times > 2.7]) < 0.05

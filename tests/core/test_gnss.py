@@ -202,50 +202,72 @@ def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
     assert np.sqrt(np.mean(error_aided**2)) < 0.5 * np.sqrt(np.mean(error_alone**2))
 
 
-def _locked_wheels(estimator: SpeedEstimator, gnss: bool) -> tuple[float, float]:
+def _locked_wheels(estimator: SpeedEstimator, gnss_until_s: float) -> np.ndarray:
     """A car braking at 1 m/s^2 from 14 m/s whose wheels lock at 0.5 s (they read 0 until
-    2.0 s, then the car's speed again); exact GNSS speeds at 10 Hz when ``gnss``. Returns
-    the largest speed error from 0.9 to 2.0 s and the error at 3.0 s."""
-    worst, step = 0.0, 0.005
+    2.0 s, then the car's speed again), with exact GNSS speeds at 10 Hz stamped up to
+    ``gnss_until_s``. Returns rows of time [s], speed error [m/s], wheels trusted, to 3.0 s."""
+    rows, step = [], 0.005
     for k in range(601):
         t = k * step
         speed = 14.0 - 1.0 * t
         wheels = 0.0 if 0.5 <= t < 2.0 else speed
-        if gnss and k % 20 == 0:
+        if k % 20 == 0 and t <= gnss_until_s:
             assert estimator.add_speed(GnssSpeed(t, speed, 0.05**2)) is None
         omega = np.full(4, wheels / estimator.radius)
         state = estimator.update(SensorSample(t, omega, -1.0, 0.0))
         assert state is not None
-        if 0.9 <= t <= 2.0:
-            worst = max(worst, abs(state.speed_mps - speed))
-    return worst, state.speed_mps - speed
+        rows.append((t, state.speed_mps - speed, estimator.wheels_trusted))
+    return np.array(rows)
 
 
 def test_gnss_speeds_leave_locked_wheels_out_and_take_them_back(setup) -> None:
-    """Two sensors cannot tell which is wrong, three can: the wheels that read 0 are left
-    out 0.2 s after they lock, V follows the accelerometer and the GNSS speeds, and the
-    wheels come back once three GNSS speeds in a row agree with them."""
+    """Two sensors cannot tell which is wrong, three can: wheels that jump from V to 0 are
+    left out on the sample they lock, V follows the accelerometer and the GNSS speeds, and
+    the wheels come back once three GNSS speeds in a row agree with them."""
     alone, aided = _estimator(setup, 14.0), _estimator(setup, 14.0)
-    worst_alone, _ = _locked_wheels(alone, gnss=False)
-    worst, end = _locked_wheels(aided, gnss=True)
-    assert worst_alone > 10.0  # the plain filter follows the wheels to 0
-    assert worst < 0.1 and abs(end) < 0.02
+    plain = _locked_wheels(alone, gnss_until_s=-1.0)
+    rows = _locked_wheels(aided, gnss_until_s=3.0)
+    locked = (rows[:, 0] >= 0.5) & (rows[:, 0] < 2.0)
+    assert np.max(np.abs(plain[locked, 1])) > 10.0  # the plain filter follows the wheels to 0
+    assert np.max(np.abs(rows[locked, 1])) < 0.05 and abs(rows[-1, 1]) < 0.02
+    assert not np.any(rows[locked, 2])  # left out from the first locked sample
+    back = rows[~rows[:, 2].astype(bool) & (rows[:, 0] >= 2.0), 0]
+    assert 2.2 <= back[-1] < 2.45  # the agreements of 2.0, 2.1, 2.2 act at 2.1, 2.2, 2.3
     assert aided.wheels_left_out == 1 and aided.wheels_trusted
     assert aided.speeds_applied == 30 and aided.speeds_refused == 0  # 3.0 s: due at 3.1
     reason = aided.add_speed(GnssSpeed(3.0, math.nan, 0.01))
     assert reason is not None and "speed_mps" in reason and aided.speeds_refused == 1
 
 
+def test_when_the_gnss_speeds_stop_the_left_out_wheels_are_trusted_again(setup) -> None:
+    """The receiver's last speed is stamped 1.0 s (it acts at 1.1 s) while the wheels are
+    locked: 0.5 s (``speed_timeout_s``) after that stamp the filter is the plain one again
+    and follows the wheels, to 0 and then back to the car's speed, as that one does."""
+    estimator = _estimator(setup, 14.0)
+    rows = _locked_wheels(estimator, gnss_until_s=1.0)
+    plain = _locked_wheels(_estimator(setup, 14.0), gnss_until_s=-1.0)
+    trusted_again = rows[(rows[:, 0] > 0.5) & rows[:, 2].astype(bool), 0]
+    assert trusted_again[0] == pytest.approx(1.505)  # the first sample past 1.0 + 0.5
+    at = {round(t, 3): error for t, error, _ in rows}
+    assert abs(at[1.5]) < 0.05 and at[1.995] < -5.0  # kept, then the wheels pull V to 0
+    # back on the wheels at 3.0 s as the plain filter is (0.10 m/s high: the lock pulled
+    # the bias), within 0.15 m/s of the truth
+    assert 0.0 < rows[-1, 1] <= plain[-1, 1] < 0.15 and estimator.wheels_left_out == 1
+
+
 def test_a_receiver_keeps_v_and_s_through_a_lock_on_ice(setup_without_abs) -> None:
     """brake-on-ice without ABS: the plain filter ends 21 m short and reads V 11.7 m/s low
-    on average while braking; with the receiver both stay near the truth."""
+    on average while braking; with the receiver V stays within 0.2 m/s (the wheels pull it
+    until they cross the 0.3 m/s gate, less in the sample that crosses it) and S near the
+    truth."""
     data = yaml.safe_load(scenario_file("brake-on-ice").read_text(encoding="utf-8"))
     data["gnss"] = {}
     trace = run(setup_without_abs, parse_scenario(data, "brake-on-ice"), "preview").trace
     braking = (trace["time_s"] >= 0.5) & (trace["time_s"] <= 2.0)
     speed_error = trace["speed_est_mps"] - trace["speed_mps"]
     assert np.all(trace["wheel_speed_fl_mps"][(trace["time_s"] > 0.8) & braking] < 0.5)  # locked
-    assert abs(np.mean(speed_error[braking])) < 1.0
+    assert abs(np.mean(speed_error[braking])) < 0.1
+    assert np.max(np.abs(speed_error[braking])) < 0.3  # the wheels' pull before the gate
     assert abs(trace["position_est_m"][-1] - trace["position_m"][-1]) < 2 * 1.5
 
 

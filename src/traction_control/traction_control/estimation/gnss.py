@@ -129,6 +129,8 @@ class GnssAidingSettings:
                                     "out [m/s]")
     wheel_agreements_to_trust: int = bounded(1, 100, "GNSS speeds in a row that must agree "
                                              "with left-out wheels to take them back")
+    speed_timeout_s: float = bounded(0.0, 60.0, "with no GNSS speed for this long the wheels "
+                                     "are trusted again [s]")
 
 
 class PositionAiding:

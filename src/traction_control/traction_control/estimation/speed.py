@@ -6,9 +6,10 @@ A two-state Kalman filter on x = [V, b] (speed [m/s], accelerometer bias [m/s^2]
     update:   z = R (omega_RL + omega_RR) / 2  (the free rear wheels roll at about V)
 
 With a GNSS receiver, its speeds judge the wheels and join them as a measurement of V
-(:mod:`~traction_control.estimation.gnss_speed`). Position S integrates V (trapezoidal),
-corrected by GNSS fixes when they come (:mod:`~traction_control.estimation.gnss`; without
-them S is dead reckoning). Front slip
+(:mod:`~traction_control.estimation.gnss_speed`); while they come, wheels that jump away
+from V between two of them are left out at once (``_judge_wheels``). Position S
+integrates V (trapezoidal), corrected by GNSS fixes when they come
+(:mod:`~traction_control.estimation.gnss`; without them S is dead reckoning). Front slip
 speeds follow eq. (10) and slip ratios eq. (9); vertical front loads come from the static
 load and the load transfer m a h / L at the estimated acceleration, passed through the
 first-order lag of the suspension's pitch that the vehicle file gives (the load moves only
@@ -103,9 +104,12 @@ class SpeedEstimator:
         self._accel_integral = 0.0  # of the accelerometer as measured [m/s]
         self.wheels_trusted = True
         self._agreed_in_row = 0     # GNSS speeds in a row that agreed with the wheels
-        self._good_bias: float | None = None  # the bias at the last of those [m/s^2]
+        # at the last of those: its stamp, V, the accelerometer's integral and the bias
+        self._last_good: tuple[float, float, float, float] | None = None
+        self._last_speed_s: float | None = None  # stamp of the last GNSS speed applied
+        self._last_wheels_mps = math.nan  # the wheels' speed at the last sample [m/s]
         self.speeds_applied = 0
-        self.wheels_left_out = 0    # times a GNSS speed found the wheels wrong
+        self.wheels_left_out = 0    # times the wheels were found wrong
         self.speeds_refused = 0
 
     @property
@@ -151,25 +155,59 @@ class SpeedEstimator:
             speed_then, wheels_then, integral_then, bias_then = then  # V, b: as predicted
             r = g.default_speed_std_mps**2 if math.isnan(m.speed_var_m2s2) else m.speed_var_m2s2
             agree = abs(wheels_then - m.speed_mps) <= max(g.wheel_gate_mps,
-                                                          5.0 * math.sqrt(r + wheel_var))
+                                                          g.gate_sigma * math.sqrt(r + wheel_var))
             if not agree and self.wheels_trusted:
                 # restart on the GNSS speed plus the accelerometer since its stamp, with the
                 # bias as it was at the last GNSS speed that agreed with the wheels: since
                 # then they may have pulled both V and the bias
-                bias = bias_then if self._good_bias is None else self._good_bias
-                self.bias_mps2 = bias
-                self.speed_mps = m.speed_mps + (self._accel_integral - integral_then) \
-                    - bias * (time_s - m.time_s)
+                bias = bias_then if self._last_good is None else self._last_good[3]
+                self._restart(time_s, (m.time_s, m.speed_mps, integral_then, bias))
                 self._p_vv, self._p_vb = r, 0.0
                 self.wheels_left_out += 1
             else:  # one more measurement of V, its innovation against V at its stamp
                 self._fuse_speed(m.speed_mps - speed_then, r)
             if agree:
-                self._good_bias = bias_then
+                self._last_good = (m.time_s, speed_then, integral_then, bias_then)
             self._agreed_in_row = self._agreed_in_row + 1 if agree else 0
             self.wheels_trusted = self._agreed_in_row >= (1 if self.wheels_trusted
                                                           else g.wheel_agreements_to_trust)
             self.speeds_applied += 1
+            self._last_speed_s = m.time_s
+
+    def _restart(self, time_s: float, start: tuple[float, float, float, float]) -> None:
+        """V and the bias from a speed known at an earlier time on: ``start`` is (its time
+        [s], the speed [m/s], the accelerometer's integral then [m/s], the bias [m/s^2]);
+        V = speed + the accelerometer since, less the bias."""
+        stamp, speed, integral, bias = start
+        self.bias_mps2 = bias
+        self.speed_mps = speed + (self._accel_integral - integral) - bias * (time_s - stamp)
+
+    def _judge_wheels(self, time_s: float, wheels_mps: float, speed_before: float) -> None:
+        """Between GNSS speeds, leave out wheels that jump away from V; with no GNSS speed
+        for ``speed_timeout_s``, trust them again (the plain filter's behaviour).
+
+        While GNSS speeds come, V does not need the wheels: wheels farther from the
+        predicted V than the wheel gate (they lock or spin) are left out at once, not at
+        the next GNSS speed (up to 0.1 s later at 10 Hz, by when locked wheels have pulled
+        V down by metres per second). V restarts from the last GNSS speed that agreed with
+        them, undoing the pull of the samples before the gate. They come back as they do
+        after a GNSS speed finds them wrong."""
+        g = self.settings.gnss
+        if self._last_speed_s is None:
+            return
+        if time_s - self._last_speed_s > g.speed_timeout_s:
+            self.wheels_trusted, self._agreed_in_row = True, 0
+            return
+        gate = max(g.wheel_gate_mps, g.gate_sigma * math.sqrt(
+            self._p_vv + self.settings.speed_meas_std_mps**2))
+        # which of the two moved: a knock on the accelerometer moves the prediction, a lock
+        # or a spin the wheels
+        wheels_moved = abs(wheels_mps - self._last_wheels_mps) > abs(self.speed_mps - speed_before)
+        if self.wheels_trusted and abs(wheels_mps - self.speed_mps) > gate and wheels_moved:
+            self.wheels_trusted, self._agreed_in_row = False, 0
+            if self._last_good is not None:
+                self._restart(time_s, self._last_good)
+            self.wheels_left_out += 1
 
     def update(self, sample: SensorSample) -> VehicleState | None:
         """Fuse one sample; returns the new estimate, or None if the sample is refused.
@@ -198,6 +236,8 @@ class SpeedEstimator:
         z = self.radius * 0.5 * (omega_rl + omega_rr)
         # V and the bias as predicted, before this sample's wheels act on them
         self._recent.add(sample.time_s, self.speed_mps, z, self._accel_integral, self.bias_mps2)
+        self._judge_wheels(sample.time_s, z, speed_before)
+        self._last_wheels_mps = z
         if self.wheels_trusted:
             self._fuse_speed(z - self.speed_mps, s.speed_meas_std_mps**2)
         driven = 0.5 * dt * (speed_before + self.speed_mps)
