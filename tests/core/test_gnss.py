@@ -14,37 +14,116 @@ from traction_control.analysis.metrics import compute_metrics
 from traction_control.analysis.trace import Trace
 from traction_control.errors import ScenarioError
 from traction_control.estimation.gnss import GnssFix, PositionAiding, match_to_road
-from traction_control.estimation.gnss_speed import GnssSpeed, speed_along_road
+from traction_control.estimation.gnss_speed import GnssSpeed, GnssVelocityReading, speed_along_road
 from traction_control.estimation.road_frame import RoadFrame, load_road_frame
 from traction_control.estimation.speed import SensorSample, SpeedEstimator
 from traction_control.friction.map import FrictionMap
 from traction_control.model.plant import Plant
 from traction_control.paths import scenario_file
 from traction_control.sim.experiment import run
-from traction_control.sim.scenario import parse_scenario
+from traction_control.sim.scenario import load_scenario, parse_scenario
 from traction_control.sim.sensors import GnssReport, Sensors
 
 WGS84_MERIDIAN_M_PER_DEG_AT_51N = 111_253.0  # M(51.243 deg) pi / 180, to a metre
 
 
 def test_the_road_frame_maps_distance_to_the_ellipsoid_and_back() -> None:
-    north = RoadFrame(51.243, -0.589, 0.0)
+    north = RoadFrame.straight(51.243, -0.589, 0.0)
     lat, lon = north.to_geodetic(1000.0)
     assert lon == pytest.approx(-0.589, abs=1e-12)
     assert (lat - 51.243) * WGS84_MERIDIAN_M_PER_DEG_AT_51N == pytest.approx(1000.0, abs=0.01)
     # left of a road heading north is west; of one heading east, north
     assert north.to_geodetic(0.0, 10.0)[1] < -0.589
-    assert RoadFrame(51.243, -0.589, 90.0).to_geodetic(0.0, 10.0)[0] > 51.243
+    assert RoadFrame.straight(51.243, -0.589, 90.0).to_geodetic(0.0, 10.0)[0] > 51.243
     road = load_road_frame()
     rng = np.random.default_rng(3)
     for s, y in zip(rng.uniform(-5000, 5000, 50), rng.uniform(-30, 30, 50), strict=True):
         back = road.to_road(*road.to_geodetic(float(s), float(y)))
         assert back == pytest.approx((s, y), abs=1e-6)
     assert north.along_variance_m2(4.0, 1.0) == pytest.approx(1.0)
-    assert RoadFrame(51.243, -0.589, 90.0).along_variance_m2(4.0, 1.0) == pytest.approx(4.0)
+    east = RoadFrame.straight(51.243, -0.589, 90.0)
+    assert east.along_variance_m2(4.0, 1.0) == pytest.approx(4.0)
     # heading 45 deg: along = (east + north) / sqrt 2, so its variance is (4 + 1 + 2 c) / 2
-    assert RoadFrame(51.243, -0.589, 45.0).along_variance_m2(4.0, 1.0, 1.5) == pytest.approx(4.0)
+    diagonal = RoadFrame.straight(51.243, -0.589, 45.0)
+    assert diagonal.along_variance_m2(4.0, 1.0, 1.5) == pytest.approx(4.0)
     assert all(map(math.isnan, road.to_road(math.inf, 0.0)))
+
+
+def test_a_polyline_road_maps_distance_along_its_bends_and_back() -> None:
+    """winding-road-gnss's line (125 pieces of 20 m, turning up to 7 deg at a point): on
+    the line S goes to the Earth and back to 1e-6 m, also before the first point and past
+    the last (the end pieces go on); beside it, to within the bend's share of the offset;
+    a velocity along the road at a bend is the road's direction there."""
+    road = load_scenario("winding-road-gnss").road_frame()
+    assert road.length_m == pytest.approx(2500.0, abs=0.01)
+    rng = np.random.default_rng(5)
+    for s in rng.uniform(-100.0, 2600.0, 200):
+        assert road.to_road(*road.to_geodetic(float(s))) == pytest.approx((s, 0.0), abs=1e-6)
+    worst = 0.0
+    for s, y in zip(rng.uniform(0.0, 2500.0, 200), rng.uniform(-5.0, 5.0, 200), strict=True):
+        back_s, back_y = road.to_road(*road.to_geodetic(float(s), float(y)))
+        worst = max(worst, abs(back_s - s))
+        assert abs(back_s - s) <= abs(y) * math.tan(math.radians(7.1)) + 1e-6
+        assert abs(back_y) == pytest.approx(abs(y), abs=abs(y) * 0.01 + 1e-6)
+    assert worst > 0.01  # some fell beside a bend (so the bound above was tested)
+    # the piece from 200 to 220 m heads as the profile at its middle: 104.86 deg
+    east, north = road.plane_axes(10.0, 0.0, 210.0)
+    heading = 60.0 + 45.0 * math.sin(2.0 * math.pi * 210.0 / 800.0)
+    assert math.degrees(math.atan2(east, north)) == pytest.approx(heading, abs=0.01)
+    assert road.road_axes(east, north, 210.0) == pytest.approx((10.0, 0.0))
+    assert road.road_axes(east, north, 800.0)[0] < 7.5  # a piece of another direction
+
+
+def test_gnss_speed_along_a_bend_is_the_ground_speed(setup) -> None:
+    """At the sharpest bend (400 m: 7.07 deg) with S estimated a piece ahead, the component
+    along that piece's direction is 0.76 % low; the ground speed, signed by that component,
+    is not. Below 1 m/s (the course is noise there) it is the component."""
+    road = load_scenario("winding-road-gnss").road_frame()
+    east, north = road.plane_axes(30.0, 0.0, 390.0)
+    reading = GnssVelocityReading(1.0, east, north, 0.0025, 0.0025)
+    assert speed_along_road(reading, road, 410.0).speed_mps == pytest.approx(30.0)
+    assert road.road_axes(east, north, 410.0)[0] == pytest.approx(
+        30.0 * math.cos(math.radians(7.07)), abs=0.01)
+    backwards = GnssVelocityReading(1.0, -east, -north, 0.0025, 0.0025)
+    assert speed_along_road(backwards, road, 410.0).speed_mps == pytest.approx(-30.0)
+    slow = GnssVelocityReading(1.0, 0.0, 0.5, 0.0025, 0.0025)
+    # the first piece heads as the profile at 10 m (to the file's 1e-8 deg points)
+    assert speed_along_road(slow, road, 0.0).speed_mps == pytest.approx(0.5 * math.cos(
+        math.radians(60.0 + 45.0 * math.sin(2 * math.pi * 10.0 / 800.0))), abs=1e-4)
+    assert speed_along_road(reading, road, 410.0).speed_var_m2s2 == pytest.approx(0.0025)
+
+
+def test_the_receiver_and_the_estimator_follow_a_winding_road(setup) -> None:
+    """winding-road-gnss with an RTK receiver: fixes and speeds from the bends keep S
+    within four of the receiver's 2 cm and V as on a straight road, with no wheel left
+    out (before the ground speed, one bend's speed error left them out for 0.3 s)."""
+    data = yaml.safe_load(scenario_file("winding-road-gnss").read_text(encoding="utf-8"))
+    data["gnss"] = {"horizontal_std_m": 0.02}
+    winding = run(setup, parse_scenario(data, "winding"), "preview").trace
+    del data["geometry"]
+    straight = run(setup, parse_scenario(data, "straight"), "preview").trace
+    for trace in (winding, straight):
+        error = trace["position_est_m"] - trace["position_m"]
+        assert np.max(np.abs(error)) < 4 * 0.02
+    assert winding["position_m"][-1] > 1500.0
+    speed_error = [np.max(np.abs(t["speed_est_mps"] - t["speed_mps"])) for t in (winding,
+                                                                                straight)]
+    assert speed_error[0] < 0.05 and speed_error[0] == pytest.approx(speed_error[1], abs=0.01)
+
+
+@pytest.mark.parametrize("geometry,message", [
+    ({"points": [[51.0, 0.0]]}, "geometry: points: expected a list of at least 2"),
+    ({"points": [[51.0, 0.0], [95.0, 0.0]]}, "geometry: points[1]=[95.0, 0.0]: expected"),
+    ({"points": [[51.0, 0.0], [51.0, 0.0]]}, "geometry: points[1]: 0.000 m from the point"),
+    ({"points": [[51.0, 0.0], [51.1, 0.0]], "heading_deg": 3.0}, "unknown key(s) ['heading_deg']"),
+    ({"origin_lat_deg": 51.0, "origin_lon_deg": 0.0}, "geometry.heading_deg: missing"),
+])
+def test_a_bad_road_geometry_is_refused_naming_the_field(geometry, message) -> None:
+    data = _endurance(5, {})
+    data["geometry"] = geometry
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(data, "x")
+    assert message in str(err.value)
 
 
 def _estimator(setup, initial_speed_mps: float = 20.0, **gnss) -> SpeedEstimator:
@@ -163,7 +242,7 @@ def test_the_receiver_does_not_change_the_other_sensors_noise_and_reports_late(s
     fix = match_to_road(reports[1][1].position, load_road_frame())
     assert fix.lateral_m == pytest.approx(0.0, abs=1e-6) and fix.position_var_m2 == 0.0
     assert 1.9 < fix.position_m < 2.1  # 20 m/s x 0.1 s, the plant's own position then
-    speed = speed_along_road(reports[1][1].velocity, load_road_frame())
+    speed = speed_along_road(reports[1][1].velocity, load_road_frame(), 0.0)
     assert speed.speed_mps == pytest.approx(plant_speeds[20], abs=1e-9)  # at 0.1 s, exact
 
 

@@ -101,9 +101,10 @@ def match_to_road(reading: GnssReading, road: RoadFrame) -> GnssFix:
     """The reading as a position along ``road`` (non-finite numbers stay non-finite, and
     :meth:`PositionAiding.offer` refuses them)."""
     position, lateral = road.to_road(reading.latitude_deg, reading.longitude_deg)
+    at = position if math.isfinite(position) else 0.0
     return GnssFix(reading.time_s, position, lateral,
                    road.along_variance_m2(reading.var_east_m2, reading.var_north_m2,
-                                          reading.cov_east_north_m2),
+                                          reading.cov_east_north_m2, at),
                    reading.has_fix)
 
 

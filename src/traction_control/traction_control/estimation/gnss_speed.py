@@ -18,7 +18,11 @@ import dataclasses
 import math
 
 from traction_control.estimation.gnss import variance_problem
-from traction_control.estimation.road_frame import RoadFrame
+from traction_control.estimation.road_frame import RoadFrame, component_variance
+
+COURSE_MIN_MPS = 1.0
+"""Ground speed above which the receiver's course, not the road's direction, makes a GNSS
+speed along the road [m/s] (20 times the simulated receiver's 0.05 m/s noise)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,11 +58,27 @@ class GnssSpeed:
     speed_var_m2s2: float
 
 
-def speed_along_road(reading: GnssVelocityReading, road: RoadFrame) -> GnssSpeed:
-    """The reading's component along ``road``."""
-    along, _ = road.road_axes(reading.east_mps, reading.north_mps)
+def speed_along_road(reading: GnssVelocityReading, road: RoadFrame,
+                     at_m: float) -> GnssSpeed:
+    """The reading as a speed along ``road`` where the car is, at S = ``at_m`` [m] (the
+    estimate of S).
+
+    Above ``COURSE_MIN_MPS`` it is the ground speed, signed by its component along the
+    road: the car moves along the road, and the receiver's own course is better than the
+    road's direction at the estimate (a metre of S error at a 7 degree bend of a polyline
+    road turns that direction by 7 degrees: 0.75 % of the speed). Below, where the course
+    is noise, it is the component along the road's direction.
+    """
+    along, left = road.road_axes(reading.east_mps, reading.north_mps, at_m)
+    ground = math.hypot(along, left)
+    if ground > COURSE_MIN_MPS:
+        direction = (reading.east_mps / ground, reading.north_mps / ground)
+        return GnssSpeed(reading.time_s, math.copysign(ground, along),
+                         component_variance(reading.var_east_m2s2, reading.var_north_m2s2,
+                                            0.0, direction))
     return GnssSpeed(reading.time_s, along,
-                     road.along_variance_m2(reading.var_east_m2s2, reading.var_north_m2s2))
+                     road.along_variance_m2(reading.var_east_m2s2, reading.var_north_m2s2,
+                                            at_m=at_m))
 
 
 def speed_problem(speed: GnssSpeed) -> str | None:

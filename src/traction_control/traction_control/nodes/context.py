@@ -30,7 +30,8 @@ class StackContext:
         vehicle: vehicle.yaml with the scenario's powertrain overrides (tau, delay), the same
             for the plant and for the controller, as in the in-process loop.
         configuration: passive, nmpc, preview or preview-nocomp.
-        road: road.yaml (where the road is: GNSS fixes to S and back).
+        road: where the road is (GNSS fixes to S and back): the scenario's ``geometry``,
+            or road.yaml.
     """
 
     controller: ControllerSettings
@@ -66,4 +67,5 @@ def load_context(params: Mapping[str, object]) -> StackContext:
     return StackContext(controller=controller, sensors=load_sensor_settings(),
                         estimator=load_estimator_settings(), scenario=scenario,
                         vehicle=scenario.vehicle(base) if scenario else base,
-                        configuration=str(params["configuration"]), road=load_road_frame())
+                        configuration=str(params["configuration"]),
+                        road=scenario.road_frame() if scenario else load_road_frame())

@@ -96,7 +96,7 @@ class StateEstimator(Node):
         """A GNSS velocity: its speed along the road, queued as a fix is."""
         self.diag.tick(topics.GNSS_VELOCITY)
         reason = self.estimator.add_speed(speed_along_road(convert.gnss_velocity(msg),
-                                                           self.road))
+                                                           self.road, self.estimator.position_m))
         if reason is not None:
             self.diag.reject(topics.GNSS_VELOCITY, reason)
 

@@ -21,7 +21,7 @@ from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.settings import ControllerSettings
 from traction_control.estimation.gnss import match_to_road
 from traction_control.estimation.gnss_speed import speed_along_road
-from traction_control.estimation.road_frame import RoadFrame, load_road_frame
+from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.speed import EstimatorSettings
 from traction_control.friction.arbiter import FrictionArbiter
 from traction_control.model.plant import Plant, true_slip_ratio
@@ -87,12 +87,12 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         arbiter: friction from V2X/file maps policed by the on-board estimate (see
             :class:`~traction_control.sim.stack.VehicleStack`) instead of the scenario's map.
         on_step: called with every step's stack output.
-        road: where the road is, for a scenario with a GNSS receiver (default
-            config/road.yaml).
+        road: where the road is, for a scenario with a GNSS receiver (default: the
+            scenario's ``geometry`` or config/road.yaml).
     """
     vehicle = scenario.vehicle(base_vehicle)
     plant = Plant(vehicle, scenario.road, PLANT_STEP_S, scenario.initial_speed_mps)
-    receiver_road = (road or load_road_frame()) if scenario.gnss is not None else None
+    receiver_road = (road or scenario.road_frame()) if scenario.gnss is not None else None
     sensors = Sensors(scenario.sensors(sensor_settings), scenario.seed, receiver_road)
     stack = VehicleStack(vehicle, settings, configuration, scenario.controller_map,
                          estimator_settings, scenario.initial_speed_mps, controller, arbiter)
@@ -106,7 +106,8 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         for report in sensors.gnss_reports(plant):
             assert receiver_road is not None  # reports come only from a receiver
             stack.estimator.add_fix(match_to_road(report.position, receiver_road))
-            stack.estimator.add_speed(speed_along_road(report.velocity, receiver_road))
+            stack.estimator.add_speed(speed_along_road(report.velocity, receiver_road,
+                                                       stack.estimator.position_m))
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         torque_driver = scenario.driver.torque_request(plant.time_s, motor_speed, pt)
         out = stack.step(sample, torque_driver)

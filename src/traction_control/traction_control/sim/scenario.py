@@ -4,7 +4,9 @@ A scenario names the road's ground-truth friction per side, what the controller'
 map says about it (by default the road itself; optionally shifted or scaled, or an
 entirely different list of segments), the driver's pedal, the run length, the
 initial speed, powertrain overrides (tau, delay), the noise seed, and whether the car has a
-GNSS receiver (``gnss:``, a mapping of changes to sensors.yaml's receiver, may be empty).
+GNSS receiver (``gnss:``, a mapping of changes to sensors.yaml's receiver, may be empty)
+and where the road lies (``geometry:``, as config/road.yaml: a polyline of WGS84 points or
+a straight road's anchor and heading).
 A malformed file is refused with a :class:`~traction_control.errors.ScenarioError` naming the field.
 """
 
@@ -16,6 +18,7 @@ import math
 from typing import Any
 
 from traction_control.errors import ConfigError, FrictionMapError, ScenarioError
+from traction_control.estimation.road_frame import RoadFrame, load_road_frame, parse_road_frame
 from traction_control.friction.map import FrictionMap
 from traction_control.params import Powertrain, VehicleParams, from_mapping, load_yaml
 from traction_control.paths import scenario_file
@@ -23,7 +26,7 @@ from traction_control.sim.driver import DriverProfile
 from traction_control.sim.sensors import GnssReceiver, SensorSettings
 
 _KEYS = {"description", "duration_s", "initial_speed_mps", "seed", "driver", "road", "map",
-         "powertrain", "gnss"}
+         "powertrain", "gnss", "geometry"}
 _POWERTRAIN_KEYS = {"time_constant_s", "delay_s"}
 ROAD_DEFAULT_MU = 1.0
 """The road's friction outside its segments when the file gives no ``default_mu``: dry
@@ -46,6 +49,8 @@ class Scenario:
         powertrain: overrides of the vehicle's powertrain (``time_constant_s``, ``delay_s``).
         gnss: changes to the GNSS receiver of sensors.yaml, or None: no receiver (S is dead
             reckoning, as in the paper's experiments).
+        geometry: where the road lies (``geometry:``, in road.yaml's form), or None: as
+            config/road.yaml says.
     """
 
     name: str
@@ -58,6 +63,11 @@ class Scenario:
     controller_map: FrictionMap
     powertrain: dict[str, float]
     gnss: dict[str, float] | None = None
+    geometry: RoadFrame | None = dataclasses.field(default=None, compare=False)
+
+    def road_frame(self) -> RoadFrame:
+        """Where the road lies: the scenario's ``geometry`` or config/road.yaml."""
+        return self.geometry if self.geometry is not None else load_road_frame()
 
     def sensors(self, base: SensorSettings) -> SensorSettings:
         """``base`` with this scenario's changes to the GNSS receiver."""
@@ -119,9 +129,15 @@ def parse_scenario(data: Any, name: str, where: str = "scenario") -> Scenario:
     if gnss is not None:
         gnss = _changes(gnss, GnssReceiver, {f.name for f in dataclasses.fields(GnssReceiver)},
                         f"{where}: gnss")
+    try:
+        geometry = (parse_road_frame(data["geometry"], f"{where}: geometry")
+                    if "geometry" in data else None)
+    except ConfigError as exc:
+        raise ScenarioError(str(exc)) from None
     return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration,
                     initial_speed_mps=v0, seed=seed, driver=driver, road=road,
-                    controller_map=controller_map, powertrain=powertrain, gnss=gnss)
+                    controller_map=controller_map, powertrain=powertrain, gnss=gnss,
+                    geometry=geometry)
 
 
 def _changes(data: Any, cls: type, keys: set[str], where: str) -> dict[str, float]:

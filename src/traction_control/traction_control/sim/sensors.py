@@ -164,12 +164,13 @@ class Sensors:
             self._gnss_error = (a * self._gnss_error + math.sqrt(1.0 - a * a)
                                 * g.horizontal_std_m * self._gnss_rng.standard_normal(2))
         self._last_fix_s = now
-        # the error as along-road and lateral offsets, so the point goes through one mapping
-        along, lateral = self.road.road_axes(*self._gnss_error.tolist())
-        lat, lon = self.road.to_geodetic(plant.position_m + along, lateral)
+        # the car's point on the road's line, plus the error in the local plane
+        error_east, error_north = self._gnss_error.tolist()
+        car_east, car_north = self.road.point(plant.position_m)
+        lat, lon = self.road.geodetic(car_east + error_east, car_north + error_north)
         var = g.horizontal_std_m ** 2
         noise_east, noise_north = (self._gnss_rng.standard_normal(2) * g.speed_std_mps).tolist()
-        east, north = self.road.plane_axes(plant.speed_mps, 0.0)
+        east, north = self.road.plane_axes(plant.speed_mps, 0.0, plant.position_m)
         speed_var = g.speed_std_mps ** 2
         velocity = GnssVelocityReading(now, east + noise_east, north + noise_north,
                                        speed_var, speed_var)
