@@ -91,6 +91,13 @@ def test_gnss_speed_along_a_bend_is_the_ground_speed(setup) -> None:
     assert speed_along_road(slow, road, 0.0).speed_mps == pytest.approx(0.5 * math.cos(
         math.radians(60.0 + 45.0 * math.sin(2 * math.pi * 10.0 / 800.0))), abs=1e-4)
     assert speed_along_road(reading, road, 410.0).speed_var_m2s2 == pytest.approx(0.0025)
+    # north-east at 45 deg: the speed's variance is (var_e + var_n + 2 cov) / 2, both ways
+    diagonal = RoadFrame.straight(51.243, -0.589, 45.0)
+    for speed in (20.0, 0.5):
+        correlated = GnssVelocityReading(1.0, speed / math.sqrt(2), speed / math.sqrt(2),
+                                         0.004, 0.001, 0.0015)
+        assert speed_along_road(correlated, diagonal, 0.0).speed_var_m2s2 == pytest.approx(
+            0.004)
 
 
 def test_the_receiver_and_the_estimator_follow_a_winding_road(setup) -> None:

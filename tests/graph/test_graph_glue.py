@@ -607,9 +607,12 @@ def test_a_gnss_reading_crosses_navsatfix_unchanged_and_an_unknown_covariance_is
 
 
 def test_a_gnss_velocity_crosses_twist_with_covariance_unchanged() -> None:
-    reading = GnssVelocityReading(12.3, 11.234567890123, -6.54321098765, 0.0025, 0.0036)
+    reading = GnssVelocityReading(12.3, 11.234567890123, -6.54321098765, 0.0025, 0.0036,
+                                  0.0012)
     msg = convert.gnss_velocity_msg(reading)
     assert msg.header.frame_id == convert.GNSS_FRAME and msg.twist.covariance[14] == -1.0
+    assert msg.twist.covariance[1] == msg.twist.covariance[6] == 0.0012
     assert convert.gnss_velocity(msg) == reading
     msg.twist.covariance[0] = -1.0  # not measured
-    assert math.isnan(convert.gnss_velocity(msg).var_east_m2s2)
+    unmeasured = convert.gnss_velocity(msg)
+    assert math.isnan(unmeasured.var_east_m2s2) and unmeasured.cov_east_north_m2s2 == 0.0

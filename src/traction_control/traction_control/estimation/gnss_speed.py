@@ -34,6 +34,7 @@ class GnssVelocityReading:
         time_s: time it is valid at [s].
         east_mps, north_mps: velocity [m/s].
         var_east_m2s2, var_north_m2s2: variances of the two [m^2/s^2], NaN when unknown.
+        cov_east_north_m2s2: their covariance [m^2/s^2].
     """
 
     time_s: float
@@ -41,6 +42,7 @@ class GnssVelocityReading:
     north_mps: float
     var_east_m2s2: float
     var_north_m2s2: float
+    cov_east_north_m2s2: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,10 +77,10 @@ def speed_along_road(reading: GnssVelocityReading, road: RoadFrame,
         direction = (reading.east_mps / ground, reading.north_mps / ground)
         return GnssSpeed(reading.time_s, math.copysign(ground, along),
                          component_variance(reading.var_east_m2s2, reading.var_north_m2s2,
-                                            0.0, direction))
+                                            reading.cov_east_north_m2s2, direction))
     return GnssSpeed(reading.time_s, along,
                      road.along_variance_m2(reading.var_east_m2s2, reading.var_north_m2s2,
-                                            at_m=at_m))
+                                            reading.cov_east_north_m2s2, at_m))
 
 
 def speed_problem(speed: GnssSpeed) -> str | None:

@@ -148,8 +148,9 @@ def gnss_reading(msg: NavSatFix) -> GnssReading:
 def gnss_velocity_msg(reading: GnssVelocityReading) -> TwistWithCovarianceStamped:
     """A receiver's velocity over ground as ``geometry_msgs/TwistWithCovarianceStamped``:
     stamped with the time it is valid at, linear x east and y north (ENU, as NavSatFix's
-    covariance), their variances at [0] and [7]; the rest is not measured (variance -1 on
-    the diagonal, as sensor_msgs marks an unmeasured quantity)."""
+    covariance), their variances at [0] and [7] and covariance at [1] and [6]; the rest is
+    not measured (variance -1 on the diagonal, as sensor_msgs marks an unmeasured
+    quantity)."""
     msg = wire.new(TwistWithCovarianceStamped)
     msg.header.stamp = stamp(reading.time_s)
     msg.header.frame_id = GNSS_FRAME
@@ -159,18 +160,21 @@ def gnss_velocity_msg(reading: GnssVelocityReading) -> TwistWithCovarianceStampe
     for i in (14, 21, 28, 35):
         cov[i] = -1.0
     cov[0], cov[7] = reading.var_east_m2s2, reading.var_north_m2s2
+    cov[1] = cov[6] = reading.cov_east_north_m2s2
     return msg
 
 
 def gnss_velocity(msg: TwistWithCovarianceStamped) -> GnssVelocityReading:
     """The velocity in a ``TwistWithCovarianceStamped`` (x east, y north); a variance below
-    0 (unmeasured) becomes NaN."""
+    0 (unmeasured) becomes NaN, and then the east-north covariance (element 1) is 0."""
     cov = msg.twist.covariance
     def variance(value: float) -> float:
         return float(value) if value >= 0.0 else math.nan
     linear = msg.twist.twist.linear
+    measured = cov[0] >= 0.0 and cov[7] >= 0.0
     return GnssVelocityReading(seconds(msg.header.stamp), float(linear.x), float(linear.y),
-                               variance(cov[0]), variance(cov[7]))
+                               variance(cov[0]), variance(cov[7]),
+                               float(cov[1]) if measured else 0.0)
 
 
 def powertrain_msg(sample: SensorSample, motor_speed_radps: float,
