@@ -9,7 +9,7 @@ import sys
 import pytest
 
 COMMANDS = [[], ["sim"], ["sweep"], ["demo"], ["bench"], ["fleet"], ["cloud"], ["cloud", "serve"],
-            ["record"], ["replay"], ["report"]]
+            ["timeline"], ["record"], ["replay"], ["report"], ["road"]]
 
 
 def _traction(*args: str, **kw) -> subprocess.CompletedProcess:

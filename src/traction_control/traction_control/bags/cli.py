@@ -1,4 +1,4 @@
-"""The bag sub-commands of ``traction``: ``record``, ``replay``, ``report``.
+"""The bag sub-commands of ``traction``: ``record``, ``replay``, ``report``, ``road``.
 
 Registered by :func:`add_parsers` from :mod:`traction_control.cli`. Bad input (no such bag, a
 foreign or cut-off bag that lacks what is asked, an existing output bag) ends the command
@@ -22,6 +22,7 @@ from traction_control.bags.parts import PARTS
 from traction_control.bags.writer import DEFAULT_CHUNK_BYTES
 from traction_control.control.settings import CONFIGURATIONS
 from traction_control.errors import BagError
+from traction_control.nodes import topics
 
 RECORD_NODE = "traction_record"
 
@@ -143,6 +144,18 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_road(args: argparse.Namespace) -> int:
+    from traction_control.bags.road import road_from_bag
+
+    survey = road_from_bag(Path(args.bag), Path(args.out), topic=args.topic,
+                           spacing_m=args.spacing, max_speed_mps=args.max_speed)
+    if not args.quiet:
+        print(f"{survey.fixes} fixes, {survey.no_fix} without a fix, {survey.jumps} jumps: "
+              f"{len(survey.points_deg)} points, {survey.length_m:.1f} m")
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _pairs(items: list[str] | None, option: str) -> list[tuple[str, str]]:
     out = []
     for item in items or []:
@@ -154,7 +167,7 @@ def _pairs(items: list[str] | None, option: str) -> list[tuple[str, str]]:
 
 
 def add_parsers(sub: Any) -> None:
-    """Add ``record``, ``replay`` and ``report`` to the ``traction`` sub-parsers."""
+    """Add ``record``, ``replay``, ``report`` and ``road`` to the ``traction`` sub-parsers."""
     p = sub.add_parser("record", help="record the stack's topics into a rosbag2 bag (MCAP)",
                        description="Subscribe to the stack's topics (all of the graph by "
                        "default) on ROS_DOMAIN_ID and write a rosbag2 bag with MCAP storage, "
@@ -223,3 +236,23 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--configuration", default=None, help="label, if the bag does not name it")
     p.add_argument("--quiet", action="store_true", help="no summary")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("road", help="a road's line (road.yaml points) from a bag's GNSS fixes",
+                       description="Draw the road a recorded drive followed as a polyline "
+                       "of WGS84 points, from its sensor_msgs/NavSatFix fixes: a fix at least "
+                       "--spacing from the last point kept becomes a point (a car at rest "
+                       "adds none), fixes without a fix and jumps faster than --max-speed are "
+                       "left out, and the last fix closes the line; S = 0 at the first fix. "
+                       "Writes a file to use as config/road.yaml or as a scenario's "
+                       "geometry:. The line is as good as the receiver: map with RTK.")
+    p.add_argument("bag", help="bag directory (or .mcap / .db3 file)")
+    p.add_argument("--out", required=True, help="road file to write (must not exist)")
+    p.add_argument("--topic", default=topics.GNSS_FIX,
+                   help=f"the NavSatFix topic (default {topics.GNSS_FIX})")
+    p.add_argument("--spacing", type=positive_float, default=20.0,
+                   help="least distance between points [m] (1-1000, default 20)")
+    p.add_argument("--max-speed", type=positive_float, default=90.0,
+                   help="a fix farther from the last good one than this speed allows is a "
+                   "jump [m/s] (1-1000, default 90)")
+    p.add_argument("--quiet", action="store_true", help="no summary")
+    p.set_defaults(func=_cmd_road)
