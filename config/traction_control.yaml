@@ -19,6 +19,7 @@
     diagnostics_period_s: 0.5    # [s] /diagnostics status period (wall clock)
     sched_fifo_priority: 0       # 0: system scheduling; 1-99: SCHED_FIFO, every thread (root)
     timeline_dir: ""             # '' = off; a folder: each node's callbacks and publishes timed
+    road_file: ""                # '' = the scenario's geometry: or road.yaml; a path: a road file (traction road)
 
 plant_simulator:
   ros__parameters:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import time
@@ -22,6 +23,7 @@ from traction_control.cpu_latency import DEVICE, system_limit_us
 from traction_control.graph.processes import ProcessGroup
 from traction_control.graph.topology import NODES, STACK_EXECUTABLE, STACK_NODES
 from traction_control.nodes import topics
+from traction_control.nodes.context import load_context
 from traction_control.nodes.runtime import EXIT_CONFIG_ERROR
 from traction_control.sched_fifo import fifo_permitted, thread_policies
 
@@ -58,6 +60,8 @@ def test_every_executable_has_help_and_exits_without_spinning(node_executables: 
      True),
     ("state_predictor", "timeline_dir:=/proc/no/such",
      "timeline_dir='/proc/no/such': cannot make the folder", True),
+    ("state_estimator", "road_file:=/no/such/road.yaml", "/no/such/road.yaml: file not found",
+     True),
 ])
 def test_an_invalid_parameter_is_refused_naming_it(node: str, override: str, named: str,
                                                    with_file: bool, node_executables: Path,
@@ -67,6 +71,27 @@ def test_an_invalid_parameter_is_refused_naming_it(node: str, override: str, nam
                              env=isolated_env, capture_output=True, text=True, timeout=60)
     assert process.returncode == EXIT_CONFIG_ERROR, (process.stdout, process.stderr)
     assert named in process.stderr and f"{node}: error:" in process.stderr, process.stderr
+
+
+def test_the_road_comes_from_road_file_then_the_scenario_then_road_yaml(tmp_path: Path) -> None:
+    """What every node's context takes as the road: a ``road_file`` wins over the
+    scenario's ``geometry:``, which wins over config/road.yaml."""
+    road_file = tmp_path / "road.yaml"
+    road_file.write_text("points: [[51.0, 0.0], [51.001, 0.0], [51.002, 0.001]]\n",
+                         encoding="utf-8")
+    params = {"preset": "", "solver": "", "configuration": "preview", "road_file": ""}
+    def road(**changes: str):
+        return load_context({**params, **changes}).road
+    file_road = road(scenario="winding-road-gnss", road_file=str(road_file))
+    assert file_road.to_geodetic(0.0) == pytest.approx((51.0, 0.0))
+    # 0.001 deg of latitude is 111.25 m there, of longitude 70.0 m
+    assert file_road.length_m == pytest.approx(111.25 + math.hypot(111.25, 70.0), abs=0.5)
+    winding = road(scenario="winding-road-gnss")
+    assert winding.length_m == pytest.approx(2500.0, abs=0.01)
+    straight = road(scenario="step-mu")
+    assert straight.length_m == math.inf and straight.to_geodetic(0.0) == pytest.approx(
+        (51.243, -0.589))
+    assert road(scenario="").length_m == math.inf
 
 
 def _value(value: float) -> ParameterValue:

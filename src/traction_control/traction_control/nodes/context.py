@@ -7,6 +7,7 @@ importing the experiment module (it pulls in matplotlib, half a second per node 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Mapping
 
 from traction_control.control.settings import ControllerSettings, load_controller_settings
@@ -30,8 +31,8 @@ class StackContext:
         vehicle: vehicle.yaml with the scenario's powertrain overrides (tau, delay), the same
             for the plant and for the controller, as in the in-process loop.
         configuration: passive, nmpc, preview or preview-nocomp.
-        road: where the road is (GNSS fixes to S and back): the scenario's ``geometry``,
-            or road.yaml.
+        road: where the road is (GNSS fixes to S and back): the ``road_file`` parameter's,
+            the scenario's ``geometry``, or road.yaml.
     """
 
     controller: ControllerSettings
@@ -54,7 +55,8 @@ class StackContext:
 
 
 def load_context(params: Mapping[str, object]) -> StackContext:
-    """Load the files named by the common parameters (scenario, preset, solver, configuration).
+    """Load the files named by the common parameters (scenario, preset, solver, configuration,
+    road_file).
 
     Raises:
         ConfigError: a file is missing or malformed (the message names the field).
@@ -68,4 +70,11 @@ def load_context(params: Mapping[str, object]) -> StackContext:
                         estimator=load_estimator_settings(), scenario=scenario,
                         vehicle=scenario.vehicle(base) if scenario else base,
                         configuration=str(params["configuration"]),
-                        road=scenario.road_frame() if scenario else load_road_frame())
+                        road=_road(str(params["road_file"]), scenario))
+
+
+def _road(road_file: str, scenario: Scenario | None) -> RoadFrame:
+    """The ``road_file`` parameter's road, else the scenario's, else config/road.yaml."""
+    if road_file:
+        return load_road_frame(Path(road_file))
+    return scenario.road_frame() if scenario else load_road_frame()

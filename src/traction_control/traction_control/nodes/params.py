@@ -113,8 +113,13 @@ TIMELINE_DIR = ParamSpec(
     "timeline_dir", "", "'' (the default): off; a directory: the node notes the start, end "
     "and thread CPU time of every callback and publish and writes them to "
     "<dir>/<node name>.csv at shutdown (traction timeline reads them)")
+ROAD_FILE = ParamSpec(
+    "road_file", "", "'' (the default): the road lies where the scenario's geometry: or "
+    "config/road.yaml says; a path: a road file of road.yaml's form (a straight road's anchor "
+    "and heading, or points:, e.g. from traction road), for the plant's GNSS receiver and the "
+    "estimator's map matching")
 COMMON = (SCENARIO, PRESET, SOLVER, CONFIGURATION, LOCKSTEP, DIAGNOSTICS_PERIOD,
-          SCHED_FIFO_PRIORITY, TIMELINE_DIR)
+          SCHED_FIFO_PRIORITY, TIMELINE_DIR, ROAD_FILE)
 
 
 class ParameterTable(Mapping[str, Value]):
