@@ -13,6 +13,7 @@ gnss:                            # GNSS aiding of S (traction_control.estimation
   gate_sigma: 5.0                # innovations beyond 5 std are outliers (multipath)
   reset_after_refused: 5         # ... unless 5 in a row are: then dead reckoning is wrong (locked wheels) and the filter restarts on the fix
   max_lateral_m: 20.0            # a fix this far beside the road is not on it
+  match_window_m: 100.0          # a fix is matched among the road's pieces within 100 m (+ 5 std of S) of the estimate: a hairpin's other leg is farther along the road
   history_s: 2.0                 # dead-reckoned S kept to match fixes up to 2 s late
   default_speed_std_mps: 0.1     # std of a GNSS speed that carries no covariance
   wheel_gate_mps: 0.3            # rear wheels this far from a GNSS speed (or, between GNSS speeds, from the predicted V) are left out until one agrees (ABS slip: 0.7-2 m/s at 50 km/h; free rolling: < 0.05)

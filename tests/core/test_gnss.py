@@ -118,6 +118,54 @@ def test_the_receiver_and_the_estimator_follow_a_winding_road(setup) -> None:
     assert speed_error[0] < 0.05 and speed_error[0] == pytest.approx(speed_error[1], abs=0.01)
 
 
+def _hairpin(radius_m: float, leg_m: float = 300.0) -> list[list[float]]:
+    """A road north for ``leg_m``, a half circle of ``radius_m`` to the east and back south
+    (legs 2 radius_m apart) as WGS84 points."""
+    plane = RoadFrame.straight(51.243, -0.589, 0.0)
+    points = [(0.0, float(n)) for n in np.arange(0.0, leg_m + 1e-9, 20.0)]
+    points += [(radius_m * (1.0 - math.cos(a)), leg_m + radius_m * math.sin(a))
+               for a in np.linspace(0.0, math.pi, 13)[1:]]
+    points += [(2.0 * radius_m, float(n)) for n in np.arange(leg_m - 20.0, -1e-9, -20.0)]
+    return [list(plane.geodetic(east, north)) for east, north in points]
+
+
+def test_a_fix_near_a_hairpins_other_leg_is_matched_to_the_leg_the_car_is_on() -> None:
+    """Legs 12 m apart: a fix 7 m off the way back, towards the way out, is nearest the way
+    out (S 219 m short); matched near the estimate of S, it is on the way back."""
+    road = RoadFrame.through(_hairpin(6.0))
+    turn = road.length_m - 300.0  # S where the way back starts
+    east, north = road.point(turn + 100.0)
+    fix = road.geodetic(east - 7.0, north)
+    assert road.to_road(*fix)[0] == pytest.approx(200.0, abs=0.1)
+    s, lateral = road.to_road(*fix, near_m=turn + 98.0, within_m=100.0)
+    assert s == pytest.approx(turn + 100.0, abs=1e-6) and lateral == pytest.approx(-7.0)
+    # a straight road has no other leg: the window changes nothing
+    straight = load_road_frame()
+    far = straight.to_geodetic(500.0, 3.0)
+    assert straight.to_road(*far, near_m=0.0, within_m=100.0) == pytest.approx((500.0, 3.0))
+
+
+def test_on_a_hairpin_the_fixes_stay_on_the_cars_leg(setup) -> None:
+    """40 s over a hairpin with legs 6 m apart and a receiver of 4 m: matched near the
+    estimate, S stays within a metre; matched to the nearest point of the whole road,
+    fixes land on the other leg, five in a row restart the position filter there, and S
+    is hundreds of metres off."""
+    data = _endurance(1, {"horizontal_std_m": 4.0})
+    data.update(duration_s=40.0, initial_speed_mps=10.0,
+                driver={"pedal": 0.15, "start_s": 0.0, "ramp_s": 1.0},
+                geometry={"points": _hairpin(3.0)})
+    errors = []
+    for window in (100.0, 1e6):
+        gnss = dataclasses.replace(setup.estimator.gnss, match_window_m=window)
+        changed = dataclasses.replace(setup, estimator=dataclasses.replace(setup.estimator,
+                                                                           gnss=gnss))
+        trace = run(changed, parse_scenario(data, "hairpin"), "preview").trace
+        errors.append(np.max(np.abs(trace["position_est_m"] - trace["position_m"])))
+        if window == 100.0:
+            assert trace["position_m"][-1] > 620.0  # both legs driven
+    assert errors[0] < 1.0 and errors[1] > 100.0
+
+
 @pytest.mark.parametrize("geometry,message", [
     ({"points": [[51.0, 0.0]]}, "geometry: points: expected a list of at least 2"),
     ({"points": [[51.0, 0.0], [95.0, 0.0]]}, "geometry: points[1]=[95.0, 0.0]: expected"),

@@ -97,10 +97,13 @@ def gauss_markov_decay(dt_s: float, correlation_s: float) -> float:
     return math.exp(-dt_s / correlation_s) if correlation_s > 0.0 else 0.0
 
 
-def match_to_road(reading: GnssReading, road: RoadFrame) -> GnssFix:
-    """The reading as a position along ``road`` (non-finite numbers stay non-finite, and
-    :meth:`PositionAiding.offer` refuses them)."""
-    position, lateral = road.to_road(reading.latitude_deg, reading.longitude_deg)
+def match_to_road(reading: GnssReading, road: RoadFrame, near_m: float | None = None,
+                  within_m: float = math.inf) -> GnssFix:
+    """The reading as a position along ``road``, on the stretch within ``within_m`` of S =
+    ``near_m`` when given (:meth:`RoadFrame.to_road`); non-finite numbers stay non-finite,
+    and :meth:`PositionAiding.offer` refuses them."""
+    position, lateral = road.to_road(reading.latitude_deg, reading.longitude_deg, near_m,
+                                     within_m)
     at = position if math.isfinite(position) else 0.0
     return GnssFix(reading.time_s, position, lateral,
                    road.along_variance_m2(reading.var_east_m2, reading.var_north_m2,
@@ -123,6 +126,9 @@ class GnssAidingSettings:
     gate_sigma: float = bounded(1.0, 100.0, "innovation gate [standard deviations]")
     reset_after_refused: int = bounded(1, 1000, "refused fixes in a row that restart the filter")
     max_lateral_m: float = bounded(0.0, 1000.0, "fixes farther from the road are refused [m]")
+    match_window_m: float = bounded(1.0, 1e6, "a fix is matched among the pieces of road "
+                                    "that reach within this of the estimate of S (plus "
+                                    "gate_sigma of its std) [m]")
     history_s: float = bounded(0.1, 60.0, "dead-reckoned S kept for late fixes [s]")
     default_speed_std_mps: float = bounded(0.001, 10.0, "std of a GNSS speed without "
                                            "covariance [m/s]")

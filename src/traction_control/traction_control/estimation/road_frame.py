@@ -173,9 +173,13 @@ class RoadFrame:
         ``lateral_m`` to its left [m]."""
         return self.geodetic(*self.point(position_m, lateral_m))
 
-    def to_road(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+    def to_road(self, lat_deg: float, lon_deg: float, near_m: float | None = None,
+                within_m: float = math.inf) -> tuple[float, float]:
         """Distance along the road [m] and offset to its left [m] of the nearest point of
-        the road to a position (NaN for a non-finite latitude or longitude)."""
+        the road to a position (NaN for a non-finite latitude or longitude). With
+        ``near_m``, only the pieces that reach into the stretch from ``near_m - within_m``
+        to ``near_m + within_m`` [m] are candidates (so a hairpin's other leg is none); all
+        are if none does."""
         if not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
             return math.nan, math.nan
         east, north = self.plane(lat_deg, lon_deg)
@@ -184,7 +188,13 @@ class RoadFrame:
         along = np.clip(rel_e * u_e + rel_n * u_n, self._lo, self._hi)
         left = -rel_e * u_n + rel_n * u_e
         off_e, off_n = rel_e - along * u_e, rel_n - along * u_n
-        k = int(np.argmin(off_e * off_e + off_n * off_n))
+        distance2 = off_e * off_e + off_n * off_n
+        if near_m is not None and math.isfinite(near_m) and len(self._s0) > 1:
+            reach = ((self._s0 + self._lo <= near_m + within_m)
+                     & (self._s0 + self._hi >= near_m - within_m))
+            if np.any(reach):
+                distance2 = np.where(reach, distance2, math.inf)
+        k = int(np.argmin(distance2))
         lateral = float(left[k])
         beyond = float(np.hypot(off_e[k], off_n[k]))  # past a corner: the distance to it
         if abs(beyond) > abs(lateral) * (1.0 + 1e-12) + 1e-9:

@@ -24,9 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from traction_control.estimation.gnss import GnssAidingSettings, GnssFix, PositionAiding
+from traction_control.estimation.gnss import (GnssAidingSettings, GnssFix, GnssReading,
+                                              PositionAiding, match_to_road)
 from traction_control.estimation.gnss_speed import GnssSpeed, speed_problem
 from traction_control.estimation.recent import DueQueue, Recent
+from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.state import VehicleState
 from traction_control.params import VehicleParams, bounded, from_mapping, load_yaml, register
 from traction_control.paths import config_file
@@ -116,6 +118,14 @@ class SpeedEstimator:
     def position_m(self) -> float:
         """S [m]: the dead reckoning plus its error as the GNSS fixes estimate it."""
         return self.dead_reckoned_m + self.aiding.offset_m
+
+    def add_reading(self, reading: GnssReading, road: RoadFrame) -> str | None:
+        """Match a receiver's fix to the stretch of ``road`` near the estimate of S (the
+        settings' ``match_window_m`` plus ``gate_sigma`` of its std either side) and queue
+        it as :meth:`add_fix` does."""
+        g = self.settings.gnss
+        within = g.match_window_m + g.gate_sigma * math.sqrt(self.aiding.variance_m2)
+        return self.add_fix(match_to_road(reading, road, self.position_m, within))
 
     def add_fix(self, fix: GnssFix) -> str | None:
         """Queue a GNSS fix; it acts with the first sample at or after its stamp plus the

@@ -33,6 +33,7 @@ from traction_control.graph.processes import GraphError, ProcessGroup, node_comm
 from traction_control.graph.topology import STACK_EXECUTABLE, STACK_NODES, V2X_BRIDGE, run_nodes
 from traction_control.nodes import topics
 from traction_control.nodes.context import load_context
+from traction_control.nodes.params import COMMON
 from traction_control.paths import config_file
 from traction_control.sim.loop import RunResult
 from traction_control.sim.scenario import load_scenario
@@ -132,8 +133,10 @@ def run_parameters(spec: GraphSpec, out_dir: Path) -> dict[str, Any]:
 def predictor_delay(data: Mapping[str, Any]) -> bool:
     """Whether the run's state_predictor integrates over a delay (and so subscribes the
     preview, :data:`~traction_control.graph.topology.DELAY_SUBSCRIPTIONS`), from the run's
-    parameter file ``data`` (:func:`run_parameters`) as the node loads it."""
-    params = {**data["/**"]["ros__parameters"],
+    parameter file ``data`` (:func:`run_parameters`) as the node loads it: the declared
+    defaults, the shared section, the node's own."""
+    params = {**{spec.name: spec.default for spec in COMMON},
+              **data["/**"]["ros__parameters"],
               **data.get("state_predictor", {}).get("ros__parameters", {})}
     context = load_context(params)
     return predicts_over_delay(context.configuration, context.vehicle, context.controller)

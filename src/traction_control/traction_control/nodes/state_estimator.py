@@ -16,7 +16,6 @@ from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import Imu, NavSatFix
 from traction_msgs.msg import PowertrainState, VehicleState, WheelSpeeds
 
-from traction_control.estimation.gnss import match_to_road
 from traction_control.estimation.gnss_speed import speed_along_road
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.nodes import convert, qos, topics, wire
@@ -88,7 +87,7 @@ class StateEstimator(Node):
         """A GNSS fix: matched to the road and queued (it acts at its stamp plus the
         estimator's apply delay)."""
         self.diag.tick(topics.GNSS_FIX)
-        reason = self.estimator.add_fix(match_to_road(convert.gnss_reading(msg), self.road))
+        reason = self.estimator.add_reading(convert.gnss_reading(msg), self.road)
         if reason is not None:
             self.diag.reject(topics.GNSS_FIX, reason)
 

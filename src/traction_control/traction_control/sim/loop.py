@@ -19,7 +19,6 @@ from traction_control.control.command import MODES
 from traction_control.control.nmpc import TractionController
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.settings import ControllerSettings
-from traction_control.estimation.gnss import match_to_road
 from traction_control.estimation.gnss_speed import speed_along_road
 from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.speed import EstimatorSettings
@@ -105,7 +104,7 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         sample = sensors.sample(plant)
         for report in sensors.gnss_reports(plant):
             assert receiver_road is not None  # reports come only from a receiver
-            stack.estimator.add_fix(match_to_road(report.position, receiver_road))
+            stack.estimator.add_reading(report.position, receiver_road)
             stack.estimator.add_speed(speed_along_road(report.velocity, receiver_road,
                                                        stack.estimator.position_m))
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
