@@ -324,11 +324,13 @@ def test_an_rtk_receiver_keeps_s_within_its_own_error_over_endurance_60s(setup) 
 def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
     """long-drive-gnss: 10.8 km in 300 s. Dead reckoning ends 5.5 m short (rms 3.2 m);
     with the scenario's receiver (1.5 m errors wandering over 20 s) the error's rms is
-    under half that, and it ends within two of the receiver's standard deviations."""
+    under half that, and it ends within two of the receiver's standard deviations. Run
+    passive: at half pedal the controller barely acts, and S's figures are preview's to
+    the centimetre (README) in half the time."""
     data = yaml.safe_load(scenario_file("long-drive-gnss").read_text(encoding="utf-8"))
-    aided = run(setup, parse_scenario(data, "long-drive-gnss"), "preview").trace
+    aided = run(setup, parse_scenario(data, "long-drive-gnss"), "passive").trace
     del data["gnss"]
-    alone = run(setup, parse_scenario(data, "long-drive"), "preview").trace
+    alone = run(setup, parse_scenario(data, "long-drive"), "passive").trace
     error_aided = aided["position_est_m"] - aided["position_m"]
     error_alone = alone["position_est_m"] - alone["position_m"]
     assert alone["position_m"][-1] > 10_000.0
