@@ -13,3 +13,5 @@ gnss:                        # GNSS receiver, on in a scenario with `gnss:` (val
   error_correlation_s: 20.0  # the error wanders (atmosphere, multipath): it does not average out within a fix or two
   latency_s: 0.05            # from a fix's validity to its report
   speed_std_mps: 0.05        # east and north Doppler velocity error, white
+  tunnel_start_m: 0.0        # a tunnel from here along the road: each epoch no fix, no velocity ...
+  tunnel_length_m: 0.0       # ... for this long [m]; 0: none (a scenario sets both, e.g. gnss: {tunnel_start_m: 3000, tunnel_length_m: 2000})

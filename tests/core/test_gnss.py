@@ -338,6 +338,26 @@ def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
     assert np.sqrt(np.mean(error_aided**2)) < 0.5 * np.sqrt(np.mean(error_alone**2))
 
 
+def test_through_a_tunnel_s_is_dead_reckoned_and_the_fixes_after_it_restore_it(setup) -> None:
+    """long-drive-gnss with RTK and a 2 km tunnel from 3000 m (passive, as above): with no
+    fix in it S drifts as dead reckoning does (0.05 %: 1.0 m at the exit), and within a
+    second of the exit the fixes have it back within their 2 cm."""
+    data = yaml.safe_load(scenario_file("long-drive-gnss").read_text(encoding="utf-8"))
+    data["gnss"] = {"horizontal_std_m": 0.02, "tunnel_start_m": 3000.0,
+                    "tunnel_length_m": 2000.0}
+    trace = run(setup, parse_scenario(data, "tunnel"), "passive").trace
+    error = trace["position_est_m"] - trace["position_m"]
+    entry = int(np.argmax(trace["position_m"] >= 3000.0))
+    exit_ = int(np.argmax(trace["position_m"] >= 5000.0))
+    assert abs(error[entry]) < 4 * 0.02
+    assert -2.0 < error[exit_] < -0.5  # as without a receiver: 0.05 % short
+    t = trace["time_s"]
+    after = (t > t[exit_] + 1.0) & (t < t[exit_ + 1] + 10.0)
+    assert np.max(np.abs(error[after])) < 4 * 0.02
+    speed_error = trace["speed_est_mps"] - trace["speed_mps"]
+    assert np.max(np.abs(speed_error[entry:exit_])) < 0.05  # the wheels, trusted again
+
+
 def _locked_wheels(estimator: SpeedEstimator, gnss_until_s: float) -> np.ndarray:
     """A car braking at 1 m/s^2 from 14 m/s whose wheels lock at 0.5 s (they read 0 until
     2.0 s, then the car's speed again), with exact GNSS speeds at 10 Hz stamped up to

@@ -53,6 +53,8 @@ class GnssReceiver:
     deviation ``horizontal_std_m`` (white when ``error_correlation_s`` is 0); a fix valid
     at t is reported at t + ``latency_s`` with that variance as its covariance, with the
     velocity over ground (Doppler: white errors of ``speed_std_mps``) of the same epoch.
+    In a tunnel (``tunnel_length_m`` from ``tunnel_start_m`` along the road) it reports
+    each epoch as no fix, with no velocity (NaN), as a receiver without satellites does.
     """
 
     rate_hz: float = bounded(0.1, 100.0, "fixes per second [Hz]")
@@ -61,6 +63,9 @@ class GnssReceiver:
     latency_s: float = bounded(0.0, 1.0, "from a fix's validity to its report [s]")
     speed_std_mps: float = bounded(0.0, 10.0, "std of the east and the north velocity, "
                                    "white [m/s]")
+    tunnel_start_m: float = bounded(-1e6, 1e6, "where a tunnel begins along the road [m]",
+                                    default=0.0)
+    tunnel_length_m: float = bounded(0.0, 1e6, "its length [m] (0: no tunnel)", default=0.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,6 +169,10 @@ class Sensors:
             self._gnss_error = (a * self._gnss_error + math.sqrt(1.0 - a * a)
                                 * g.horizontal_std_m * self._gnss_rng.standard_normal(2))
         self._last_fix_s = now
+        if 0.0 <= plant.position_m - g.tunnel_start_m < g.tunnel_length_m:
+            nan = math.nan
+            return GnssReport(GnssReading(now, nan, nan, nan, nan, has_fix=False),
+                              GnssVelocityReading(now, nan, nan, nan, nan))
         # the car's point on the road's line, plus the error in the local plane
         error_east, error_north = self._gnss_error.tolist()
         car_east, car_north = self.road.point(plant.position_m)
