@@ -30,6 +30,7 @@ def test_report_gives_the_run_metrics_and_trace_exactly(recorded_run, venv_bin: 
     assert metrics["runner"] == "bag" and metrics["steps"] == recorded_run.steps == 440
     assert (tmp_path / "trace.csv").read_bytes() == (recorded_run.out / "trace.csv").read_bytes()
     assert (tmp_path / "fig3.png").stat().st_size > 10_000
+    assert (tmp_path / "estimation.png").stat().st_size > 10_000
     assert "(complete)" in (tmp_path / "report.md").read_text()
     assert report_s < 30.0
 

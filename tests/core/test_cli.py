@@ -38,6 +38,7 @@ def test_sim_writes_metrics_trace_and_plot(tmp_path) -> None:
                    "wheel_speed_fr_mps", "slip_fr", "sigma_ref_fr", "mu_fl", "mu_fr", "position_m"):
         assert column in header
     assert (tmp_path / "fig3.png").stat().st_size > 10_000
+    assert (tmp_path / "estimation.png").stat().st_size > 10_000
 
 
 def test_malformed_scenario_exits_2_naming_the_field(tmp_path) -> None:

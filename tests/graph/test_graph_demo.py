@@ -16,8 +16,8 @@ def test_demo_runs_the_graph_and_writes_results_and_report(venv_bin: Path, tmp_p
                               "--configurations", "passive", "--quiet"],
                              capture_output=True, text=True, timeout=300)
     assert process.returncode == 0, process.stderr
-    for name in ("metrics.json", "trace.csv", "fig3.png", "run.json", "params.yaml",
-                 "diagnostics.json", "logs/plant_simulator.log"):
+    for name in ("metrics.json", "trace.csv", "fig3.png", "estimation.png", "run.json",
+                 "params.yaml", "diagnostics.json", "logs/plant_simulator.log"):
         assert (out / "passive" / name).is_file(), name
     metrics = json.loads((out / "passive" / "metrics.json").read_text(encoding="utf-8"))
     assert metrics["runner"] == "ros2 graph" and metrics["timing_mode"] == "lockstep"

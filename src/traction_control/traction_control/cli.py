@@ -58,7 +58,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
                 "solve_ms_max", "solver_failures")
         for key in keys:
             print(f"{key:28s} {metrics[key]}")
-        print(f"wrote {args.out}/metrics.json, trace.csv, fig3.png")
+        print(f"wrote {args.out}/metrics.json, trace.csv, fig3.png, estimation.png")
     return 0
 
 
@@ -102,7 +102,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                    cpu_wakeup_latency_us=args.cpu_wakeup_latency_us,
                    sched_fifo_priority=args.sched_fifo_priority, timeline=args.timeline)
     print(f"wrote {args.out}/report.md, fig3_compare.png and per configuration metrics.json, "
-          "trace.csv, fig3.png")
+          "trace.csv, fig3.png, estimation.png")
     return 0
 
 
@@ -184,9 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the step-mu experiment through the ROS 2 node graph",
                        description="Start every node as its own process and run the step-mu "
                        "experiment through the graph for each configuration; write per "
-                       "configuration metrics.json, trace.csv and fig3.png, a comparison plot "
-                       "and report.md. --inprocess: the in-process demo instead (passive, nmpc, "
-                       "preview, preview-nocomp with both presets).")
+                       "configuration metrics.json, trace.csv, fig3.png and estimation.png, a "
+                       "comparison plot and report.md. --inprocess: the in-process demo "
+                       "instead (passive, nmpc, preview, preview-nocomp with both presets).")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                    help="lockstep (deterministic, default) or realtime (wall-clock rates)")

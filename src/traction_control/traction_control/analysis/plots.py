@@ -78,6 +78,25 @@ def plot_runs(traces: Mapping[str, Trace], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def plot_estimation(trace: Trace, path: Path, title: str) -> None:
+    """The estimator's errors over the run: V and S as estimated less the plant's [m/s, m]
+    (dead reckoning's drift, or what GNSS fixes leave of it)."""
+    fig, axes = plt.subplots(2, 1, figsize=(8.0, 5.5), sharex=True)
+    t = trace["time_s"]
+    axes[0].plot(t, trace["speed_est_mps"] - trace["speed_mps"], linewidth=1.0)
+    axes[1].plot(t, trace["position_est_m"] - trace["position_m"], linewidth=1.0)
+    axes[0].set_ylabel("V estimated - true [m/s]")
+    axes[1].set_ylabel("S estimated - true [m]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.axhline(0.0, color="k", linewidth=0.5)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot_family(traces: Sequence[tuple[str, Trace]], path: Path, title: str,
                 linestyles: Sequence[str] | None = None) -> None:
     """Fig. 5/6 style: T_mod, T_m and sigma_FR for a family of cases (one label each)."""

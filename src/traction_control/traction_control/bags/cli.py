@@ -140,7 +140,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
             print(f"bag cut short: {metrics['bag_recovery']}")
         for key in REPORT_KEYS:
             print(f"{key:28s} {metrics[key]}")
-        print(f"wrote {args.out}/metrics.json, trace.csv, fig3.png, report.md")
+        print(f"wrote {args.out}/metrics.json, trace.csv, fig3.png, estimation.png, report.md")
     return 0
 
 
@@ -227,9 +227,9 @@ def add_parsers(sub: Any) -> None:
 
     p = sub.add_parser("report", help="metrics and plots of a run from its bag alone",
                        description="Compute what `traction sim` writes (metrics.json, "
-                       "trace.csv, fig3.png) from a recorded bag alone, plus report.md with "
-                       "what the bag held; a bag cut short is read up to its last complete "
-                       "chunk, and the report says so.")
+                       "trace.csv, fig3.png, estimation.png) from a recorded bag alone, plus "
+                       "report.md with what the bag held; a bag cut short is read up to its "
+                       "last complete chunk, and the report says so.")
     p.add_argument("bag", help="bag directory (or .mcap file)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--scenario", default=None, help="label, if the bag does not name it")

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from traction_control.analysis.metrics import compute_metrics, json_ready
-from traction_control.analysis.plots import plot_runs
+from traction_control.analysis.plots import plot_estimation, plot_runs
 from traction_control.analysis.trace import Trace
 from traction_control.control.nmpc import TractionController
 from traction_control.control.settings import ControllerSettings, load_controller_settings
@@ -48,7 +48,8 @@ def run(setup: Setup, scenario: Scenario, configuration: str, *,
 
 def write_run(result: RunResult, out_dir: Path, *, extra: dict[str, Any] | None = None,
               title: str | None = None) -> dict[str, Any]:
-    """Write ``metrics.json``, ``trace.csv`` and ``fig3.png`` for one run into ``out_dir``."""
+    """Write ``metrics.json``, ``trace.csv``, ``fig3.png`` and ``estimation.png`` for one run
+    into ``out_dir``."""
     return write_results(result.trace, result.solver_failures, out_dir,
                          scenario=result.scenario.name, configuration=result.configuration,
                          extra=extra, title=title)
@@ -64,5 +65,7 @@ def write_results(trace: Trace, solver_failures: int, out_dir: Path, *, scenario
     with open(out_dir / "metrics.json", "w", encoding="utf-8") as stream:
         json.dump(json_ready(metrics), stream, indent=2)
     trace.write_csv(out_dir / "trace.csv")
-    plot_runs({configuration: trace}, out_dir / "fig3.png", title or f"{scenario}: {configuration}")
+    title = title or f"{scenario}: {configuration}"
+    plot_runs({configuration: trace}, out_dir / "fig3.png", title)
+    plot_estimation(trace, out_dir / "estimation.png", f"{title}: the estimator's errors")
     return metrics
