@@ -19,3 +19,7 @@ gnss:                            # GNSS aiding of S (traction_control.estimation
   wheel_gate_mps: 0.3            # rear wheels this far from a GNSS speed (or, between GNSS speeds, from the predicted V) are left out until one agrees (ABS slip: 0.7-2 m/s at 50 km/h; free rolling: < 0.05)
   wheel_agreements_to_trust: 3   # ... and taken back once 3 in a row (0.3 s) agree: the ABS lets a wheel spin up between its dumps
   speed_timeout_s: 0.5            # no GNSS speed for 0.5 s (5 missed at 10 Hz): the receiver is gone, and the wheels are trusted again
+  wheel_scale_initial_std: 0.001   # the rear wheels read V (1 + kappa): kappa within 0.1 % before GNSS speeds calibrate it (the plant: -0.05 %; a real tyre may be 0.5 % off, which the speeds teach within seconds; 0.5 % here let the first few epochs teach their noise: brake-on-ice V 0.05 m/s low)
+  wheel_scale_walk_per_sqrt_s: 0.00001  # kappa wanders slowly (tyre temperature, load): 0.06 % in an hour
+  wheel_scale_min_speed_mps: 5.0   # slower GNSS speeds do not calibrate it (their noise is a large share of them)
+  wheel_scale_max_accel_mps2: 1.0  # nor do those while the car accelerates or brakes harder (the rear wheels brake too)

@@ -17,6 +17,7 @@ from traction_control.estimation.gnss import GnssFix, PositionAiding, match_to_r
 from traction_control.estimation.gnss_speed import GnssSpeed, GnssVelocityReading, speed_along_road
 from traction_control.estimation.road_frame import RoadFrame, load_road_frame
 from traction_control.estimation.speed import SensorSample, SpeedEstimator
+from traction_control.estimation.wheel_scale import WheelScale
 from traction_control.friction.map import FrictionMap
 from traction_control.model.plant import Plant
 from traction_control.paths import scenario_file
@@ -340,22 +341,49 @@ def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
 
 def test_through_a_tunnel_s_is_dead_reckoned_and_the_fixes_after_it_restore_it(setup) -> None:
     """long-drive-gnss with RTK and a 2 km tunnel from 3000 m (passive, as above): with no
-    fix in it S drifts as dead reckoning does (0.05 %: 1.0 m at the exit), and within a
-    second of the exit the fixes have it back within their 2 cm."""
+    fix in it S is dead reckoning. With the wheels' scale calibrated by the GNSS speeds of
+    the first 3 km it is 0.05 m off at the exit; left uncalibrated (their rolling slip of
+    -0.05 %), 1.0 m short. Within a second of the exit the fixes have it back within
+    their 2 cm."""
     data = yaml.safe_load(scenario_file("long-drive-gnss").read_text(encoding="utf-8"))
     data["gnss"] = {"horizontal_std_m": 0.02, "tunnel_start_m": 3000.0,
                     "tunnel_length_m": 2000.0}
-    trace = run(setup, parse_scenario(data, "tunnel"), "passive").trace
-    error = trace["position_est_m"] - trace["position_m"]
-    entry = int(np.argmax(trace["position_m"] >= 3000.0))
-    exit_ = int(np.argmax(trace["position_m"] >= 5000.0))
-    assert abs(error[entry]) < 4 * 0.02
-    assert -2.0 < error[exit_] < -0.5  # as without a receiver: 0.05 % short
-    t = trace["time_s"]
-    after = (t > t[exit_] + 1.0) & (t < t[exit_ + 1] + 10.0)
-    assert np.max(np.abs(error[after])) < 4 * 0.02
-    speed_error = trace["speed_est_mps"] - trace["speed_mps"]
-    assert np.max(np.abs(speed_error[entry:exit_])) < 0.05  # the wheels, trusted again
+    data["duration_s"] = 160.0  # out of the tunnel at 144 s
+    uncalibrated = dataclasses.replace(setup, estimator=dataclasses.replace(
+        setup.estimator, gnss=dataclasses.replace(setup.estimator.gnss,
+                                                  wheel_scale_initial_std=0.0,
+                                                  wheel_scale_walk_per_sqrt_s=0.0)))
+    at_exit = []
+    for changed in (setup, uncalibrated):
+        trace = run(changed, parse_scenario(data, "tunnel"), "passive").trace
+        error = trace["position_est_m"] - trace["position_m"]
+        entry = int(np.argmax(trace["position_m"] >= 3000.0))
+        exit_ = int(np.argmax(trace["position_m"] >= 5000.0))
+        assert abs(error[entry]) < 4 * 0.02
+        at_exit.append(error[exit_])
+        t = trace["time_s"]
+        after = (t > t[exit_] + 1.0) & (t < t[exit_] + 10.0)
+        assert np.max(np.abs(error[after])) < 4 * 0.02
+        speed_error = trace["speed_est_mps"] - trace["speed_mps"]
+        assert np.max(np.abs(speed_error[entry:exit_])) < 0.05  # the wheels, trusted again
+    assert abs(at_exit[0]) < 0.15 and -2.0 < at_exit[1] < -0.5
+
+
+def test_the_wheels_scale_is_learnt_from_agreeing_gnss_speeds_in_steady_driving(setup) -> None:
+    """Wheels reading 0.3 % slow at 25 m/s, GNSS speeds with 0.05 m/s noise at 10 Hz: in
+    60 s the scale is within 0.02 % of it; speeds while braking, or under 5 m/s, teach
+    nothing."""
+    scale = WheelScale(setup.estimator.gnss)
+    rng = np.random.default_rng(2)
+    for k in range(600):
+        gnss = 25.0 + rng.normal(0.0, 0.05)
+        scale.update(0.1 * k, scale.correct(25.0 * 0.997), gnss, 0.05**2 + 0.01**2, 0.2)
+    assert scale.value == pytest.approx(-0.003, abs=0.0002) and scale.updates == 600
+    learnt = scale.value
+    scale.update(60.1, scale.correct(20.0), 25.0, 0.0025, -3.0)  # braking: wheels slip
+    scale.update(60.2, scale.correct(2.0), 3.0, 0.0025, 0.0)     # too slow
+    assert scale.value == learnt and scale.updates == 600
+    assert SpeedEstimator(setup.vehicle, setup.estimator, 10.0).wheel_scale.value == 0.0
 
 
 def _locked_wheels(estimator: SpeedEstimator, gnss_until_s: float) -> np.ndarray:

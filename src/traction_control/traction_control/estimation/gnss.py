@@ -138,6 +138,14 @@ class GnssAidingSettings:
                                              "with left-out wheels to take them back")
     speed_timeout_s: float = bounded(0.0, 60.0, "with no GNSS speed for this long the wheels "
                                      "are trusted again [s]")
+    wheel_scale_initial_std: float = bounded(0.0, 0.1, "std of the rear wheels' speed scale "
+                                             "before the first GNSS speed [-]")
+    wheel_scale_walk_per_sqrt_s: float = bounded(0.0, 0.01, "random walk of that scale "
+                                                 "[1/sqrt(s)]")
+    wheel_scale_min_speed_mps: float = bounded(0.1, 100.0, "slower GNSS speeds do not "
+                                               "calibrate it [m/s]")
+    wheel_scale_max_accel_mps2: float = bounded(0.0, 100.0, "nor do those with the car "
+                                                "accelerating or braking harder [m/s^2]")
 
 
 class PositionAiding:

@@ -30,6 +30,7 @@ from traction_control.estimation.gnss_speed import GnssSpeed, speed_problem
 from traction_control.estimation.recent import DueQueue, Recent
 from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.state import VehicleState
+from traction_control.estimation.wheel_scale import WheelScale
 from traction_control.params import VehicleParams, bounded, from_mapping, load_yaml, register
 from traction_control.paths import config_file
 
@@ -110,6 +111,7 @@ class SpeedEstimator:
         self._last_good: tuple[float, float, float, float] | None = None
         self._last_speed_s: float | None = None  # stamp of the last GNSS speed applied
         self._last_wheels_mps = math.nan  # the wheels' speed at the last sample [m/s]
+        self.wheel_scale = WheelScale(settings.gnss)
         self.speeds_applied = 0
         self.wheels_left_out = 0    # times the wheels were found wrong
         self.speeds_refused = 0
@@ -153,9 +155,10 @@ class SpeedEstimator:
         self._p_vb = p_vb - gain_v * p_vb
         self._p_bb -= gain_b * p_vb
 
-    def _gnss_speeds(self, time_s: float) -> None:
-        """Judge the wheels with every GNSS speed due now and fuse it (module
-        :mod:`~traction_control.estimation.gnss_speed`)."""
+    def _gnss_speeds(self, time_s: float, accel_mps2: float) -> None:
+        """Judge the wheels with every GNSS speed due now, fuse it (module
+        :mod:`~traction_control.estimation.gnss_speed`), and calibrate the wheels' scale
+        with those that agree (``accel_mps2``: the car's acceleration now)."""
         g, wheel_var = self.settings.gnss, self.settings.speed_meas_std_mps**2
         for m in self._speeds.due(time_s):
             then = self._recent.at(m.time_s)
@@ -178,6 +181,9 @@ class SpeedEstimator:
                 self._fuse_speed(m.speed_mps - speed_then, r)
             if agree:
                 self._last_good = (m.time_s, speed_then, integral_then, bias_then)
+                if self.wheels_trusted:
+                    self.wheel_scale.update(m.time_s, wheels_then, m.speed_mps, r + wheel_var,
+                                            accel_mps2)
             self._agreed_in_row = self._agreed_in_row + 1 if agree else 0
             self.wheels_trusted = self._agreed_in_row >= (1 if self.wheels_trusted
                                                           else g.wheel_agreements_to_trust)
@@ -242,8 +248,8 @@ class SpeedEstimator:
             self._p_vb = p_vb
             self._p_bb += s.bias_walk_std_mps2_sqrt_s**2 * dt
             self._accel_integral += dt * accel_meas
-        self._gnss_speeds(sample.time_s)
-        z = self.radius * 0.5 * (omega_rl + omega_rr)
+        self._gnss_speeds(sample.time_s, accel_meas - self.bias_mps2)
+        z = self.wheel_scale.correct(self.radius * 0.5 * (omega_rl + omega_rr))
         # V and the bias as predicted, before this sample's wheels act on them
         self._recent.add(sample.time_s, self.speed_mps, z, self._accel_integral, self.bias_mps2)
         self._judge_wheels(sample.time_s, z, speed_before)
