@@ -4,6 +4,7 @@ that come late, wander, or are wrong."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -21,7 +22,7 @@ from traction_control.estimation.wheel_scale import WheelScale
 from traction_control.friction.map import FrictionMap
 from traction_control.model.plant import Plant
 from traction_control.paths import scenario_file
-from traction_control.sim.experiment import run
+from traction_control.sim.experiment import run, write_run
 from traction_control.sim.scenario import load_scenario, parse_scenario
 from traction_control.sim.sensors import GnssReport, Sensors
 
@@ -339,7 +340,8 @@ def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
     assert np.sqrt(np.mean(error_aided**2)) < 0.5 * np.sqrt(np.mean(error_alone**2))
 
 
-def test_through_a_tunnel_s_is_dead_reckoned_and_the_fixes_after_it_restore_it(setup) -> None:
+def test_through_a_tunnel_s_is_dead_reckoned_and_the_fixes_after_it_restore_it(
+        setup, tmp_path) -> None:
     """long-drive-gnss with RTK and a 2 km tunnel from 3000 m (passive, as above): with no
     fix in it S is dead reckoning. With the wheels' scale calibrated by the GNSS speeds of
     the first 3 km it is 0.05 m off at the exit; left uncalibrated (their rolling slip of
@@ -355,7 +357,8 @@ def test_through_a_tunnel_s_is_dead_reckoned_and_the_fixes_after_it_restore_it(s
                                                   wheel_scale_walk_per_sqrt_s=0.0)))
     at_exit = []
     for changed in (setup, uncalibrated):
-        trace = run(changed, parse_scenario(data, "tunnel"), "passive").trace
+        result = run(changed, parse_scenario(data, "tunnel"), "passive")
+        trace = result.trace
         error = trace["position_est_m"] - trace["position_m"]
         entry = int(np.argmax(trace["position_m"] >= 3000.0))
         exit_ = int(np.argmax(trace["position_m"] >= 5000.0))
@@ -367,6 +370,16 @@ def test_through_a_tunnel_s_is_dead_reckoned_and_the_fixes_after_it_restore_it(s
         speed_error = trace["speed_est_mps"] - trace["speed_mps"]
         assert np.max(np.abs(speed_error[entry:exit_])) < 0.05  # the wheels, trusted again
     assert abs(at_exit[0]) < 0.15 and -2.0 < at_exit[1] < -0.5
+    # every epoch in the tunnel was refused as no fix, its velocity as non-finite; the
+    # metrics of the last run say so
+    assert result.gnss is not None
+    in_tunnel = result.gnss["gnss_refused no fix"]
+    assert 530 <= in_tunnel <= 550 and result.gnss["gnss_speeds_refused"] == in_tunnel
+    assert result.gnss["gnss_restarts"] == 0 and result.gnss["wheels_trusted"] is True
+    metrics = write_run(result, tmp_path)
+    assert metrics["gnss"]["gnss_refused no fix"] == in_tunnel
+    assert json.loads((tmp_path / "metrics.json").read_text(encoding="utf-8"))["gnss"] == \
+        pytest.approx(result.gnss)
 
 
 def test_the_wheels_scale_is_learnt_from_agreeing_gnss_speeds_in_steady_driving(setup) -> None:

@@ -121,6 +121,21 @@ class SpeedEstimator:
         """S [m]: the dead reckoning plus its error as the GNSS fixes estimate it."""
         return self.dead_reckoned_m + self.aiding.offset_m
 
+    def gnss_counters(self) -> dict[str, float | int | bool]:
+        """What the GNSS aiding did so far (the estimator node's /diagnostics, a run's
+        metrics): fixes and speeds applied and refused (by reason), restarts, the position
+        correction [m], the wheels' judge and their speed scale."""
+        aiding = self.aiding
+        counters: dict[str, float | int | bool] = {
+            "gnss_fixes_applied": aiding.applied, "gnss_restarts": aiding.resets,
+            "gnss_position_correction_m": aiding.offset_m,
+            "gnss_speeds_applied": self.speeds_applied,
+            "gnss_speeds_refused": self.speeds_refused,
+            "wheels_left_out": self.wheels_left_out, "wheels_trusted": self.wheels_trusted,
+            "wheel_scale": self.wheel_scale.value}
+        counters.update({f"gnss_refused {kind}": n for kind, n in aiding.refused.items()})
+        return counters
+
     def add_reading(self, reading: GnssReading, road: RoadFrame) -> str | None:
         """Match a receiver's fix to the stretch of ``road`` near the estimate of S (the
         settings' ``match_window_m`` plus ``gate_sigma`` of its std either side) and queue

@@ -70,17 +70,11 @@ class StateEstimator(Node):
 
     def report(self) -> dict[str, str]:
         """Counters for /diagnostics."""
-        aiding = self.estimator.aiding
         values = {"dropped_incomplete_samples": str(self.matcher.dropped),
-                  "refused_samples": str(self.estimator.rejected),
-                  "gnss_fixes_applied": str(aiding.applied),
-                  "gnss_restarts": str(aiding.resets),
-                  "gnss_position_correction_m": f"{aiding.offset_m:.3f}",
-                  "gnss_speeds_applied": str(self.estimator.speeds_applied),
-                  "gnss_speeds_refused": str(self.estimator.speeds_refused),
-                  "wheels_left_out": str(self.estimator.wheels_left_out),
-                  "wheels_trusted": str(self.estimator.wheels_trusted).lower()}
-        values.update({f"gnss_refused {kind}": str(n) for kind, n in aiding.refused.items()})
+                  "refused_samples": str(self.estimator.rejected)}
+        for key, value in self.estimator.gnss_counters().items():
+            values[key] = (str(value).lower() if isinstance(value, bool)
+                           else f"{value:.6g}" if isinstance(value, float) else str(value))
         return values
 
     def on_fix(self, msg: NavSatFix) -> None:

@@ -48,8 +48,11 @@ def run(setup: Setup, scenario: Scenario, configuration: str, *,
 
 def write_run(result: RunResult, out_dir: Path, *, extra: dict[str, Any] | None = None,
               title: str | None = None) -> dict[str, Any]:
-    """Write ``metrics.json``, ``trace.csv``, ``fig3.png`` and ``estimation.png`` for one run
-    into ``out_dir``."""
+    """Write ``metrics.json`` (with the GNSS counters under ``gnss`` for a run with a
+    receiver), ``trace.csv``, ``fig3.png`` and ``estimation.png`` for one run into
+    ``out_dir``."""
+    if result.gnss is not None:
+        extra = {**(extra or {}), "gnss": result.gnss}
     return write_results(result.trace, result.solver_failures, out_dir,
                          scenario=result.scenario.name, configuration=result.configuration,
                          extra=extra, title=title)

@@ -34,12 +34,14 @@ PLANT_STEP_S = 5e-4
 
 @dataclasses.dataclass
 class RunResult:
-    """A finished run: the trace and the controller's counters."""
+    """A finished run: the trace, the controller's counters and, with a GNSS receiver, the
+    estimator's (:meth:`~traction_control.estimation.speed.SpeedEstimator.gnss_counters`)."""
 
     trace: Trace
     solver_failures: int
     configuration: str
     scenario: Scenario
+    gnss: dict[str, float | int | bool] | None = None
 
 
 def trace_values(plant: Plant, out: StackOutput, reference: ReferenceSlipMap) -> tuple[float, ...]:
@@ -118,6 +120,7 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         if progress is not None:
             progress((k + 1) / steps)
     return RunResult(trace=trace, solver_failures=stack.controller.failures,
-                     configuration=configuration, scenario=scenario)
+                     configuration=configuration, scenario=scenario,
+                     gnss=stack.estimator.gnss_counters() if receiver_road is not None else None)
 
 
