@@ -26,7 +26,8 @@ import numpy as np
 
 from traction_control.estimation.gnss import (GnssAidingSettings, GnssFix, GnssReading,
                                               PositionAiding, match_to_road)
-from traction_control.estimation.gnss_speed import GnssSpeed, speed_problem
+from traction_control.estimation.gnss_speed import (GnssSpeed, GnssVelocityReading,
+                                                    speed_along_road, speed_problem)
 from traction_control.estimation.recent import DueQueue, Recent
 from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.state import VehicleState
@@ -144,6 +145,12 @@ class SpeedEstimator:
         within = g.match_window_m + g.gate_sigma * math.sqrt(self.aiding.variance_m2)
         return self.add_fix(match_to_road(reading, road, self.position_m, within))
 
+    def add_velocity(self, reading: GnssVelocityReading, road: RoadFrame) -> str | None:
+        """A receiver's velocity as the speed along ``road`` where S is estimated
+        (:func:`~traction_control.estimation.gnss_speed.speed_along_road`), queued as
+        :meth:`add_speed` does."""
+        return self.add_speed(speed_along_road(reading, road, self.position_m))
+
     def add_fix(self, fix: GnssFix) -> str | None:
         """Queue a GNSS fix; it acts with the first sample at or after its stamp plus the
         settings' ``apply_delay_s``. Returns why it is refused, or None."""
@@ -229,12 +236,15 @@ class SpeedEstimator:
         if time_s - self._last_speed_s > g.speed_timeout_s:
             self.wheels_trusted, self._agreed_in_row = True, 0
             return
+        jump = abs(wheels_mps - self.speed_mps)
+        if not self.wheels_trusted or jump <= g.wheel_gate_mps:  # the common case: no sqrt
+            return
         gate = max(g.wheel_gate_mps, g.gate_sigma * math.sqrt(
             self._p_vv + self.settings.speed_meas_std_mps**2))
         # which of the two moved: a knock on the accelerometer moves the prediction, a lock
         # or a spin the wheels
         wheels_moved = abs(wheels_mps - self._last_wheels_mps) > abs(self.speed_mps - speed_before)
-        if self.wheels_trusted and abs(wheels_mps - self.speed_mps) > gate and wheels_moved:
+        if jump > gate and wheels_moved:
             self.wheels_trusted, self._agreed_in_row = False, 0
             if self._last_good is not None:
                 self._restart(time_s, self._last_good)

@@ -16,7 +16,6 @@ from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import Imu, NavSatFix
 from traction_msgs.msg import PowertrainState, VehicleState, WheelSpeeds
 
-from traction_control.estimation.gnss_speed import speed_along_road
 from traction_control.estimation.speed import SpeedEstimator
 from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
@@ -33,8 +32,9 @@ class StateEstimator(Node):
     Subscribes /vehicle/wheel_speeds, /vehicle/imu, /powertrain/state (sensor QoS), joined by
     stamp; publishes /vehicle/state. A sample with a non-finite value or a stamp that does not
     advance is refused by the filter, counted and not published. Fixes on /vehicle/gnss/fix
-    (sensor_msgs/NavSatFix, optional) are matched to the road of config/road.yaml and correct
-    S; a refused fix (no fix, non-finite, off the road, an outlier) is counted by reason.
+    (sensor_msgs/NavSatFix, optional) are matched to the road (the road_file parameter's, the
+    scenario's geometry, or config/road.yaml) near the estimate of S and correct it; a
+    refused fix (no fix, non-finite, off the road, an outlier) is counted by reason.
     Velocities on /vehicle/gnss/velocity (geometry_msgs/TwistWithCovarianceStamped, x east,
     y north) judge the wheels and measure V.
     """
@@ -88,8 +88,7 @@ class StateEstimator(Node):
     def on_velocity(self, msg: TwistWithCovarianceStamped) -> None:
         """A GNSS velocity: its speed along the road, queued as a fix is."""
         self.diag.tick(topics.GNSS_VELOCITY)
-        reason = self.estimator.add_speed(speed_along_road(convert.gnss_velocity(msg),
-                                                           self.road, self.estimator.position_m))
+        reason = self.estimator.add_velocity(convert.gnss_velocity(msg), self.road)
         if reason is not None:
             self.diag.reject(topics.GNSS_VELOCITY, reason)
 

@@ -19,7 +19,6 @@ from traction_control.control.command import MODES
 from traction_control.control.nmpc import TractionController
 from traction_control.control.reference_slip import ReferenceSlipMap
 from traction_control.control.settings import ControllerSettings
-from traction_control.estimation.gnss_speed import speed_along_road
 from traction_control.estimation.road_frame import RoadFrame
 from traction_control.estimation.speed import EstimatorSettings
 from traction_control.friction.arbiter import FrictionArbiter
@@ -107,8 +106,7 @@ def run_closed_loop(base_vehicle: VehicleParams, settings: ControllerSettings, s
         for report in sensors.gnss_reports(plant):
             assert receiver_road is not None  # reports come only from a receiver
             stack.estimator.add_reading(report.position, receiver_road)
-            stack.estimator.add_speed(speed_along_road(report.velocity, receiver_road,
-                                                       stack.estimator.position_m))
+            stack.estimator.add_velocity(report.velocity, receiver_road)
         motor_speed = pt.gear_ratio * 0.5 * (plant.omega[0] + plant.omega[1])
         torque_driver = scenario.driver.torque_request(plant.time_s, motor_speed, pt)
         out = stack.step(sample, torque_driver)
