@@ -7,7 +7,7 @@ slip_ratio_floor_mps: 0.1        # floor of omega R in the reported slip ratio (
 gnss:                            # GNSS aiding of S (traction_control.estimation.gnss); used when fixes come
   apply_delay_s: 0.1             # a fix acts 0.1 s after its stamp: above the receiver's latency (sensors.yaml: 0.05 s), so in lockstep it has arrived
   default_std_m: 1.5             # along-road std of a fix that carries no covariance (a standard automotive receiver)
-  drift_var_m2_per_m: 0.002      # dead-reckoning error as a random walk: 1.4 m std after 1 km, above the 0.056 % (1.08 m in 1938 m) of endurance-60s (README)
+  drift_var_m2_per_m: 0.0001     # dead reckoning's error beyond the wheels' scale (whose own variance the filter takes from the scale), a random walk: 0.32 m std after 1 km (chosen: on a flat track the plant has nothing more, and 1e-5 was better still there; a 5 % grade makes the wheels roll 0.125 % farther than S, 0.25 m on 200 m, which this allows for)
   initial_std_m: 0.0             # the scenarios start at S = 0 exactly; a car whose start is unknown sets metres here
   error_correlation_s: 20.0      # the receiver's error wanders over this long (as sensors.yaml's model; for a real one, from a log at rest); 0: white
   gate_sigma: 5.0                # innovations beyond 5 std are outliers (multipath)

@@ -260,7 +260,7 @@ def test_fixes_bound_a_long_drives_drift() -> None:
         error, misses = rng.standard_normal() * 1.5, []
         for k in range(1, 3334):
             t = k * dt
-            aiding.step(t, 0.999 * 30.0 * t, 0.999 * 30.0 * dt)
+            aiding.step(t, 0.999 * 30.0 * t, 0.999 * 30.0 * dt, 0.001**2)
             misses.append(0.999 * 30.0 * t + aiding.offset_m - 30.0 * t)
             error = a * error + math.sqrt(1 - a * a) * 1.5 * rng.standard_normal()
             assert aiding.offer(GnssFix(t, 30.0 * t + error, 0.0, 1.5**2)) is None
@@ -311,16 +311,37 @@ def _endurance(seed: int, gnss: dict | None) -> dict:
     return data
 
 
-def test_an_rtk_receiver_keeps_s_within_its_own_error_over_endurance_60s(setup) -> None:
-    """Dead reckoning ends about 1.08 m short after 1938 m; with a receiver of 2 cm errors
-    (wandering over 20 s) the estimate stays within 4 of those standard deviations, its rms
-    within 1.5."""
+def test_over_endurance_60s_a_receiver_beats_dead_reckoning_and_rtk_keeps_its_own_error(
+        setup) -> None:
+    """Dead reckoning ends about 1.08 m short after 1938 m (rms 0.61 m). The scenario's
+    receiver (1.5 m errors wandering over 20 s) calibrates the wheels' scale with its speeds,
+    and the position filter then trusts the dead reckoning as far as that scale allows: the
+    error's rms is under half of dead reckoning's (this seed: 0.91 m, worse than dead
+    reckoning, while the filter took the drift as a random walk of 0.002 m^2/m). With 2 cm
+    errors the estimate stays within 4 of those standard deviations, its rms within 1.5."""
     traces = [run(setup, parse_scenario(_endurance(5, gnss), "endurance-60s"), "preview").trace
-              for gnss in (None, {"horizontal_std_m": 0.02})]
+              for gnss in (None, {}, {"horizontal_std_m": 0.02})]
     errors = [t["position_est_m"] - t["position_m"] for t in traces]
+    rms = [float(np.sqrt(np.mean(e**2))) for e in errors]
     assert -1.2 < errors[0][-1] < -0.9
-    assert np.max(np.abs(errors[1])) < 4 * 0.02
-    assert np.sqrt(np.mean(errors[1] ** 2)) < 1.5 * 0.02
+    assert rms[1] < 0.5 * rms[0]
+    assert np.max(np.abs(errors[2])) < 4 * 0.02
+    assert rms[2] < 1.5 * 0.02
+
+
+def test_the_dead_reckonings_variance_grows_with_the_square_of_the_distance_for_the_scale():
+    """Without fixes, d's variance after D metres is P_ee D^2 for the wheels' scale (the same
+    residual every metre) plus q D for the random walk, exactly."""
+    aiding = PositionAiding(_settings(drift_var_m2_per_m=1e-4, initial_std_m=0.5))
+    for k in range(1, 1001):
+        aiding.step(0.01 * k, 2.0 * k, 2.0, 3e-4**2)
+    assert aiding.variance_m2 == pytest.approx(0.25 + 3e-4**2 * 2000.0**2 + 1e-4 * 2000.0,
+                                               rel=1e-12)
+    # a fix at the end takes d's share of the innovation by d's variance against its own
+    assert aiding.offer(GnssFix(10.0, 2001.0, 0.0, 1.0)) is None
+    aiding.step(10.001, 2000.0, 0.0, 3e-4**2)
+    p_dd = 0.25 + 0.36 + 0.2
+    assert aiding.offset_m == pytest.approx(p_dd / (p_dd + 1.0), rel=1e-7)
 
 
 def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:

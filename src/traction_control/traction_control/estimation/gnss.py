@@ -7,14 +7,26 @@ road (:class:`~traction_control.estimation.road_frame.RoadFrame`), measures S di
 Kalman filter of its own, so the speed filter is left exactly as it is. A receiver's error
 is not white: it wanders over tens of seconds (atmosphere, multipath), and a filter that
 took each fix as independent would follow it. So the fix's along-road error g is a state
-too, a first-order Gauss-Markov process of the fix's variance r and correlation time tau:
+too, a first-order Gauss-Markov process of the fix's variance r and correlation time tau.
 
-    predict:  d <- d,  P_dd <- P_dd + q |dS_dr|           (a random walk per metre driven)
+Dead reckoning's error has two parts. The wheels' speed scale is known only to its
+variance P_ee (:mod:`~traction_control.estimation.wheel_scale`: the prior without GNSS
+speeds, small once they calibrate it); its residual e makes d grow as e dS, the same e
+metre after metre, so d's variance grows with the square of the distance, not with the
+distance. e is a "consider" state (Schmidt-Kalman): its variance comes from the wheels'
+scale, fixes do not estimate it, but its covariance with d and g is carried, so a fix is
+weighted by how much the wheels could have drifted since it was last corrected. The rest
+(noise, slip, grade) is a random walk of q per metre:
+
+    predict:  d <- d,  P_dd <- P_dd + 2 P_de dS + P_ee dS^2 + q |dS|,  P_de <- P_de + P_ee dS,
+              P_ge <- P_ge                                  (dS: S_dr driven in the sample)
               at a fix, dt after the last one:  a = exp(-dt / tau),
-              g <- a g,  P_gg <- a^2 P_gg + (1 - a^2) r,  P_dg <- a P_dg
-    update:   z = S_fix - S_dr(t_fix) = d + g,  H = [1, 1]
+              g <- a g,  P_gg <- a^2 P_gg + (1 - a^2) r,  P_dg <- a P_dg,  P_ge <- a P_ge
+    update:   z = S_fix - S_dr(t_fix) = d + g,  H = [1, 1, 0],  K_e = 0
 
-With tau = 0 the error is white and this is the plain one-state filter with R = r.
+When GNSS speeds shrink P_ee, the carried covariances are held within what the variances
+allow (|P_de| <= sqrt(P_dd P_ee), the same for P_ge). With tau = 0 and P_ee = 0 this is
+the plain one-state filter of a random walk with R = r.
 
 A fix is valid at its stamp t_fix but reaches the estimator later (the receiver's
 latency). The dead-reckoned S at t_fix comes from a short history, so the latency costs
@@ -119,7 +131,8 @@ class GnssAidingSettings:
     apply_delay_s: float = bounded(0.0, 2.0, "a fix acts at its stamp plus this [s]")
     default_std_m: float = bounded(0.01, 100.0, "along-road std of a fix without covariance [m]")
     drift_var_m2_per_m: float = bounded(0.0, 1.0, "growth of the dead reckoning's error "
-                                        "variance per metre driven [m^2/m]")
+                                        "variance per metre driven, beyond the wheels' "
+                                        "scale [m^2/m]")
     initial_std_m: float = bounded(0.0, 1000.0, "std of S at the first sample [m]")
     error_correlation_s: float = bounded(0.0, 3600.0, "correlation time of the receiver's "
                                          "error [s] (0: white)")
@@ -161,6 +174,9 @@ class PositionAiding:
         self.fix_error_m = 0.0     # g
         self.variance_m2 = settings.initial_std_m ** 2  # P_dd
         self._p_dg, self._p_gg = 0.0, 0.0
+        self._p_de, self._p_ge = 0.0, 0.0  # with the wheels' scale residual e [m]
+        self._last_p_ee = math.inf
+        self._drift = settings.drift_var_m2_per_m
         self._last_fix_s: float | None = None
         self._history = Recent(settings.history_s)  # S_dr by time
         self._queue: DueQueue[GnssFix] = DueQueue(settings.apply_delay_s)
@@ -193,10 +209,22 @@ class PositionAiding:
             return "off the road", f"lateral_m={fix.lateral_m:.1f}: expected within +-{limit} m"
         return None
 
-    def step(self, time_s: float, dead_reckoned_m: float, driven_m: float) -> None:
-        """One sample: the random walk over ``driven_m`` [m] driven since the last one, the
-        history, and every due fix."""
-        self.variance_m2 += self.settings.drift_var_m2_per_m * abs(driven_m)
+    def step(self, time_s: float, dead_reckoned_m: float, driven_m: float,
+             scale_variance: float) -> None:
+        """One sample: the drift over ``driven_m`` [m] driven since the last one (the
+        wheels' scale of variance ``scale_variance`` [-] and the random walk), the history,
+        and every due fix."""
+        p_ee = scale_variance
+        self.variance_m2 += (2.0 * self._p_de + p_ee * driven_m) * driven_m \
+            + self._drift * abs(driven_m)
+        self._p_de += p_ee * driven_m
+        if p_ee < self._last_p_ee:
+            # GNSS speeds calibrated the scale: keep the carried covariances within what
+            # the variances allow now
+            bound, bound_g = math.sqrt(self.variance_m2 * p_ee), math.sqrt(self._p_gg * p_ee)
+            self._p_de = min(max(self._p_de, -bound), bound)
+            self._p_ge = min(max(self._p_ge, -bound_g), bound_g)
+        self._last_p_ee = p_ee
         self._history.add(time_s, dead_reckoned_m)
         for fix in self._queue.due(time_s):
             self._update(fix)
@@ -213,6 +241,7 @@ class PositionAiding:
         a = (0.0 if self._last_fix_s is None else
              gauss_markov_decay(max(fix.time_s - self._last_fix_s, 0.0), s.error_correlation_s))
         g, p_dg, p_gg = a * self.fix_error_m, a * self._p_dg, a * a * self._p_gg + (1 - a * a) * r
+        p_ge = a * self._p_ge
         p_dd = self.variance_m2
         innovation = fix.position_m - at_fix - self.offset_m - g
         spread = p_dd + 2.0 * p_dg + p_gg + _FLOOR_M2
@@ -220,13 +249,14 @@ class PositionAiding:
         if innovation * innovation > s.gate_sigma ** 2 * spread:
             self._refused_in_row += 1
             # the refused fix still ages the error state: the next one is dt from it
-            self.fix_error_m, self._p_dg, self._p_gg = g, p_dg, p_gg
+            self.fix_error_m, self._p_dg, self._p_gg, self._p_ge = g, p_dg, p_gg, p_ge
             if self._refused_in_row < s.reset_after_refused:
                 self.refused["outside the gate"] += 1
                 return
             # restart on the fix: d + g = z, each with the fix's variance
             self.offset_m, self.fix_error_m = fix.position_m - at_fix, 0.0
             self.variance_m2, self._p_dg, self._p_gg = r, -r if a > 0.0 else 0.0, r
+            self._p_de = self._p_ge = 0.0
             self.resets += 1
             self._refused_in_row = 0
             return
@@ -234,9 +264,11 @@ class PositionAiding:
         k_d, k_g = (p_dd + p_dg) / spread, (p_dg + p_gg) / spread
         self.offset_m += k_d * innovation
         self.fix_error_m = g + k_g * innovation
-        # P <- P - K H P with H P = [p_dd + p_dg, p_dg + p_gg]
-        h_d, h_g = p_dd + p_dg, p_dg + p_gg
+        # P <- P - K H P with H P = [p_dd + p_dg, p_dg + p_gg, p_de + p_ge] (e: K_e = 0)
+        h_d, h_g, h_e = p_dd + p_dg, p_dg + p_gg, self._p_de + p_ge
         self.variance_m2 = p_dd - k_d * h_d
         self._p_dg = p_dg - k_d * h_g
         self._p_gg = p_gg - k_g * h_g
+        self._p_de -= k_d * h_e
+        self._p_ge = p_ge - k_g * h_e
         self.applied += 1

@@ -283,7 +283,7 @@ class SpeedEstimator:
             self._fuse_speed(z - self.speed_mps, s.speed_meas_std_mps**2)
         driven = 0.5 * dt * (speed_before + self.speed_mps)
         self.dead_reckoned_m += driven
-        self.aiding.step(sample.time_s, self.dead_reckoned_m, driven)
+        self.aiding.step(sample.time_s, self.dead_reckoned_m, driven, self.wheel_scale.variance)
         accel = accel_meas - self.bias_mps2
         lag = 1.0 - math.exp(-dt / self.vehicle.body.pitch_time_constant_s)
         self.load_accel_mps2 += lag * (accel - self.load_accel_mps2)
