@@ -108,6 +108,16 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name:
         if column != "solve_ms":
             np.testing.assert_array_equal(graph.trace[column], reference.trace[column],
                                           err_msg=column)
+    # with a receiver, the estimator's GNSS counters as its last /diagnostics gave them
+    # (floats there to 6 digits)
+    if gnss:
+        assert reference.gnss is not None and graph.gnss is not None
+        assert sorted(graph.gnss) == sorted(reference.gnss)
+        assert reference.gnss["gnss_fixes_applied"] > 0
+        for key, value in reference.gnss.items():
+            assert graph.gnss[key] == pytest.approx(value, rel=1e-5, abs=1e-12), key
+    else:
+        assert graph.gnss is None
     if delayed:
         assert summary["sim_time_s"] == pytest.approx(scenario.duration_s)
     if gnss:  # the fixes did correct S (the same correction as in process, by the above)

@@ -36,6 +36,28 @@ from traction_control.params import VehicleParams, bounded, from_mapping, load_y
 from traction_control.paths import config_file
 
 
+GNSS_COUNTERS = ("gnss_fixes_applied", "gnss_restarts", "gnss_position_correction_m",
+                 "gnss_speeds_applied", "gnss_speeds_refused", "wheels_left_out",
+                 "wheels_trusted", "wheel_scale")
+"""The keys of :meth:`SpeedEstimator.gnss_counters` always there."""
+GNSS_REFUSED = "gnss_refused "
+"""... and the prefix of its refused fixes' counters, one per reason."""
+
+
+def gnss_counters_from_report(values: dict[str, str]) -> dict[str, float | int | bool]:
+    """:meth:`SpeedEstimator.gnss_counters` back from the estimator node's /diagnostics
+    values (text: ``true``/``false``, integers, floats to 6 digits); other keys are left."""
+    def number(text: str) -> float | int | bool:
+        if text in ("true", "false"):
+            return text == "true"
+        try:
+            return int(text)
+        except ValueError:
+            return float(text)
+    return {key: number(text) for key, text in values.items()
+            if key in GNSS_COUNTERS or key.startswith(GNSS_REFUSED)}
+
+
 @register
 @dataclasses.dataclass(frozen=True)
 class EstimatorSettings:
@@ -125,16 +147,14 @@ class SpeedEstimator:
     def gnss_counters(self) -> dict[str, float | int | bool]:
         """What the GNSS aiding did so far (the estimator node's /diagnostics, a run's
         metrics): fixes and speeds applied and refused (by reason), restarts, the position
-        correction [m], the wheels' judge and their speed scale."""
+        correction [m], the wheels' judge and their speed scale (keys: :data:`GNSS_COUNTERS`
+        and :data:`GNSS_REFUSED` plus the reason)."""
         aiding = self.aiding
-        counters: dict[str, float | int | bool] = {
-            "gnss_fixes_applied": aiding.applied, "gnss_restarts": aiding.resets,
-            "gnss_position_correction_m": aiding.offset_m,
-            "gnss_speeds_applied": self.speeds_applied,
-            "gnss_speeds_refused": self.speeds_refused,
-            "wheels_left_out": self.wheels_left_out, "wheels_trusted": self.wheels_trusted,
-            "wheel_scale": self.wheel_scale.value}
-        counters.update({f"gnss_refused {kind}": n for kind, n in aiding.refused.items()})
+        counters: dict[str, float | int | bool] = dict(zip(GNSS_COUNTERS, (
+            aiding.applied, aiding.resets, aiding.offset_m, self.speeds_applied,
+            self.speeds_refused, self.wheels_left_out, self.wheels_trusted,
+            self.wheel_scale.value)))
+        counters.update({f"{GNSS_REFUSED}{kind}": n for kind, n in aiding.refused.items()})
         return counters
 
     def add_reading(self, reading: GnssReading, road: RoadFrame) -> str | None:

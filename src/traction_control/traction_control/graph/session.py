@@ -25,6 +25,7 @@ from typing import Any, Callable, Mapping
 import yaml
 
 from traction_control.analysis.trace import Trace
+from traction_control.estimation.speed import gnss_counters_from_report
 from traction_control.graph import bag_recording
 from traction_control.graph.dds import PROFILE_VARIABLES, write_profile
 from traction_control.graph.domains import DomainLease
@@ -316,11 +317,17 @@ class GraphSession:
             return json.load(stream)
 
     def result(self) -> RunResult:
-        """The run as the in-process loop returns it (trace from the plant's trace.csv)."""
+        """The run as the in-process loop returns it (trace from the plant's trace.csv;
+        for a scenario with a receiver, the estimator's GNSS counters from its last
+        /diagnostics, as :meth:`wait_finished` wrote them into diagnostics.json)."""
+        scenario = load_scenario(self.spec.scenario)
+        gnss = None
+        if scenario.gnss is not None:
+            with open(self.out_dir / "diagnostics.json", encoding="utf-8") as stream:
+                gnss = gnss_counters_from_report(json.load(stream).get("state_estimator", {}))
         return RunResult(trace=Trace.read_csv(self.out_dir / "trace.csv"),
                          solver_failures=int(self.summary()["solver_failures"]),
-                         configuration=self.spec.configuration,
-                         scenario=load_scenario(self.spec.scenario))
+                         configuration=self.spec.configuration, scenario=scenario, gnss=gnss)
 
     def upload_observations(self, timeout_s: float = 30.0) -> dict[str, str]:
         """V2X: the bridge uploads what the wheels felt; returns its values once done.
