@@ -153,7 +153,7 @@ class SpeedEstimator:
         counters: dict[str, float | int | bool] = dict(zip(GNSS_COUNTERS, (
             aiding.applied, aiding.resets, aiding.offset_m, self.speeds_applied,
             self.speeds_refused, self.wheels_left_out, self.wheels_trusted,
-            self.wheel_scale.value)))
+            self.wheel_scale.value), strict=True))
         counters.update({f"{GNSS_REFUSED}{kind}": n for kind, n in aiding.refused.items()})
         return counters
 
