@@ -344,6 +344,17 @@ def test_the_dead_reckonings_variance_grows_with_the_square_of_the_distance_for_
     assert aiding.offset_m == pytest.approx(p_dd / (p_dd + 1.0), rel=1e-7)
 
 
+def test_the_estimator_reports_the_std_of_s_from_the_wheels_prior_scale(setup) -> None:
+    """Without a receiver the wheels' scale keeps its prior (0.1 %): after 1000 m, S's std is
+    sqrt((0.001 x 1000)^2 + 1e-4 x 1000) = 1.049 m, as the estimator's counters say."""
+    estimator = _estimator(setup)
+    assert _drive(estimator, 0.0, 50.0) == pytest.approx(1000.0, rel=1e-6)
+    g = setup.estimator.gnss
+    expected = math.sqrt((g.wheel_scale_initial_std * 1000.0) ** 2 + g.drift_var_m2_per_m * 1000.0)
+    assert expected == pytest.approx(1.049, abs=0.001)
+    assert estimator.gnss_counters()["position_std_m"] == pytest.approx(expected, rel=1e-5)
+
+
 def test_the_receiver_bounds_the_error_over_the_long_drive(setup) -> None:
     """long-drive-gnss: 10.8 km in 300 s. Dead reckoning ends 5.5 m short (rms 3.2 m);
     with the scenario's receiver (1.5 m errors wandering over 20 s) the error's rms is

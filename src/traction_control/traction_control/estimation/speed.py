@@ -37,8 +37,8 @@ from traction_control.paths import config_file
 
 
 GNSS_COUNTERS = ("gnss_fixes_applied", "gnss_restarts", "gnss_position_correction_m",
-                 "gnss_speeds_applied", "gnss_speeds_refused", "wheels_left_out",
-                 "wheels_trusted", "wheel_scale")
+                 "position_std_m", "gnss_speeds_applied", "gnss_speeds_refused",
+                 "wheels_left_out", "wheels_trusted", "wheel_scale")
 """The keys of :meth:`SpeedEstimator.gnss_counters` always there."""
 GNSS_REFUSED = "gnss_refused "
 """... and the prefix of its refused fixes' counters, one per reason."""
@@ -147,11 +147,13 @@ class SpeedEstimator:
     def gnss_counters(self) -> dict[str, float | int | bool]:
         """What the GNSS aiding did so far (the estimator node's /diagnostics, a run's
         metrics): fixes and speeds applied and refused (by reason), restarts, the position
-        correction [m], the wheels' judge and their speed scale (keys: :data:`GNSS_COUNTERS`
-        and :data:`GNSS_REFUSED` plus the reason)."""
+        correction [m] and the std of S as the position filter has it [m], the wheels'
+        judge and their speed scale (keys: :data:`GNSS_COUNTERS` and :data:`GNSS_REFUSED`
+        plus the reason)."""
         aiding = self.aiding
         counters: dict[str, float | int | bool] = dict(zip(GNSS_COUNTERS, (
-            aiding.applied, aiding.resets, aiding.offset_m, self.speeds_applied,
+            aiding.applied, aiding.resets, aiding.offset_m,
+            math.sqrt(max(aiding.variance_m2, 0.0)), self.speeds_applied,
             self.speeds_refused, self.wheels_left_out, self.wheels_trusted,
             self.wheel_scale.value), strict=True))
         counters.update({f"{GNSS_REFUSED}{kind}": n for kind, n in aiding.refused.items()})
