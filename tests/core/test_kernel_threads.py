@@ -79,6 +79,13 @@ def test_on_this_machine_a_thread_that_ends_keeps_its_count() -> None:
         busy = read()
         stop.set()
         thread.join()
+        # join returns once Python is done with the thread; the kernel's task may still be
+        # on its way out (and count CPU time) until its /proc entry goes
+        task = Path(f"/proc/{os.getpid()}/task/{tids[0]}")
+        deadline = time.monotonic() + 5.0
+        while task.exists() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert not task.exists()
         gone = read()
         assert read() == gone  # ended: it grows no more
     assert first is not None and busy is not None and gone is not None
