@@ -115,6 +115,7 @@ def test_lockstep_graph_equals_in_process_run(configuration: str, scenario_name:
         assert sorted(graph.gnss) == sorted(reference.gnss)
         assert reference.gnss["gnss_fixes_applied"] > 0
         for key, value in reference.gnss.items():
+            assert type(graph.gnss[key]) is type(value), key
             assert graph.gnss[key] == pytest.approx(value, rel=1e-5, abs=1e-12), key
     else:
         assert graph.gnss is None

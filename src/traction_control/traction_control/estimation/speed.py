@@ -36,26 +36,26 @@ from traction_control.params import VehicleParams, bounded, from_mapping, load_y
 from traction_control.paths import config_file
 
 
-GNSS_COUNTERS = ("gnss_fixes_applied", "gnss_restarts", "gnss_position_correction_m",
-                 "position_std_m", "gnss_speeds_applied", "gnss_speeds_refused",
-                 "wheels_left_out", "wheels_trusted", "wheel_scale")
-"""The keys of :meth:`SpeedEstimator.gnss_counters` always there."""
+GNSS_COUNTERS: dict[str, type] = {
+    "gnss_fixes_applied": int, "gnss_restarts": int, "gnss_position_correction_m": float,
+    "position_std_m": float, "gnss_speeds_applied": int, "gnss_speeds_refused": int,
+    "wheels_left_out": int, "wheels_trusted": bool, "wheel_scale": float}
+"""The keys of :meth:`SpeedEstimator.gnss_counters` always there, and their types."""
 GNSS_REFUSED = "gnss_refused "
-"""... and the prefix of its refused fixes' counters, one per reason."""
+"""... and the prefix of its refused fixes' counters (integers), one per reason."""
 
 
 def gnss_counters_from_report(values: dict[str, str]) -> dict[str, float | int | bool]:
     """:meth:`SpeedEstimator.gnss_counters` back from the estimator node's /diagnostics
     values (text: ``true``/``false``, integers, floats to 6 digits); other keys are left."""
-    def number(text: str) -> float | int | bool:
-        if text in ("true", "false"):
-            return text == "true"
-        try:
-            return int(text)
-        except ValueError:
-            return float(text)
-    return {key: number(text) for key, text in values.items()
-            if key in GNSS_COUNTERS or key.startswith(GNSS_REFUSED)}
+    counters: dict[str, float | int | bool] = {}
+    for key, text in values.items():
+        kind = int if key.startswith(GNSS_REFUSED) else GNSS_COUNTERS.get(key)
+        if kind is bool:
+            counters[key] = text == "true"
+        elif kind is not None:
+            counters[key] = kind(text)
+    return counters
 
 
 @register
