@@ -185,6 +185,11 @@ class PositionAiding:
         self.resets = 0
         self._refused_in_row = 0
 
+    @property
+    def std_m(self) -> float:
+        """Standard deviation of d, and so of S [m]."""
+        return math.sqrt(max(self.variance_m2, 0.0))
+
     def offer(self, fix: GnssFix) -> str | None:
         """Queue a fix; returns why it is refused at once (non-finite, a negative variance,
         off the road), else None. Refusals are counted by kind in ``refused``."""

@@ -71,9 +71,10 @@ def survey_road(readings: Iterable[GnssReading], spacing_m: float = 20.0,
             survey.jumps += 1
             continue
         last = (r.time_s, east, north, r.latitude_deg, r.longitude_deg)
-        if kept is None or math.hypot(east - kept[0], north - kept[1]) >= spacing_m:
+        step = math.inf if kept is None else math.hypot(east - kept[0], north - kept[1])
+        if step >= spacing_m:
             if kept is not None:
-                survey.length_m += math.hypot(east - kept[0], north - kept[1])
+                survey.length_m += step
             kept = (east, north)
             survey.points_deg.append([r.latitude_deg, r.longitude_deg])
     if last is not None and kept is not None:

@@ -45,9 +45,17 @@ GNSS_REFUSED = "gnss_refused "
 """... and the prefix of its refused fixes' counters (integers), one per reason."""
 
 
+def gnss_counters_to_report(counters: dict[str, float | int | bool]) -> dict[str, str]:
+    """:meth:`SpeedEstimator.gnss_counters` as the estimator node's /diagnostics values:
+    ``true``/``false``, integers, floats to 6 digits."""
+    return {key: (str(value).lower() if isinstance(value, bool)
+                  else f"{value:.6g}" if isinstance(value, float) else str(value))
+            for key, value in counters.items()}
+
+
 def gnss_counters_from_report(values: dict[str, str]) -> dict[str, float | int | bool]:
     """:meth:`SpeedEstimator.gnss_counters` back from the estimator node's /diagnostics
-    values (text: ``true``/``false``, integers, floats to 6 digits); other keys are left."""
+    values (:func:`gnss_counters_to_report`); other keys are left."""
     counters: dict[str, float | int | bool] = {}
     for key, text in values.items():
         kind = int if key.startswith(GNSS_REFUSED) else GNSS_COUNTERS.get(key)
@@ -152,8 +160,7 @@ class SpeedEstimator:
         plus the reason)."""
         aiding = self.aiding
         counters: dict[str, float | int | bool] = dict(zip(GNSS_COUNTERS, (
-            aiding.applied, aiding.resets, aiding.offset_m,
-            math.sqrt(max(aiding.variance_m2, 0.0)), self.speeds_applied,
+            aiding.applied, aiding.resets, aiding.offset_m, aiding.std_m, self.speeds_applied,
             self.speeds_refused, self.wheels_left_out, self.wheels_trusted,
             self.wheel_scale.value), strict=True))
         counters.update({f"{GNSS_REFUSED}{kind}": n for kind, n in aiding.refused.items()})
@@ -164,7 +171,7 @@ class SpeedEstimator:
         settings' ``match_window_m`` plus ``gate_sigma`` of its std either side) and queue
         it as :meth:`add_fix` does."""
         g = self.settings.gnss
-        within = g.match_window_m + g.gate_sigma * math.sqrt(self.aiding.variance_m2)
+        within = g.match_window_m + g.gate_sigma * self.aiding.std_m
         return self.add_fix(match_to_road(reading, road, self.position_m, within))
 
     def add_velocity(self, reading: GnssVelocityReading, road: RoadFrame) -> str | None:

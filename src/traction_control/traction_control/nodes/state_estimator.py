@@ -16,7 +16,7 @@ from geometry_msgs.msg import TwistWithCovarianceStamped
 from sensor_msgs.msg import Imu, NavSatFix
 from traction_msgs.msg import PowertrainState, VehicleState, WheelSpeeds
 
-from traction_control.estimation.speed import SpeedEstimator
+from traction_control.estimation.speed import SpeedEstimator, gnss_counters_to_report
 from traction_control.nodes import convert, qos, topics, wire
 from traction_control.nodes.context import load_context
 from traction_control.nodes.diagnostics import OK, Diagnostics, InputWatch
@@ -70,12 +70,9 @@ class StateEstimator(Node):
 
     def report(self) -> dict[str, str]:
         """Counters for /diagnostics."""
-        values = {"dropped_incomplete_samples": str(self.matcher.dropped),
-                  "refused_samples": str(self.estimator.rejected)}
-        for key, value in self.estimator.gnss_counters().items():
-            values[key] = (str(value).lower() if isinstance(value, bool)
-                           else f"{value:.6g}" if isinstance(value, float) else str(value))
-        return values
+        return {"dropped_incomplete_samples": str(self.matcher.dropped),
+                "refused_samples": str(self.estimator.rejected),
+                **gnss_counters_to_report(self.estimator.gnss_counters())}
 
     def on_fix(self, msg: NavSatFix) -> None:
         """A GNSS fix: matched to the road and queued (it acts at its stamp plus the
